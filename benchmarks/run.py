@@ -1,9 +1,10 @@
-"""``make bench``: synth pipeline wall time per config, and the Riccati (python-control hinfsyn) peer.
+"""``make bench``: synthesis time and gamma, LMI (ours) against the Riccati peer (python-control hinfsyn).
 
-The LMI side is not benchmarked yet: its reconstruction is not reliable (design-core issue open), and a
-benchmark must not hang.
-
-Medians of several runs (the machines are noisy). Writes results/bench/synth.json.
+Per shipped config: the whole ``synth`` pipeline, the LMI synthesis alone, and hinfsyn on the same plant
+with a fictitious 1e-4 noise on the noise-free rate (hinfsyn refuses the singular problem otherwise).
+Per COMPleib plant: the LMI synthesis, and hinfsyn where the plant is regular (D12 full column rank, D21
+full row rank; on singular plants SB10AD may never return).  Every gamma is recomputed from the returned
+controller.  Medians of several runs (the machines are noisy). Writes results/bench/synth.json.
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ from indihinf.lti.loops import build_loop_model
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.design import synthesize_config
+from indihinf.synth.lmi import lmi_hinf_synthesis
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["attitude.yaml", "position.yaml", "experimental/attitude.yaml", "experimental/position.yaml"]
-# COMPleib timing waits for the LMI side (hinfsyn alone is the peer, and some plants make it stall)
-COMPLEIB: list[str] = []
+COMPLEIB_INDEX = ROOT / "tests" / "data" / "compleib" / "index.json"
+SLOW_PLANTS = {"REA3", "NN11"}  # > 30 s per LMI synthesis: timed once
 
 
 def _median_time(fn, repeats: int) -> tuple[float, object]:
@@ -55,10 +57,17 @@ def _riccati(plant: GeneralizedPlant, rate_noise: float = 0.0):
     return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
 
 
+def _lmi(plant: GeneralizedPlant) -> float:
+    result = lmi_hinf_synthesis(*plant.matrices())
+    cl = closed_loop(*plant.matrices(), result.AK, result.BK, result.CK, result.DK)
+    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--compleib", nargs="*", help="COMPleib plants to time (default: all)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     report = {"machine": {"python": platform.python_version(), "processor": platform.machine()},
@@ -68,21 +77,39 @@ def main() -> None:
         cfg = load_design_config(path)
         t_pipeline, result = _median_time(lambda: synthesize_config(cfg, path), max(1, args.repeats // 2))
         plant = build_loop_model(cfg, path).design
+        t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
         t_ric, g_ric = _median_time(lambda: _riccati(plant, rate_noise=1e-4), args.repeats)
         report["configs"][name] = {
-            "pipeline_s": t_pipeline, "riccati_s": t_ric, "gamma_riccati_rate_noise_1e-4": g_ric,
+            "pipeline_s": t_pipeline, "lmi_s": t_lmi, "gamma_lmi_recomputed": g_lmi,
+            "riccati_s": t_ric, "gamma_riccati_rate_noise_1e-4": g_ric,
+            "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric,
+            "full_in_pipeline": {"gamma": result.controllers["full"].analysis.gamma_stacked,
+                                 "discrete_stable": result.controllers["full"].discrete_check.stable}
+            if "full" in result.controllers else None,
             "pd_goals": {k: g.value for k, g in result.controllers["pd"].analysis.goals.items()},
         }
-        print(f"{name:30s} pipeline {t_pipeline:6.2f} s  "
-              f"Riccati {t_ric:6.3f} s (gamma {g_ric:.5g}, with 1e-4 rate noise)")
-    for name in COMPLEIB:
-        plant = load_plant_file(ROOT / "tests" / "data" / "compleib" / f"{name}.npz")
+        print(f"{name:28s} pipeline {t_pipeline:6.2f} s | LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} | "
+              f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise) | ratio {g_lmi / g_ric:.4f}")
+    index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
+    for name in args.compleib or index:
+        plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")
+        repeats = 1 if name in SLOW_PLANTS else max(1, args.repeats // 2)
+        entry = {"nx": plant.nx, "hifoo_static_gamma": index[name].get("hifoo_static_gamma")}
         try:
-            t_ric, g_ric = _median_time(lambda: _riccati(plant), args.repeats)
-        except Exception as exc:  # hinfsyn refuses singular plants (D21 = 0 or D12 rank deficient)
-            t_ric, g_ric = None, f"hinfsyn failed: {type(exc).__name__}"
-        report["compleib"][name] = {"riccati_s": t_ric, "gamma_riccati": g_ric}
-        print(f"{name:8s} Riccati {t_ric} s, gamma {g_ric}")
+            entry["lmi_s"], entry["gamma_lmi"] = _median_time(lambda: _lmi(plant), repeats)
+        except Exception as exc:  # a benchmark reports failures, it does not stop on them
+            entry["lmi_s"], entry["gamma_lmi"] = None, f"{type(exc).__name__}: {exc}"
+        A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
+        regular = np.linalg.matrix_rank(D12) == D12.shape[1] and np.linalg.matrix_rank(D21) == D21.shape[0]
+        entry["regular"] = bool(regular)
+        if regular:
+            try:
+                entry["riccati_s"], entry["gamma_riccati"] = _median_time(lambda: _riccati(plant), args.repeats)
+            except Exception as exc:
+                entry["riccati_s"], entry["gamma_riccati"] = None, f"{type(exc).__name__}: {exc}"
+        report["compleib"][name] = entry
+        print(f"{name:6s} nx={plant.nx:2d} LMI {entry['lmi_s'] or float('nan'):6.2f} s gamma {entry['gamma_lmi']} | "
+              f"Riccati {entry.get('riccati_s')} gamma {entry.get('gamma_riccati', 'singular: not run')}")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "synth.json").write_text(json.dumps(report, indent=1) + "\n")
     print(f"wrote {args.out / 'synth.json'}")

@@ -24,10 +24,10 @@ controllers:
     K_rate: 28.0          # 1/s (K_Omega)
     source: "Smeur, de Croon, Chu 2016 [13]; Paparazzi conf/airframes/examples/bebop_indi.xml"
   full:
-    # Full-order LMI synthesis is switched off in the shipped configs until its controller
-    # reconstruction is reliable on these singular plants (design-core issue, still open).
-    enabled: false
-    backoff: 0.002
+    # Full-order H-infinity by LMIs against the stacked goals of eq. (5).
+    enabled: true
+    # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
+    backoff: 0.005
 discretization:
   rate_hz: 500.0          # Sec. V-A: Tustin at 500 Hz
 analysis:

@@ -3,8 +3,7 @@
 Sources: reference attitude plant from the project brief (python-control hinfsyn
 with 1e-4 / 1e-5 fictitious rate noise gives 1.41551 / 1.41542, so the noise-free
 infimum is about 1.4154); COMPleib 1.1 plants in tests/data/compleib.
-Only the input checks are tested here: the numerical part of the LMI synthesis does not yet meet its
-acceptance (attitude <= 1.4226 recomputed, hinfsyn agreement within 0.5 %); see the issue note.
+Agreement with hinfsyn and COMPleib is in test_lmi_reference.py.
 """
 
 
@@ -42,4 +41,27 @@ def test_design_error_unstabilisable():
     C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]])
     D21 = np.eye(2)
     with pytest.raises(DesignError, match="not controllable from u"):
+        lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21)
+
+
+# Acceptance of the design-core issue: within 0.5 % of the Riccati value 1.4155 (1e-4 rate noise); the
+# noise-free infimum is no larger (about 1.4154), so 1.4155 * 1.005 bounds what we must reach.
+ATTITUDE_REFERENCE_GAMMA = 1.4155
+
+
+def test_attitude_full_order_near_the_riccati_value():
+    result = lmi_hinf_synthesis(*attitude_plant())
+    assert result.gamma <= ATTITUDE_REFERENCE_GAMMA * 1.005
+    # cannot beat the infimum (hinfsyn with 1e-5 rate noise: 1.41542, so no less than ~1.4154)
+    assert result.gamma >= 1.4150
+    assert result.AK.shape == (4, 4)
+    # every candidate was re-verified; the returned one is the recomputed value, not the solver's
+    assert any(c.gamma == result.gamma for c in result.candidates)
+
+
+def test_infeasible_plant_is_a_design_error_naming_the_mode():
+    # an integrator in the weight that u cannot reach: the classic "imaginary-axis pole no weight sees"
+    A = np.array([[0.0, 0.0], [0.0, -1.0]]); B1 = np.eye(2); B2 = np.array([[0.0], [1.0]])
+    C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]]); D21 = np.eye(2)
+    with pytest.raises(DesignError, match=r"s = 0\+0j.*not controllable from u"):
         lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21)

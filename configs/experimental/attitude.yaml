@@ -20,10 +20,10 @@ controllers:
     K_rate: 13.3
     source: "paper Sec. V-A"
   full:
-    # Full-order LMI synthesis is switched off in the shipped configs until its controller
-    # reconstruction is reliable on these singular plants (design-core issue, still open).
-    enabled: false
-    backoff: 0.002
+    # Full-order H-infinity by LMIs against the stacked goals of eq. (5).
+    enabled: true
+    # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
+    backoff: 0.005
 discretization:
   rate_hz: 500.0
 analysis:

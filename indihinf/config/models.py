@@ -94,7 +94,11 @@ class PDConfig(_Strict):
 
 class FullOrderConfig(_Strict):
     enabled: bool = True
-    backoff: Annotated[float, Field(ge=0, le=0.5)] = 2e-3
+    backoff: Annotated[float, Field(ge=0, le=0.5)] = Field(
+        default=5e-3,
+        description="relative gamma the LMI synthesis may give up for a controller whose sampled loop is "
+        "stable (or, for plant files, whose fastest pole is slower); 0 returns the smallest verified gamma",
+    )
     residualize_above_rad_s: Positive | None = Field(
         default=None,
         description="residualise controller poles faster than this before discretising; "

@@ -182,7 +182,13 @@ def _roots(f, u: np.ndarray, vals: np.ndarray, xtol: float) -> list[float]:
         if a == 0.0:
             roots.append(u[i])
         elif a * b < 0.0:
-            roots.append(brentq(f, u[i], u[i + 1], xtol=xtol, rtol=4 * np.finfo(float).eps))
+            fa, fb = f(u[i]), f(u[i + 1])
+            if fa * fb < 0.0:
+                roots.append(brentq(f, u[i], u[i + 1], xtol=xtol, rtol=4 * np.finfo(float).eps))
+            else:
+                # the pointwise evaluation disagrees with the batched one at rounding level (a crossing
+                # within ~1e-16 of a grid point); the grid's linear interpolation is as accurate there
+                roots.append(u[i] + (u[i + 1] - u[i]) * a / (a - b))
     if len(vals) and vals[-1] == 0.0:
         roots.append(u[-1])
     return roots

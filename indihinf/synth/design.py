@@ -9,7 +9,7 @@ Tustin and check the sampled loop.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -59,13 +59,57 @@ class DesignResult:
     wall_time_s: float = 0.0
 
 
+def _lmi_synthesis(plant: GeneralizedPlant, backoff: float):
+    lmi = lmi_hinf_synthesis(*plant.matrices(), accept_rtol=backoff)
+    info = {"method": "LMI (Gahinet-Apkarian bounded-real lemma, linearising change of variables), "
+                      "cvxpy + Clarabel",
+            "gamma_min_lmi": lmi.gamma_min_lmi, "solve_time_s": lmi.solve_time_s, "backoff": backoff,
+            "candidates": [c.summary() for c in lmi.candidates], "notes": list(lmi.notes)}
+    return lmi, info
+
+
+def _as_controller(plant: GeneralizedPlant, matrices) -> Controller:
+    AK, BK, CK, DK = matrices
+    return Controller(A=AK, B=BK, C=CK, D=DK, inputs=plant.y, outputs=plant.u)
+
+
 def _lmi_controller(plant: GeneralizedPlant, backoff: float) -> tuple[Controller, dict, tuple[str, ...]]:
-    lmi = lmi_hinf_synthesis(*plant.matrices(), backoff=backoff)
-    K = Controller(A=lmi.AK, B=lmi.BK, C=lmi.CK, D=lmi.DK, inputs=plant.y, outputs=plant.u)
-    info = {"method": "LMI (Gahinet-Apkarian), cvxpy + Clarabel", "gamma_lmi": lmi.gamma_lmi,
-            "gamma_recomputed_by_synthesis": lmi.gamma, "solver_status": lmi.solver_status,
-            "solve_time_s": lmi.solve_time_s, "backoff": backoff, "notes": list(lmi.notes)}
-    return K, info, tuple(lmi.notes)
+    """The LMI module's own choice (no sampling known): plant files."""
+    lmi, info = _lmi_synthesis(plant, backoff)
+    info.update(gamma_lmi=lmi.gamma_lmi, gamma_recomputed_by_synthesis=lmi.gamma, solver_status=lmi.solver_status)
+    return _as_controller(plant, (lmi.AK, lmi.BK, lmi.CK, lmi.DK)), info, tuple(lmi.notes)
+
+
+def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> DesignedController:
+    """Full-order controller that also flies at the configured rate.
+
+    Near-optimal H-infinity controllers of the singular INDI problems differ mostly in their fast
+    dynamics, and several of them do not survive residualisation and Tustin at 500 Hz.  Among the
+    verified LMI candidates within ``backoff`` of the best gamma, the one whose sampled loop is stable
+    is preferred, then the smallest continuous gamma.
+    """
+    backoff = config.controllers.full.backoff
+    lmi, info = _lmi_synthesis(model.design, backoff)
+    best = min(c.gamma for c in lmi.candidates)
+    near = sorted((c for c in lmi.candidates if c.gamma <= (1 + backoff) * best), key=lambda c: c.gamma)
+    tried = []
+    for cand in near:
+        K = _as_controller(model.design, cand.controller)
+        analysis = analyse(model, K)
+        meta = dict(info, gamma_lmi=cand.gamma_lmi, gamma_recomputed_by_synthesis=cand.gamma,
+                    solver_status=cand.status, chosen={"stage": cand.stage, "kind": cand.kind})
+        designed = _discretise(model, "full", "full", K, analysis, config, meta,
+                               _verify(cand.gamma_lmi, analysis.gamma_stacked))
+        tried.append(designed)
+        if designed.discrete_check.stable:
+            break
+    chosen = next((d for d in tried if d.discrete_check.stable), tried[0])
+    skipped = len([d for d in tried if d is not chosen and not d.discrete_check.stable])
+    if skipped and chosen.discrete_check.stable:
+        note = (f"{skipped} LMI candidate(s) with smaller gamma were passed over: their sampled loop at "
+                f"{config.discretization.rate_hz:g} Hz is unstable")
+        chosen = replace(chosen, synthesis=dict(chosen.synthesis, notes=chosen.synthesis["notes"] + [note]))
+    return chosen
 
 
 def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
@@ -73,9 +117,14 @@ def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
     if not np.isfinite(gamma_recomputed):
         raise DesignError("the synthesised controller does not stabilise the design plant when re-checked "
                           "(closed-loop pole in the right half-plane); the LMI solution is not trustworthy")
-    if abs(gamma_recomputed - gamma_lmi) > GAMMA_AGREEMENT_RTOL * gamma_lmi:
-        return (f"recomputed gamma {gamma_recomputed:.6g} differs from the optimiser's {gamma_lmi:.6g} by "
-                f"{100 * abs(gamma_recomputed / gamma_lmi - 1):.2f} % (> {100 * GAMMA_AGREEMENT_RTOL:.0f} %)",)
+    if gamma_recomputed > (1 + GAMMA_AGREEMENT_RTOL) * gamma_lmi:
+        return (f"recomputed gamma {gamma_recomputed:.6g} exceeds the optimiser's {gamma_lmi:.6g} by "
+                f"{100 * (gamma_recomputed / gamma_lmi - 1):.2f} % (> {100 * GAMMA_AGREEMENT_RTOL:.0f} %): the "
+                "solver's point violates its own LMIs; the recomputed value is the one reported",)
+    if gamma_recomputed < (1 - GAMMA_AGREEMENT_RTOL) * gamma_lmi:
+        return (f"recomputed gamma {gamma_recomputed:.6g} is {100 * (1 - gamma_recomputed / gamma_lmi):.2f} % below "
+                f"the optimiser's {gamma_lmi:.6g} (an upper bound, loose at this solver point); the recomputed "
+                "value is the one reported",)
     return ()
 
 
@@ -120,10 +169,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> 
                                  {"method": "fixed gains", "source": pd_cfg.source}, pd_warn)
 
     if config.controllers.full.enabled:
-        K, info, notes = _lmi_controller(model.design, config.controllers.full.backoff)
-        full_analysis = analyse(model, K)
-        warn = _verify(info["gamma_lmi"], full_analysis.gamma_stacked)
-        designed["full"] = _discretise(model, "full", "full", K, full_analysis, config, info, warn)
+        designed["full"] = _full_order_for_sampling(model, config)
 
     return DesignResult(source=str(config_path) if config_path else config.name, plant=model.design,
                         controllers=designed, config=config, model=model,

@@ -1,81 +1,96 @@
-"""Full-order H-infinity synthesis by linear matrix inequalities.
+"""Full-order H-infinity synthesis by linear matrix inequalities (cvxpy + Clarabel).
 
 Follows
-  P. Gahinet and P. Apkarian, "A linear matrix inequality approach to
-  H-infinity control", Int. J. Robust Nonlinear Control 4 (1994) 421-448
-  (elimination/projection-lemma form: two projected LMIs in (R, S) and the
-  coupling [R I; I S] >= 0; controller from the closed-loop bounded-real
-  lemma with X_cl built from (R, S), their section 4 / lemma 4.2),
-and for the D22 != 0 case the loop-shifting argument of
-  M. G. Safonov, D. J. N. Limebeer and R. Y. Chiang, "Simplifying the
-  H-infinity theory via loop-shifting ...", Int. J. Control 50 (1989).
-State balancing uses SLICOT TB01ID; the independent norm is SLICOT AB13DD
-(N. A. Bruinsma and M. Steinbuch, Syst. Control Lett. 14 (1990)).
+  P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H-infinity control",
+  Int. J. Robust Nonlinear Control 4 (1994) 421-448 (the bounded-real-lemma LMIs in the pair (X, Y)
+  and the coupling [X I; I Y] >= 0), written with the linearising change of variables of
+  P. Gahinet, "Explicit controller formulas for LMI-based H-infinity synthesis", Automatica 32 (1996)
+  1007-1014, and C. Scherer, P. Gahinet and M. Chilali, "Multiobjective output-feedback control via
+  LMI optimization", IEEE TAC 42 (1997) 896-911 (section IV): the controller is carried by the
+  variables (A^, B^, C^, D^) and recovered by explicit formulas, not by a second LMI.
+D22 != 0 is removed by loop shifting (Safonov, Limebeer and Chiang, Int. J. Control 50 (1989)).
+States are balanced by SLICOT TB01ID.
 
-Numerical measures (why)
-------------------------
-* Singular problems (D12 or D21 rank deficient, e.g. a rate measured without
-  noise) have their infimum "at infinity": S (or R) must grow without bound
-  along the state directions that are measured exactly.  An interior-point
-  solver then stalls and reports a wrong "optimal" value.  Two measures:
-  - *Singular-direction reduction.*  Write S in the orthonormal basis
-    [Qs, Qs_perp], Qs = orth(x-part of ker [C2 D21]).  The block
-    Qs_perp' S Qs_perp never enters the S-LMI, so it is dropped and the
-    coupling is replaced by its limit [Qr'RQr, Qr'Qs; Qs'Qr, Qs'SQs] >= 0
-    (dually for R with ker [B2' D12']).  Any strictly feasible reduced point
-    is completed to a finite full (R, S) by choosing the dropped blocks large
-    enough (Schur complement), so nothing is lost.
-  - *Bounded variables.*  The remaining variables are bounded by rho (in
-    balanced units); several rho are tried and the smallest gamma whose LMIs
-    hold at the returned point is kept.
-* Balancing: states by TB01ID (diagonal similarity), u and y by unit column
-  / row norms of [B2; D12] and [C2 D21]; the controller absorbs the u/y
-  scalings, the state scaling does not affect the controller at all.
-* Never trust the solver status: each candidate (R, S) is checked by the
-  eigenvalues of the LMIs at the returned point (tolerance relative to the
-  data scale).
-* Back-off: the controller is reconstructed at gamma_b = (1 + backoff) *
-  gamma_lmi from a *central* (R, S) (margins maximised), so that X_cl and
-  the reconstruction LMI are well conditioned.  The reconstruction LMI is
-  solved in coordinates where X_cl has unit diagonal and minimises the
-  closed-loop level over the controller for that X_cl.
-* The closed loop is rebuilt from the controller matrices, its stability is
-  checked from the eigenvalues, and ||T_wz||_inf is recomputed by AB13DD.
-  If that value is not within ``agree_rtol`` of the target, gamma_b is raised
-  (bisection upward) a few times; the best controller is kept with a note.
+Why this form, on our plants (measured on configs/attitude.yaml)
+---------------------------------------------------------------
+* The INDI design plants are singular: the rate is measured without noise (D21 rank deficient) and
+  the weights put poles at 1e-3 rad/s with DC gain 1e4 next to integrators.  The optimum is then
+  reached only "at infinity" (controller gains and Lyapunov variables unbounded), and an unbounded,
+  unscaled formulation stalls at gamma = 2.40 with "optimal_inaccurate".
+* Measures: (1) balance the states (TB01ID) and give u and y unit column/row norms; (2) bound the
+  variables, ||X||, ||Y||, ||(A^, B^, C^, D^)|| <= rho in balanced units, and try several rho: a
+  bounded problem has a finite, well-posed optimum slightly above the infimum, which is what a
+  flyable controller is; (3) never trust the solver status: every candidate controller is rebuilt
+  into the closed loop, its stability checked from the eigenvalues and its norm recomputed by the
+  project's cross-checked routine (AB13DD and Bruinsma-Steinbuch, ``indihinf.lti.norms``).
+* The projection (elimination) form with reconstruction from X_cl = [S N; N' I] was tried first: it
+  finds gamma, but X_cl has a condition number of about 4e13 at the optimum and the reconstruction LMI
+  fails in Clarabel.  The change of variables needs only the factorisation M N' = I - X Y.
+* Near the optimum I - X Y is close to singular (the controller order could drop) and M, N are
+  ill-conditioned, giving huge or even unstable controller poles.  So besides the minimum-gamma point,
+  "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximising the margin of the
+  coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
+  controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
+  recomputed gamma, the one with the slowest fastest pole is returned.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
 import numpy as np
 import slycot
 
-from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.errors import DesignError, InputError
+from indihinf.lti.norms import closed_loop, hinf_norm
 
-__all__ = ["LmiSynthesis", "lmi_hinf_synthesis"]
+__all__ = ["LmiCandidate", "LmiSynthesis", "lmi_hinf_synthesis"]
+
+# variable bounds tried (balanced units) and back-offs of the central points
+DEFAULT_RHOS = (1e4, 1e5, 1e6, 1e7, 1e8)
+DEFAULT_BACKOFFS = (1e-3, 3e-3)
+
+
+@dataclass(frozen=True)
+class LmiCandidate:
+    """One solver point turned into a controller and verified."""
+
+    stage: str  # which variable bound / coordinates
+    kind: str  # "min-gamma" or "central"
+    gamma_lmi: float  # level certified by the LMI at the solver's point
+    gamma: float  # recomputed ||T_wz||_inf (inf if the closed loop is unstable)
+    fastest_pole_rad_s: float
+    status: str
+    controller: tuple = field(default=(), repr=False, compare=False)  # (AK, BK, CK, DK)
+
+    def summary(self) -> dict:
+        return {"stage": self.stage, "kind": self.kind, "gamma_lmi": self.gamma_lmi, "gamma": self.gamma,
+                "fastest_pole_rad_s": self.fastest_pole_rad_s, "status": self.status}
 
 
 @dataclass(frozen=True)
 class LmiSynthesis:
-    """Result of :func:`lmi_hinf_synthesis` (controller u = K y).
+    """Result of :func:`lmi_hinf_synthesis` (controller u = K y, full order).
 
     Attributes
     ----------
     AK, BK, CK, DK : ndarray
-        Controller state-space matrices, full order (AK is nx x nx).
+        Controller state-space matrices (AK is nx x nx).
     gamma_lmi : float
-        Level certified by the (verified) LMIs, before back-off.
+        The LMI's level at the returned controller's solver point.
     gamma : float
-        ||T_wz||_inf of the closed loop rebuilt from (AK..DK), by AB13DD.
+        ||T_wz||_inf of the closed loop rebuilt from (AK..DK), recomputed independently.
+    gamma_min_lmi : float
+        Smallest level any verified solver point reached (estimate of the infimum from above).
     solver_status : str
-        Status of the optimisation that produced gamma_lmi.
+        Status of the solve that produced the returned controller.
     solve_time_s : float
         Wall-clock time of the whole synthesis.
+    candidates : tuple of LmiCandidate
+        Every solver point tried, verified.
     notes : tuple of str
         Human-readable record of the numerical measures taken.
     """
@@ -86,8 +101,10 @@ class LmiSynthesis:
     DK: np.ndarray
     gamma_lmi: float
     gamma: float
+    gamma_min_lmi: float
     solver_status: str
     solve_time_s: float
+    candidates: tuple[LmiCandidate, ...]
     notes: tuple[str, ...]
 
 
@@ -171,216 +188,175 @@ def _eig_lr(A):
 
 
 # ----------------------------------------------------------------------------
-# linear algebra helpers
+# scaling
 # ----------------------------------------------------------------------------
 
-def _null(M, rtol):
-    """Orthonormal basis of ker M (columns)."""
-    if M.shape[0] == 0:
-        return np.eye(M.shape[1])
-    _, s, vt = np.linalg.svd(M)
-    r = int(np.sum(s > rtol * max(s.max(), np.finfo(float).tiny)))
-    return vt[r:].T
+@dataclass(frozen=True)
+class _Scaled:
+    """Balanced plant x = T x~, u = diag(su) u~, y~ = diag(sy) y (D22 = 0)."""
+
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    su: np.ndarray
+    sy: np.ndarray
+    state_scales: np.ndarray
 
 
-def _orth_split(M, rtol):
-    """Orthonormal bases (range M, its orthogonal complement)."""
-    u, s, _ = np.linalg.svd(M, full_matrices=True)
-    r = int(np.sum(s > rtol * max(s.max() if s.size else 0.0, np.finfo(float).tiny)))
-    return u[:, :r], u[:, r:]
+def _balance(A, B1, B2, C1, C2, D11, D12, D21) -> _Scaled:
+    n = A.shape[0]
+    Bt, Ct = np.hstack([B1, B2]), np.vstack([C1, C2])
+    sc = slycot.tb01id(n, Bt.shape[1], Ct.shape[0], 100.0, A.copy(), Bt.copy(), Ct.copy(), job="A")[-1]
+    sc = np.asarray(sc, dtype=float)
+    T, Ti = np.diag(sc), np.diag(1 / sc)
+    A, B1, B2, C1, C2 = Ti @ A @ T, Ti @ B1, Ti @ B2, C1 @ T, C2 @ T
+    su = np.linalg.norm(np.vstack([B2, D12]), axis=0)
+    su = np.where(su > 0, 1 / np.where(su > 0, su, 1.0), 1.0)
+    sy = np.linalg.norm(np.hstack([C2, D21]), axis=1)
+    sy = np.where(sy > 0, 1 / np.where(sy > 0, sy, 1.0), 1.0)
+    return _Scaled(A, B1, B2 * su, C1, sy[:, None] * C2, D11, D12 * su, sy[:, None] * D21, su, sy, sc)
+
+
+# ----------------------------------------------------------------------------
+# the LMI problem (Gahinet 1996 / Scherer-Gahinet-Chilali 1997 variables)
+# ----------------------------------------------------------------------------
+
+class _ChangeOfVariablesLmi:
+    """Bounded-real LMI of the closed loop in the variables (X, Y, A^, B^, C^, D^), D22 = 0.
+
+    With M N' = I - X Y the controller is recovered from
+      D_K = D^,  C_K = (C^ - D_K C2 X) M^-T,  B_K = N^-1 (B^ - Y B2 D_K),
+      A_K = N^-1 (A^ - N B_K C2 X - Y B2 C_K M' - Y (A + B2 D_K C2) X) M^-T.
+    """
+
+    def __init__(self, p: _Scaled, rho: float, margin: float, rho_hat: float | None = None):
+        A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
+        n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+        self.p, self.n = p, n
+        self.X = cp.Variable((n, n), symmetric=True)
+        self.Y = cp.Variable((n, n), symmetric=True)
+        self.Ah, self.Bh = cp.Variable((n, n)), cp.Variable((n, ny))
+        self.Ch, self.Dh = cp.Variable((nu, n)), cp.Variable((nu, ny))
+        self.gamma = cp.Variable()
+        self.t = cp.Variable()  # coupling margin, used by the central problem
+        X, Y, Ah, Bh, Ch, Dh, g = self.X, self.Y, self.Ah, self.Bh, self.Ch, self.Dh, self.gamma
+        I = np.eye(n)
+        m11 = A @ X + B2 @ Ch
+        m22 = Y @ A + Bh @ C2
+        m21 = Ah + (A + B2 @ Dh @ C2).T
+        m31 = (B1 + B2 @ Dh @ D21).T
+        m32 = (Y @ B1 + Bh @ D21).T
+        m41 = C1 @ X + D12 @ Ch
+        m42 = C1 + D12 @ Dh @ C2
+        m43 = D11 + D12 @ Dh @ D21
+        L = cp.bmat([[m11 + m11.T, m21.T, m31.T, m41.T],
+                     [m21, m22 + m22.T, m32.T, m42.T],
+                     [m31, m32, -g * np.eye(nw), m43.T],
+                     [m41, m42, m43, -g * np.eye(nz)]])
+        self.L = (L + L.T) / 2
+        coupling = cp.bmat([[X, I], [I, Y]])
+        self.coupling = (coupling + coupling.T) / 2
+        hats = cp.hstack([cp.vec(Ah, order="F"), cp.vec(Bh, order="F"), cp.vec(Ch, order="F"),
+                          cp.vec(Dh, order="F")])
+        self.common = [self.L << -margin * np.eye(self.L.shape[0]),
+                       X << rho * I, Y << rho * I, cp.norm(hats, 2) <= (rho if rho_hat is None else rho_hat)]
+
+    def min_gamma(self, margin: float) -> cp.Problem:
+        cons = self.common + [self.coupling >> margin * np.eye(2 * self.n)]
+        return cp.Problem(cp.Minimize(self.gamma), cons)
+
+    def central(self, gamma_b: float) -> cp.Problem:
+        cons = self.common + [self.gamma == gamma_b, self.coupling >> self.t * np.eye(2 * self.n), self.t <= 1]
+        return cp.Problem(cp.Maximize(self.t), cons)
+
+    def solution(self):
+        return (_sym(self.X.value), _sym(self.Y.value), self.Ah.value, self.Bh.value, self.Ch.value,
+                self.Dh.value)
+
+    def controller(self):
+        """(A_K, B_K, C_K, D_K) of the scaled plant from the current variable values."""
+        p, n = self.p, self.n
+        X, Y = _sym(self.X.value), _sym(self.Y.value)
+        # balanced split of I - X Y: both factors carry half of its conditioning
+        U, s, Vt = np.linalg.svd(np.eye(n) - X @ Y)
+        if s.min() <= np.finfo(float).eps * s.max():
+            raise DesignError("I - X Y is singular at the solver's point")
+        M, N = U * np.sqrt(s), Vt.T * np.sqrt(s)
+        DK = self.Dh.value
+        CK = np.linalg.solve(M, (self.Ch.value - DK @ p.C2 @ X).T).T
+        BK = np.linalg.solve(N, self.Bh.value - Y @ p.B2 @ DK)
+        T = (self.Ah.value - N @ BK @ p.C2 @ X - Y @ p.B2 @ CK @ M.T
+             - Y @ (p.A + p.B2 @ DK @ p.C2) @ X)
+        AK = np.linalg.solve(N, np.linalg.solve(M, T.T).T)
+        return AK, BK, CK, DK
 
 
 def _sym(M):
     return (M + M.T) / 2
 
 
-def _hinf_norm(A, B, C, D, stab_tol):
-    """(stable?, ||.||_inf) from the project's cross-checked norm routine (AB13DD alone can miss peaks)."""
-    norm = hinf_norm(A, B, C, D)
-    return norm.stable, norm.value
-
-
-def _closed_loop(A, B1, B2, C1, C2, D11, D12, D21, D22, AK, BK, CK, DK):
-    return tuple(closed_loop(A, B1, B2, C1, C2, D11, D12, D21, D22, AK, BK, CK, DK))
-
-
-# ----------------------------------------------------------------------------
-# the LMIs
-# ----------------------------------------------------------------------------
-
-class _Lmis:
-    """Reduced Gahinet-Apkarian LMIs for a (balanced, D22 = 0) plant."""
-
-    def __init__(self, A, B1, B2, C1, C2, D11, D12, D21, rank_tol):
-        n = A.shape[0]
-        self.n, self.nw, self.nz = n, B1.shape[1], C1.shape[0]
-        self.A, self.B1, self.C1, self.D11 = A, B1, C1, D11
-        Nr = _null(np.hstack([B2.T, D12.T]), rank_tol)
-        Ns = _null(np.hstack([C2, D21]), rank_tol)
-        self.Nrx, self.Nrz = Nr[:n], Nr[n:]
-        self.Nsx, self.Nsw = Ns[:n], Ns[n:]
-        self.Qr, self.Qrp = _orth_split(self.Nrx, rank_tol)
-        self.Qs, self.Qsp = _orth_split(self.Nsx, rank_tol)
-
-    def build(self, gamma, rho, delta):
-        """Variables and constraints; gamma a cvxpy Variable or a float."""
-        n, Qr, Qrp, Qs, Qsp = self.n, self.Qr, self.Qrp, self.Qs, self.Qsp
-        A, B1, C1, D11 = self.A, self.B1, self.C1, self.D11
-        kr, ks = Qr.shape[1], Qs.shape[1]
-        v = {"R11": cp.Variable((kr, kr), symmetric=True) if kr else None,
-             "S11": cp.Variable((ks, ks), symmetric=True) if ks else None,
-             "R21": cp.Variable((n - kr, kr)) if kr and n - kr else None,
-             "S21": cp.Variable((n - ks, ks)) if ks and n - ks else None}
-        cons = []
-        ex = {}
-        for side, Q, Qp, Nx in (("R", Qr, Qrp, self.Nrx), ("S", Qs, Qsp, self.Nsx)):
-            X11, X21 = v[side + "11"], v[side + "21"]
-            if X11 is None:
-                ex[side] = None
-                continue
-            XQ = Q @ X11  # = X Q (X = R or S), the only part the projected LMI sees
-            if X21 is not None:
-                XQ = XQ + Qp @ X21
-                cons.append(cp.abs(X21) <= rho)
-            cons.append(X11 << rho * np.eye(X11.shape[0]))
-            ex[side] = XQ @ (Q.T @ Nx)  # = X N_x
-        blocks = []
-        if ex["R"] is not None or self.Nrz.shape[1]:
-            Px = ex["R"] if ex["R"] is not None else np.zeros((n, self.Nrx.shape[1]))
-            TL = self.Nrx.T @ A @ Px + self.Nrz.T @ C1 @ Px
-            TL = TL + TL.T - gamma * (self.Nrz.T @ self.Nrz)
-            TR = self.Nrx.T @ B1 + self.Nrz.T @ D11
-            blocks.append(cp.bmat([[TL, TR], [TR.T, -gamma * np.eye(self.nw)]]))
-        if ex["S"] is not None or self.Nsw.shape[1]:
-            Qx = ex["S"] if ex["S"] is not None else np.zeros((n, self.Nsx.shape[1]))
-            TL = self.Nsx.T @ A.T @ Qx + self.Nsw.T @ B1.T @ Qx
-            TL = TL + TL.T - gamma * (self.Nsw.T @ self.Nsw)
-            TR = self.Nsx.T @ C1.T + self.Nsw.T @ D11.T
-            blocks.append(cp.bmat([[TL, TR], [TR.T, -gamma * np.eye(self.nz)]]))
-        lmis = [_sym_expr(b) for b in blocks]
-        for L in lmis:
-            cons.append(L << -delta * np.eye(L.shape[0]))
-        cpl = None
-        if kr and ks:
-            cpl = _sym_expr(cp.bmat([[v["R11"], Qr.T @ Qs], [Qs.T @ Qr, v["S11"]]]))
-            cons.append(cpl >> delta * np.eye(kr + ks))
-        elif kr:
-            cons.append(v["R11"] >> delta * np.eye(kr))
-        elif ks:
-            cons.append(v["S11"] >> delta * np.eye(ks))
-        return v, cons, lmis, cpl
-
-    def residual(self, v, lmis, cpl):
-        """Worst violation of the (non-strict) LMIs at the returned point."""
-        worst = 0.0
-        for L in lmis:
-            worst = max(worst, np.linalg.eigvalsh(_sym(L.value)).max())
-        if cpl is not None:
-            worst = max(worst, -np.linalg.eigvalsh(_sym(cpl.value)).min())
-        for k in ("R11", "S11"):
-            if v[k] is not None and cpl is None:
-                worst = max(worst, -np.linalg.eigvalsh(_sym(v[k].value)).min())
-        return worst
-
-    def complete(self, vals, margin):
-        """Full (R, S) from a reduced point: dropped blocks set large (Schur complement)."""
-        n = self.n
-        full = {}
-        for side, Q, Qp in (("R", self.Qr, self.Qrp), ("S", self.Qs, self.Qsp)):
-            X11, X21 = vals[side + "11"], vals[side + "21"]
-            U = np.hstack([Q, Qp])
-            X = np.zeros((n, n))
-            k = Q.shape[1]
-            if k:
-                X[:k, :k] = X11
-            if X21 is not None:
-                X[k:, :k] = X21
-                X[:k, k:] = X21.T
-            full[side] = (U, X, k)
-        alpha = 1.0
-        for _ in range(80):
-            R = _assemble(full["R"], alpha)
-            S = _assemble(full["S"], alpha)
-            ev = np.linalg.eigvalsh(np.block([[R, np.eye(n)], [np.eye(n), S]]))
-            if ev.min() >= margin:
-                return R, S, alpha
-            alpha *= 4.0
-        raise DesignError("could not complete the reduced LMI solution to a finite (R, S); "
-                          "the LMI point is on the boundary of the coupling constraint")
-
-
-def _assemble(part, alpha):
-    U, X, k = part
-    X = X.copy()
-    m = X.shape[0] - k
-    if m:
-        scale = max(1.0, np.abs(X).max())
-        X[k:, k:] = alpha * scale * np.eye(m)
-    return _sym(U @ X @ U.T)
-
-
-def _sym_expr(M):
-    return (M + M.T) / 2
-
-
-# ----------------------------------------------------------------------------
-# controller reconstruction
-# ----------------------------------------------------------------------------
-
-def _reconstruct(A, B1, B2, C1, C2, D11, D12, D21, R, S, gamma, solver_opts):
-    """Controller from the closed-loop bounded-real LMI with X_cl = [S N; N' I], N N' = S - inv(R).
-
-    For fixed X_cl the bounded-real LMI is affine in Omega = [AK BK; CK DK] (Gahinet & Apkarian 1994,
-    Sec. 4). Its largest eigenvalue is minimised rather than merely made negative: the minimiser keeps
-    the most margin and is unique enough for the solver to converge.
-    """
-    n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
-    nu, ny = B2.shape[1], C2.shape[0]
-    M = _sym(S - np.linalg.inv(R))
-    w, V = np.linalg.eigh(M)
-    if w.min() <= 0:
-        raise DesignError("reconstruction failed: S - inv(R) is not positive definite")
-    N = V @ np.diag(np.sqrt(w))
-    X = np.block([[S, N], [N.T, np.eye(n)]])
-    A0 = np.block([[A, np.zeros((n, n))], [np.zeros((n, 2 * n))]])
-    Bb = np.block([[np.zeros((n, n)), B2], [np.eye(n), np.zeros((n, nu))]])
-    Cb = np.block([[np.zeros((n, n)), np.eye(n)], [C2, np.zeros((ny, n))]])
-    B1b = np.vstack([B1, np.zeros((n, nw))])
-    D21b = np.vstack([np.zeros((n, nw)), D21])
-    C1b = np.hstack([C1, np.zeros((nz, n))])
-    D12b = np.hstack([np.zeros((nz, n)), D12])
-    Om = cp.Variable((n + nu, n + ny))
-    Acl = A0 + Bb @ Om @ Cb
-    Bcl = B1b + Bb @ Om @ D21b
-    Ccl = C1b + D12b @ Om @ Cb
-    Dcl = D11 + D12b @ Om @ D21b
-    XA = X @ Acl
-    L = _sym_expr(cp.bmat([[XA + XA.T, X @ Bcl, Ccl.T],
-                           [(X @ Bcl).T, -gamma * np.eye(nw), Dcl.T],
-                           [Ccl, Dcl, -gamma * np.eye(nz)]]))
-    lam = cp.Variable()
-    prob = cp.Problem(cp.Minimize(lam), [L << lam * np.eye(L.shape[0])])
+def _verify_into(found, lmi, q, D22, plant, stage, kind, level, status):
+    """Controller from the solver point, rebuilt on the original plant; append (candidate, K) to found."""
     try:
-        prob.solve(solver="CLARABEL", **solver_opts)
+        K = _unscale(q, D22, *lmi.controller())
+    except (DesignError, np.linalg.LinAlgError, TypeError):
+        return
+    norm = hinf_norm(*closed_loop(*plant, D22, *K))
+    gamma = norm.value if norm.stable else np.inf
+    fastest = float(np.abs(np.linalg.eigvals(K[0])).max()) if K[0].size else 0.0
+    found.append((LmiCandidate(stage, kind, float(level), float(gamma), fastest, status, K), K))
+
+
+def _transform(q: _Scaled, T) -> _Scaled:
+    """Plant in the state coordinates x_old = T x_new (the controller does not depend on them)."""
+    Ti = np.linalg.inv(T)
+    return replace(q, A=Ti @ q.A @ T, B1=Ti @ q.B1, B2=Ti @ q.B2, C1=q.C1 @ T, C2=q.C2 @ T)
+
+
+def _solution_balancing(solution, growth):
+    """Coordinates in which the solver's X and Y are equal and diagonal, and the bounds to use there.
+
+    With X = Lx Lx', Y = Ly Ly', Ly' Lx = U S V': T = Lx V S^-1/2 gives inv(T) X inv(T)' = T' Y T = S.
+    The hat variables transform as A^ -> T' A^ inv(T)', B^ -> T' B^, C^ -> C^ inv(T)'.
+    """
+    X, Y, Ah, Bh, Ch, Dh = solution
+    Lx, Ly = np.linalg.cholesky(X), np.linalg.cholesky(Y)
+    _, S, Vt = np.linalg.svd(Ly.T @ Lx)
+    T = Lx @ Vt.T / np.sqrt(S)
+    TiT = np.linalg.inv(T).T
+    hats = (T.T @ Ah @ TiT, T.T @ Bh, Ch @ TiT, Dh)
+    hat_norm = np.sqrt(sum(float(np.sum(h ** 2)) for h in hats))
+    return T, growth * S.max(), growth * hat_norm
+
+
+def _solve(prob: cp.Problem, settings: dict) -> str:
+    try:
+        with warnings.catch_warnings():
+            # "solution may be inaccurate": every point is verified on the closed loop anyway
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL", **settings)
     except cp.error.SolverError as exc:
-        raise DesignError(f"controller reconstruction LMI: solver failed ({exc})") from None
-    if Om.value is None:
-        raise DesignError(f"controller reconstruction LMI is {prob.status}")
-    O = Om.value
-    return O[:n, :n], O[:n, n:], O[n:, :n], O[n:, n:], float(gamma), prob.status
+        return f"solver error ({str(exc).split('.')[0]})"
+    return prob.status
 
 
 # ----------------------------------------------------------------------------
 # main entry
 # ----------------------------------------------------------------------------
 
-def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, backoff=2e-3, tol=1e-9,
-                       rank_tol=1e-10, stab_tol=1e-9, rhos=(1e6, 1e8), margin_rel=1e-8,
-                       check_rtol=1e-6, agree_rtol=1e-2, central_margin=1e-4, max_raise=4) -> LmiSynthesis:
-    """Full-order H-infinity controller by the Gahinet-Apkarian LMIs.
+def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAULT_RHOS,
+                       backoffs=DEFAULT_BACKOFFS, accept_rtol=2e-3, margin_rel=1e-8,
+                       stab_tol=1e-9, rebalance_steps=6, rebalance_growths=(1e1, 1e2), max_iter=300,
+                       time_limit_s=60.0) -> LmiSynthesis:
+    """Full-order H-infinity controller by LMIs, verified on the closed loop.
 
-    Plant: x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u,
-    y = C2 x + D21 w + D22 u; controller u = K y (same order as the plant).
+    Plant: x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, y = C2 x + D21 w + D22 u;
+    controller u = K y of the plant's order.
 
     Parameters
     ----------
@@ -388,29 +364,24 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, backoff=2e
         Plant matrices.
     D22 : array_like, optional
         Feedthrough u -> y (zero if omitted); handled by loop shifting.
-    backoff : float
-        Relative back-off of the reconstruction level above gamma_lmi (price of a
-        well-conditioned controller).
-    tol : float
-        Solver tolerance (Clarabel gap and feasibility tolerances).
-    rank_tol : float
-        Relative singular-value threshold for null spaces / ranges.
-    stab_tol : float
-        Eigenvalue real part below -stab_tol counts as stable (PBH and closed loop).
     rhos : sequence of float
         Bounds on the LMI variables (balanced units) tried in turn.
+    backoffs : sequence of float
+        Relative levels above each minimum at which central (well-conditioned) points are computed.
+    accept_rtol : float
+        Candidates whose recomputed gamma is within this of the best are considered equal; among them
+        the controller with the slowest fastest pole is returned.
     margin_rel : float
         Strictness margin of the LMIs, relative to the data scale.
-    check_rtol : float
-        Allowed a-posteriori LMI violation at the solver's point, relative.
-    agree_rtol : float
-        If the recomputed gamma exceeds the target by more than this, the
-        reconstruction level is raised, and finally a note is added.
-    central_margin : float
-        Margin (relative to the data scale) kept on every LMI at the point the controller is built
-        from; it is multiplied by 4 at each upward step.
-    max_raise : int
-        Number of upward steps of the reconstruction level.
+    stab_tol : float
+        PBH test tolerance (relative) for unstabilisable / undetectable modes.
+    rebalance_steps : int
+        After the bound search, at most this many re-solves in coordinates where the best solution has
+        X = Y diagonal (bounds ``rebalance_growths`` times that solution's); stops when gamma stops falling.
+    rebalance_growths : sequence of float
+        Growths allowed to the variables at a re-balanced solve; each is tried and the best kept.
+    max_iter, time_limit_s : int, float
+        Limits of every single Clarabel solve.
 
     Returns
     -------
@@ -421,139 +392,103 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, backoff=2e
     InputError
         Inconsistent shapes or non-finite data.
     DesignError
-        Unstabilisable/undetectable plant, infeasible LMIs or solver failure.
+        Unstabilisable/undetectable plant, infeasible LMIs, or no verified stabilising controller.
     """
     t_start = time.perf_counter()
     names = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")
-    mats = [_as_matrix(nm, M) for nm, M in zip(names, (A, B1, B2, C1, C2, D11, D12, D21))]
-    A, B1, B2, C1, C2, D11, D12, D21 = mats
+    A, B1, B2, C1, C2, D11, D12, D21 = (_as_matrix(nm, M) for nm, M in
+                                         zip(names, (A, B1, B2, C1, C2, D11, D12, D21)))
     D22 = np.zeros((C2.shape[0], B2.shape[1])) if D22 is None else _as_matrix("D22", D22)
     _check_shapes(A, B1, B2, C1, C2, D11, D12, D21, D22)
-    n = A.shape[0]
-    notes = []
-
-    _check_stabilisable_detectable(A, B2, C2, stab_tol)
-
-    # --- balancing: states (TB01ID), then u and y by unit norms ----------------
-    Bt = np.hstack([B1, B2])
-    Ct = np.vstack([C1, C2])
-    sc = slycot.tb01id(n, Bt.shape[1], Ct.shape[0], 100.0, A.copy(), Bt.copy(), Ct.copy(), job="A")[-1]
-    sc = np.asarray(sc, dtype=float)
-    Ti = np.diag(1 / sc)
-    As, B1s, B2s, C1s, C2s = Ti @ A @ np.diag(sc), Ti @ B1, Ti @ B2, C1 @ np.diag(sc), C2 @ np.diag(sc)
-    su = np.linalg.norm(np.vstack([B2s, D12]), axis=0)
-    su = np.where(su > 0, 1 / su, 1.0)
-    sy = np.linalg.norm(np.hstack([C2s, D21]), axis=1)
-    sy = np.where(sy > 0, 1 / sy, 1.0)
-    B2s, D12s = B2s * su, D12 * su
-    C2s, D21s = sy[:, None] * C2s, sy[:, None] * D21
-    notes.append(f"states balanced by TB01ID (scales {sc.min():.3g}..{sc.max():.3g}); "
-                 "u and y scaled to unit column/row norms")
+    p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
+    # on the balanced plant, so that a badly scaled but controllable mode is not refused
+    _check_stabilisable_detectable(p.A, p.B2, p.C2, stab_tol)
+    notes = [f"states balanced by TB01ID (scales {p.state_scales.min():.3g}..{p.state_scales.max():.3g}); "
+             "u and y scaled to unit column/row norms"]
     if np.any(D22 != 0):
         notes.append("D22 != 0: synthesised for D22 = 0, controller loop-shifted K = K0 (I + D22 K0)^-1")
+    singular = [what for what, M, full in (("D12", D12, D12.shape[1]), ("D21", D21, D21.shape[0]))
+                if np.linalg.matrix_rank(M) < full]
+    if singular:
+        notes.append(f"singular problem ({' and '.join(singular)} rank deficient): the infimum is approached "
+                     "only with unbounded gains, so the variables are bounded and the bound is searched")
+    settings = dict(max_iter=max_iter, time_limit=float(time_limit_s))
+    found, statuses = [], []
 
-    lm = _Lmis(As, B1s, B2s, C1s, C2s, D11, D12s, D21s, rank_tol)
-    nred = (n - lm.Qr.shape[1], n - lm.Qs.shape[1])
-    if any(nred):
-        notes.append(f"singular problem: {nred[0]} R- and {nred[1]} S-direction(s) unbounded at the "
-                     "optimum were eliminated (limit coupling)")
-    data_scale = max(1.0, np.linalg.norm(As, 2), np.linalg.norm(B1s, 2), np.linalg.norm(C1s, 2))
-    delta = margin_rel * data_scale
-    sopts = dict(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol, max_iter=300)
+    def attempt(q: _Scaled, rho: float, rho_hat: float, label: str):
+        """Minimise gamma in coordinates q, verify, add central points; return the solved LMI or None."""
+        margin = margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
+        lmi = _ChangeOfVariablesLmi(q, rho, margin, rho_hat)
+        status = _solve(lmi.min_gamma(margin), settings)
+        statuses.append(f"{label}: {status}")
+        if lmi.gamma.value is None or status.startswith(("infeasible", "solver error")):
+            return None
+        gamma_min = float(lmi.gamma.value)
+        _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label, "min-gamma", gamma_min, status)
+        solution = lmi.solution()
+        for backoff in backoffs:
+            st = _solve(lmi.central((1 + backoff) * gamma_min), settings)
+            if lmi.t.value is None or st.startswith(("infeasible", "solver error")) or lmi.t.value <= 0:
+                continue
+            _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label,
+                         f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
+        return gamma_min, solution
 
-    # --- minimise gamma ------------------------------------------------------
+    # stage 1: bounds on the variables in the balanced coordinates
     best = None
-    statuses = []
     for rho in rhos:
-        gv = cp.Variable()
-        v, cons, lmis, cpl = lm.build(gv, rho * data_scale, delta)
-        prob = cp.Problem(cp.Minimize(gv), cons)
-        try:
-            prob.solve(solver="CLARABEL", **sopts)
-        except cp.error.SolverError as exc:
-            statuses.append(f"rho={rho:g}: solver error {exc}")
-            continue
-        statuses.append(f"rho={rho:g}: {prob.status}")
-        if gv.value is None:
-            continue
-        g = float(gv.value)
-        res = lm.residual(v, lmis, cpl)
-        if res > check_rtol * max(g, 1.0) * data_scale:
-            notes.append(f"rho={rho:g}: solver point violates the LMIs by {res:.2e}, discarded")
-            continue
-        if best is None or g < best[0]:
-            best = (g, prob.status, rho)
-    if best is None:
-        if all("infeasible" in s for s in statuses):
-            raise DesignError("the H-infinity LMIs are infeasible: no stabilising controller "
-                              "exists for any gamma within the variable bounds "
-                              f"({'; '.join(statuses)}); check weights and plant stabilisability")
-        raise DesignError(f"LMI solver failed to return a verified point ({'; '.join(statuses)})")
-    gamma_lmi, status, rho_best = best
-    notes.append(f"gamma minimised with variables bounded by rho in {tuple(rhos)}; best verified "
-                 f"gamma_lmi = {gamma_lmi:.6g} (rho = {rho_best:g}, {status})")
+        out = attempt(p, rho, rho, f"rho={rho:g}")
+        if out and (best is None or out[0] < best[0]):
+            best = out
+    # stage 2: re-balance on the solution (X = Y = diagonal) and let the bounds grow from there
+    q, last = p, best
+    for k in range(rebalance_steps if best else 0):
+        step = None
+        for growth in rebalance_growths:
+            try:
+                Tn, rho, rho_hat = _solution_balancing(last[1], growth)
+            except np.linalg.LinAlgError:
+                continue
+            out = attempt(_transform(q, Tn), rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
+            if out and out[0] < last[0] * (1 - 1e-4) and (step is None or out[0] < step[0][0]):
+                step = (out, Tn)
+        if step is None:
+            break
+        last, q = step[0], _transform(q, step[1])
 
-    # --- central point at the backed-off level, reconstruction ----------------
-    result = None
-    g_target = (1 + backoff) * gamma_lmi
-    for attempt in range(max_raise + 1):
-        try:
-            ctrl = _central_and_reconstruct(lm, As, B1s, B2s, C1s, C2s, D11, D12s, D21s, g_target,
-                                            rho_best * data_scale, central_margin * data_scale * 4 ** attempt,
-                                            sopts)
-        except DesignError as exc:
-            notes.append(f"reconstruction at gamma {g_target:.6g} failed ({exc})")
-            ctrl = None
-        if ctrl is not None:
-            AK, BK, CK, DK, gK = ctrl
-            # undo u/y scaling: u = diag(su) u~, y~ = diag(sy) y
-            BK = BK * sy
-            CK = su[:, None] * CK
-            DK = su[:, None] * DK * sy
-            # loop shift for D22: u = K0 (y - D22 u)
-            if np.any(D22 != 0):
-                Z = np.linalg.inv(np.eye(B2.shape[1]) + DK @ D22)
-                AK, BK, CK, DK = (AK - BK @ D22 @ Z @ CK, BK @ (np.eye(C2.shape[0]) - D22 @ Z @ DK),
-                                  Z @ CK, Z @ DK)
-            stable, gam = _hinf_norm(*_closed_loop(A, B1, B2, C1, C2, D11, D12, D21, D22,
-                                                   AK, BK, CK, DK), stab_tol)
-            if stable and (result is None or gam < result[4]):
-                result = (AK, BK, CK, DK, gam, g_target)
-            if stable and gam <= g_target * (1 + agree_rtol):
-                break
-        g_target = gamma_lmi * (1 + backoff * 4 ** (attempt + 1))
-    if result is None:
-        raise DesignError("no stabilising controller could be reconstructed from the LMI solution "
-                          f"(gamma_lmi = {gamma_lmi:.6g}); the problem is numerically too singular")
-    AK, BK, CK, DK, gam, g_used = result
-    notes.append(f"controller reconstructed at gamma_b = {g_used:.6g} "
-                 f"(back-off {g_used / gamma_lmi - 1:.2%} above gamma_lmi) from a central (R, S)")
-    if abs(gam - gamma_lmi) > agree_rtol * gamma_lmi:
-        notes.append(f"recomputed closed-loop gamma {gam:.6g} differs from gamma_lmi {gamma_lmi:.6g} "
-                     f"by {gam / gamma_lmi - 1:+.2%} (more than {agree_rtol:.0%})")
-    return LmiSynthesis(AK=AK, BK=BK, CK=CK, DK=DK, gamma_lmi=float(gamma_lmi), gamma=float(gam),
-                        solver_status=status, solve_time_s=time.perf_counter() - t_start,
-                        notes=tuple(notes))
+    good = [(c, K) for c, K in found if np.isfinite(c.gamma)]
+    if not good:
+        if statuses and all("infeasible" in s for s in statuses):
+            raise DesignError("the H-infinity LMIs are infeasible for every variable bound tried "
+                              f"({'; '.join(statuses)}): no stabilising controller exists within them; "
+                              "check that every weight is stable and every unstable mode is seen by y")
+        raise DesignError("no LMI solver point gave a stabilising controller "
+                          f"({'; '.join(statuses)}; {len(found)} candidate(s) unstable); "
+                          "the problem is numerically too singular for the variable bounds tried")
+    best_gamma = min(c.gamma for c, _ in good)
+    near = [(c, K) for c, K in good if c.gamma <= (1 + accept_rtol) * best_gamma]
+    chosen, K = min(near, key=lambda ck: ck[0].fastest_pole_rad_s)
+    gamma_min_lmi = min(c.gamma_lmi for c, _ in found)
+    notes.append(f"{len(found)} solver points verified ({len(good)} stabilising); best recomputed gamma "
+                 f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
+                 f"(gamma {chosen.gamma:.6g}, fastest controller pole {chosen.fastest_pole_rad_s:.3g} rad/s)")
+    if chosen.gamma > chosen.gamma_lmi * (1 + 1e-6):
+        notes.append(f"recomputed gamma {chosen.gamma:.6g} exceeds the LMI's level {chosen.gamma_lmi:.6g}: "
+                     "the solver's point violates its LMIs slightly")
+    return LmiSynthesis(AK=K[0], BK=K[1], CK=K[2], DK=K[3], gamma_lmi=chosen.gamma_lmi, gamma=chosen.gamma,
+                        gamma_min_lmi=gamma_min_lmi, solver_status=chosen.status,
+                        solve_time_s=time.perf_counter() - t_start,
+                        candidates=tuple(c for c, _ in found), notes=tuple(notes))
 
 
-def _central_and_reconstruct(lm, A, B1, B2, C1, C2, D11, D12, D21, g_target, rho, delta, sopts):
-    """An interior (R, S) with margin ``delta`` on every LMI, completed and turned into a controller.
-
-    Fixed-gamma feasibility problems fail numerically in Clarabel on these plants, while minimising
-    gamma does not; so the interior point is the minimiser of gamma under the margin, which is
-    strictly feasible at its own level.
-    """
-    gv = cp.Variable()
-    v, cons, lmis, cpl = lm.build(gv, rho, delta)
-    prob = cp.Problem(cp.Minimize(gv), cons)
-    try:
-        prob.solve(solver="CLARABEL", **sopts)
-    except cp.error.SolverError as exc:
-        raise DesignError(f"central point: solver failed ({exc})") from None
-    if gv.value is None:
-        raise DesignError(f"central point: {prob.status}")
-    vals = {k: (None if x is None else x.value) for k, x in v.items()}
-    R, S, _ = lm.complete(vals, delta / 2)
-    level = max(g_target, float(gv.value))
-    AK, BK, CK, DK, gK, _st = _reconstruct(A, B1, B2, C1, C2, D11, D12, D21, R, S, level, sopts)
-    return AK, BK, CK, DK, gK
+def _unscale(p: _Scaled, D22, AK, BK, CK, DK):
+    """Controller of the original plant: undo the u/y scaling, then the D22 loop shift."""
+    BK = BK * p.sy
+    CK = p.su[:, None] * CK
+    DK = p.su[:, None] * DK * p.sy
+    if np.any(D22 != 0):
+        # the synthesised K0 sees y - D22 u; closing that gives K = K0 (I + D22 K0)^-1
+        Z = np.linalg.inv(np.eye(D22.shape[1]) + DK @ D22)
+        AK, BK, CK, DK = (AK - BK @ D22 @ Z @ CK, BK @ (np.eye(D22.shape[0]) - D22 @ Z @ DK),
+                          Z @ CK, Z @ DK)
+    return AK, BK, CK, DK
