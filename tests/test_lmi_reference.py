@@ -85,3 +85,19 @@ def test_lmi_solves_singular_compleib_plants(name):
     D21 = mats[7]
     assert np.linalg.matrix_rank(D21) < D21.shape[0]  # hinfsyn's rank condition fails: it refuses these
     assert lmi_gamma(mats) <= 1.005 * INDEX[name]["hifoo_static_gamma"]
+
+
+def test_lmi_with_d22_matches_riccati():
+    """D22 != 0 is removed by loop shifting; hinfsyn handles D22 itself, so the two must still agree."""
+    mats = random_regular_plant(0)
+    rng = np.random.default_rng(100)
+    D22 = 0.5 * rng.normal(size=(mats[4].shape[0], mats[2].shape[1]))
+    A, B1, B2, C1, C2, D11, D12, D21 = mats
+    ny, nu = D22.shape
+    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
+    Kr, *_ = ct.hinfsyn(P, ny, nu)
+    ric = hinf_norm(*closed_loop(*mats, D22, Kr.A, Kr.B, Kr.C, Kr.D))
+    result = lmi_hinf_synthesis(*mats, D22)
+    lmi = hinf_norm(*closed_loop(*mats, D22, result.AK, result.BK, result.CK, result.DK))
+    assert ric.stable and lmi.stable
+    assert lmi.value == pytest.approx(ric.value, rel=AGREEMENT_RTOL)

@@ -449,12 +449,13 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
                 Tn, rho, rho_hat = _solution_balancing(last[1], growth)
             except np.linalg.LinAlgError:
                 continue
-            out = attempt(_transform(q, Tn), rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
+            q_new = _transform(q, Tn)
+            out = attempt(q_new, rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
             if out and out[0] < last[0] * (1 - 1e-4) and (step is None or out[0] < step[0][0]):
-                step = (out, Tn)
+                step = (out, q_new)
         if step is None:
             break
-        last, q = step[0], _transform(q, step[1])
+        last, q = step
 
     good = [(c, K) for c, K in found if np.isfinite(c.gamma)]
     if not good:
