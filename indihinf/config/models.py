@@ -106,9 +106,83 @@ class FullOrderConfig(_Strict):
     )
 
 
+GOAL_NAMES = ("We_S", "Wd_S_di", "KS", "S_n")   # the channels of eq. (5), see lti.analysis
+BLOCK_START_KEYS = {"gain": ("k",), "first_order": ("b1", "b0", "a0"), "pid": ("Kp", "Ki", "Kd", "Tf"),
+                    "state_space": ()}
+_SIGNAL = r"^[A-Za-z_][A-Za-z0-9_]*$"
+
+
+class BlockConfig(_Strict):
+    """One tunable block of a structured controller; its name (the key) is its output signal.
+
+    * ``gain``: k (static);  ``first_order``: (b1 s + b0) / (s + a0);  ``pid``: Kp + Ki/s + Kd s/(Tf s + 1);
+      ``state_space``: an ``order``-th order block (real modal form, see synth/structured/blocks.py).
+    * ``input``: a linear combination of measurements (``e``, ``rate``) and other blocks, e.g. ``K_mu - rate``.
+    * ``start``: start values (the given start of the multi-start search); ``fixed``: parameters kept there.
+    * ``poles``: ``stable_or_integrating`` (default, for controllers meant to fly), ``stable`` or ``any``.
+    """
+
+    type: Literal["gain", "first_order", "state_space", "pid"]
+    input: str
+    start: dict[str, float] = Field(default_factory=dict)
+    fixed: list[str] = Field(default_factory=list)
+    poles: Literal["any", "stable_or_integrating", "stable"] = "stable_or_integrating"
+    order: Annotated[int, Field(ge=1, le=20)] | None = None
+
+    @model_validator(mode="after")
+    def _keys_match_type(self) -> BlockConfig:
+        allowed = BLOCK_START_KEYS[self.type]
+        for key in list(self.start) + list(self.fixed):
+            if key not in allowed:
+                raise ValueError(f"'{key}' is not a parameter of a {self.type} block "
+                                 f"(parameters: {', '.join(allowed) or 'none by name'})")
+        for key, value in self.start.items():
+            if not math.isfinite(value):
+                raise ValueError(f"start value {key} must be finite")
+        if (self.type == "state_space") != (self.order is not None):
+            raise ValueError("'order' is required for a state_space block and only for it")
+        if self.type == "pid" and self.start.get("Tf", 0.01) <= 0:
+            raise ValueError("the PID's derivative filter time constant Tf must be > 0 s")
+        return self
+
+
+class StructuredConfig(_Strict):
+    """A low-order controller tuned by nonsmooth H-infinity optimisation against the goals of eq. (5)."""
+
+    enabled: bool = True
+    blocks: dict[Annotated[str, Field(pattern=_SIGNAL)], BlockConfig]
+    output: str = Field(description="expression driving the plant input nu, e.g. K_Omega")
+    goals: dict[Literal["We_S", "Wd_S_di", "KS", "S_n"], Literal["soft", "hard", "off"]] = Field(
+        default_factory=lambda: {g: "soft" for g in GOAL_NAMES},
+        description="soft: minimise the maximum; hard: keep <= 1; off: not a goal (goals not named are off)")
+    starts: Annotated[int, Field(ge=1, le=1000)] = 10
+    seed: Annotated[int, Field(ge=0)] = 0
+    min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
+    max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
+
+    @model_validator(mode="after")
+    def _usable(self) -> StructuredConfig:
+        if not self.blocks:
+            raise ValueError("a structured controller needs at least one block")
+        if all(v == "off" for v in self.goals.values()):
+            raise ValueError("at least one goal must be soft or hard")
+        for name in self.blocks:
+            if name in ("e", "rate"):
+                raise ValueError(f"block name '{name}' is a measured signal; choose another")
+        return self
+
+
 class ControllersConfig(_Strict):
     pd: PDConfig
     full: FullOrderConfig = FullOrderConfig()
+    structured: dict[Annotated[str, Field(pattern=_SIGNAL)], StructuredConfig] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _names_free(self) -> ControllersConfig:
+        for name in self.structured:
+            if name in ("pd", "full"):
+                raise ValueError(f"structured controller name '{name}' is taken by a built-in controller")
+        return self
 
 
 class DiscretizationConfig(_Strict):

@@ -23,6 +23,11 @@ from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis
+from indihinf.synth.structured import from_config as structured_from_config
+from indihinf.synth.structured.optimizer import OptimizerOptions
+from indihinf.synth.structured.problem import Goal
+from indihinf.synth.structured.structure import output_feedback_structure
+from indihinf.synth.structured.tune import StructuredResult, tune
 
 # the optimiser's and the recomputed gamma may differ by this much before we say so
 GAMMA_AGREEMENT_RTOL = 1e-2
@@ -155,6 +160,23 @@ def _discretise(model: LoopModel, name: str, structure: str, K: Controller, anal
                               warnings=warnings)
 
 
+def _structured_info(result: StructuredResult, structure_text: str) -> dict:
+    info = result.summary()
+    info["structure"] = structure_text
+    return info
+
+
+def _structured_controller(model: LoopModel, config: DesignConfig, name: str, cfg) -> DesignedController:
+    """A structured controller of the config: tuned, recomputed, discretised like the others."""
+    structure, goals, text = structured_from_config(cfg, model.design, config.residualize_above_rad_s)
+    result = tune(model.design, structure, goals, starts=cfg.starts, seed=cfg.seed, min_decay=cfg.min_decay_rad_s,
+                  options=OptimizerOptions(max_iter=cfg.max_iterations))
+    K = result.controller
+    analysis = analyse(model, K)
+    warnings = tuple(result.notes) if not result.hard_satisfied else ()
+    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, text), warnings)
+
+
 def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> DesignResult:
     """All controllers of a design configuration, verified and discretised."""
     start = time.perf_counter()
@@ -171,25 +193,40 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> 
     if config.controllers.full.enabled:
         designed["full"] = _full_order_for_sampling(model, config)
 
+    for name, cfg in config.controllers.structured.items():
+        if cfg.enabled:
+            designed[name] = _structured_controller(model, config, name, cfg)
+
     return DesignResult(source=str(config_path) if config_path else config.name, plant=model.design,
                         controllers=designed, config=config, model=model,
                         wall_time_s=time.perf_counter() - start)
 
 
-def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str = "full", backoff: float = 2e-3
-                     ) -> DesignResult:
-    """``indihinf synth PLANT.npz``: u = K y against ||T_wz||_inf (COMPleib convention)."""
-    if order != "full":
-        raise DesignError(f"--order {order}: fixed-order synthesis is not available yet; use --order full")
+def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int = "full", backoff: float = 2e-3,
+                     starts: int = 10, seed: int = 0) -> DesignResult:
+    """``indihinf synth PLANT.npz``: u = K y against ||T_wz||_inf (COMPleib convention).
+
+    ``order="full"`` is the LMI synthesis; an integer order (0 = static output feedback) the structured one.
+    """
     start = time.perf_counter()
-    K, info, _ = _lmi_controller(plant, backoff)
-    gamma = _stacked_gamma(plant, K)
-    warn = _verify(info["gamma_lmi"], gamma)
+    if order == "full":
+        K, info, _ = _lmi_controller(plant, backoff)
+        gamma = _stacked_gamma(plant, K)
+        warn = _verify(info["gamma_lmi"], gamma)
+        structure = "full"
+    else:
+        goal = Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)), channel="w->z")
+        result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed)
+        K = result.controller
+        gamma = _stacked_gamma(plant, K)
+        info = _structured_info(result, f"u = K(s) y, K of order {int(order)}")
+        warn = tuple(result.notes)
+        structure = "structured"
     cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
     poles = np.linalg.eigvals(cl.A)
     analysis = ClosedLoopAnalysis(stable=bool(poles.real.max() < 0), gamma_stacked=gamma, goals={}, poles=poles,
                                   margins=None)
-    designed = {"K": DesignedController(name="K", structure="full", continuous=K, analysis=analysis,
+    designed = {"K": DesignedController(name="K", structure=structure, continuous=K, analysis=analysis,
                                         synthesis=info, warnings=warn)}
     return DesignResult(source=source, plant=plant, controllers=designed, wall_time_s=time.perf_counter() - start)
 

@@ -1,0 +1,14 @@
+"""Structured (fixed-order, fixed-structure) H-infinity synthesis by nonsmooth optimisation.
+
+blocks.py     tunable blocks and their parameterisations
+structure.py  blocks wired by signal name; the augmented plant the optimiser sees
+peaks.py      H-infinity norm with its peak frequencies, certified by the Hamiltonian test
+problem.py    goals, closed loop and Clarke subgradients
+optimizer.py  the nonsmooth method (papers in its header)
+tune.py       multi-start on the available cores, independent re-verification
+build.py      from a config section to a structure and goals
+"""
+
+from indihinf.synth.structured.build import from_config
+
+__all__ = ["from_config"]

@@ -1,0 +1,58 @@
+"""From a config's ``controllers.structured.<name>`` section to a structure and goals on a loop's plant."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from indihinf.config.models import StructuredConfig
+from indihinf.errors import DesignError, InputError
+from indihinf.lti.analysis import GOAL_CHANNELS
+from indihinf.lti.plant import GeneralizedPlant
+from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain, TunableBlock
+from indihinf.synth.structured.problem import Goal
+from indihinf.synth.structured.structure import ControllerStructure
+
+
+def _block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
+    start, fixed = spec.start, {k: spec.start.get(k) for k in spec.fixed}
+    if any(v is None for v in fixed.values()):
+        missing = next(k for k, v in fixed.items() if v is None)
+        raise InputError(f"block {name}: fixed parameter '{missing}' needs a start value")
+    if spec.type == "gain":
+        return StaticGain(name, 1, 1, [start.get("k", 1.0)], fixed={"k": start["k"]} if "k" in fixed else None)
+    if spec.type == "first_order":
+        b1, a0 = start.get("b1", 1.0), start.get("a0", 1.0)
+        return FirstOrder(name, b1=b1, b0=start.get("b0", a0 * b1), a0=a0, poles=spec.poles,
+                          max_pole_rad_s=max_pole_rad_s, fixed=fixed)
+    if spec.type == "pid":
+        return PID(name, **{k: start[k] for k in ("Kp", "Ki", "Kd", "Tf") if k in start}, fixed=fixed)
+    return StateSpaceBlock(name, spec.order, 1, 1, poles=spec.poles)
+
+
+def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf
+                ) -> tuple[ControllerStructure, list[Goal], str]:
+    """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
+
+    ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit).
+    """
+    blocks = tuple(_block(name, spec, max_pole_rad_s) for name, spec in cfg.blocks.items())
+    if len(plant.u) != 1:
+        raise DesignError(f"structured controllers of a config drive one plant input; the plant has {list(plant.u)}")
+    try:
+        structure = ControllerStructure(blocks, {n: s.input for n, s in cfg.blocks.items()},
+                                        {plant.u[0]: cfg.output}, tuple(plant.y))
+        structure.augment(plant)  # resolves every signal name now, so a mismatch fails before tuning
+    except InputError as exc:  # a structure that does not fit the plant's signals is a design error (exit 3)
+        raise DesignError(str(exc)) from None
+    goals = []
+    for name, kind in cfg.goals.items():
+        if kind == "off":
+            continue
+        w, z, _ = GOAL_CHANNELS[name]
+        goals.append(Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=kind == "hard", channel=f"{w}->{z}"))
+    text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
+                     for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"
+    return structure, goals, text
+
+
+__all__ = ["from_config"]

@@ -1,0 +1,329 @@
+"""Nonsmooth minimisation of the goals: the max of many smooth pieces (each active peak of each goal).
+
+The method, and the papers it follows:
+
+* **Model of the max function**: at each iterate, every active peak frequency of every goal (and each
+  block-pole constraint) is a piece phi_k with its gradient g_k (problem.py). The step solves the
+  minimax QP of Polak's method of outer approximations with a quasi-Newton metric, as in the
+  first-order model of Apkarian & Noll, "Nonsmooth H-infinity synthesis", IEEE TAC 51(1), 2006:
+
+      min_d  max_k (phi_k + g_k' d) + 1/2 d' B d,
+
+  solved in its dual (a QP over the simplex of piece multipliers lambda; d = -H sum lambda_k g_k).
+* **Hard and soft goals**: Apkarian, Gahinet & Buhr's progress function ("Multi-model, multi-objective
+  tuning of fixed-structure controllers", ECC 2014, the method behind systune): at x with soft maximum
+  f and hard violation h+ = max(h, 0), the next point must decrease
+      Phi(x+) = max( f(x+) - f - mu h+,  h(x+) - h+ ),
+  which drives h <= 0 first and then lowers f while keeping it there.
+* **Metric**: BFGS on the gradient of the QP's Lagrangian, as in Lewis & Overton, "Nonsmooth
+  optimization via quasi-Newton methods", Math. Program. 141, 2013 (BFGS works on nonsmooth
+  functions and is the engine of HIFOO, Burke, Henrion, Lewis & Overton 2006).
+* **Stabilisation phase** (HIFOO's): an unstable start first minimises the closed-loop spectral
+  abscissa with the same method (pieces: the rightmost eigenvalues, gradients from eigenvectors).
+* **Certificate**: at the end, the minimum-norm element of the convex hull of the gradients of all
+  active pieces (an element of the Clarke subdifferential of the max at x; 0 at a stationary point)
+  and the last model decrease.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from indihinf.synth.structured.problem import Evaluation, TuningProblem
+
+
+@dataclass(frozen=True)
+class OptimizerOptions:
+    max_iter: int = 300                # iterations of the H-infinity phase
+    stabilize_iter: int = 200          # iterations of the stabilisation phase
+    tol: float = 1e-7                  # stop when the model decrease is below tol * max(1, f)
+    stall_iter: int = 20               # stop when f improved by less than stall_tol (relative) in this many
+    stall_tol: float = 1e-6
+    penalty: float = 10.0              # mu of the progress function
+    active: float = 0.1                # relative window for active pieces in the certificate
+    max_backtracks: int = 12           # step halvings before the metric is reset (then the run stops)
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Stationarity at the returned point: ``min_norm_subgradient`` is the norm of the smallest convex
+    combination of the active pieces' gradients (0 at a Clarke-stationary point of the max), also given
+    relative to the largest such gradient; ``model_decrease`` is the decrease the last QP predicted."""
+
+    min_norm_subgradient: float
+    relative: float
+    model_decrease: float
+    active_pieces: int
+
+    def to_dict(self) -> dict:
+        return {"min_norm_subgradient": self.min_norm_subgradient, "relative": self.relative,
+                "model_decrease": self.model_decrease, "active_pieces": self.active_pieces}
+
+
+@dataclass(frozen=True)
+class LocalResult:
+    x: np.ndarray
+    evaluation: Evaluation | None
+    stable: bool
+    abscissa: float
+    soft: float
+    hard: float
+    iterations: int
+    stabilize_iterations: int
+    evaluations: int
+    status: str
+    certificate: Certificate | None
+    time_s: float
+    history: tuple[float, ...] = ()   # soft max (plus penalty) after each accepted step
+
+
+def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
+    """argmin 1/2 l' Q l - c' l over the simplex (l >= 0, sum l = 1), Q positive semidefinite.
+
+    Primal active-set method; K is the number of pieces (tens at most)."""
+    K = c.size
+    if K == 1:
+        return np.ones(1)
+    lam = np.zeros(K)
+    lam[int(np.argmax(c - 0.5 * np.diag(Q)))] = 1.0
+    active = lam > 0
+    reg = 1e-12 * max(1.0, float(np.trace(Q)))
+    for _ in range(max_iter):
+        S = np.flatnonzero(active)
+        m = S.size
+        KKT = np.zeros((m + 1, m + 1))
+        KKT[:m, :m] = Q[np.ix_(S, S)] + reg * np.eye(m)
+        KKT[:m, m] = KKT[m, :m] = 1.0
+        rhs = np.concatenate([c[S], [1.0]])
+        sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
+        target, nu = sol[:m], sol[m]
+        if np.all(target >= -1e-14):
+            lam = np.zeros(K)
+            lam[S] = np.maximum(target, 0.0)
+            total = lam.sum()
+            if total > 0:
+                lam /= total
+            else:  # degenerate KKT system (lstsq gave ~0): the centroid of S is feasible
+                lam[S] = 1.0 / m
+            grad = Q @ lam - c
+            mult = grad + nu
+            mult[active] = np.inf
+            j = int(np.argmin(mult))
+            if mult[j] >= -1e-12 * max(1.0, float(np.abs(c).max())):
+                return lam
+            active[j] = True
+            continue
+        # step from the current point towards the target until a multiplier reaches zero
+        cur = lam[S]
+        direction = target - cur
+        neg = direction < 0
+        steps = np.where(neg, cur / np.where(neg, -direction, 1.0), np.inf)
+        t = float(min(1.0, steps.min()))
+        new = cur + t * direction
+        lam = np.zeros(K)
+        lam[S] = np.maximum(new, 0.0)
+        drop = S[new <= 1e-14]
+        if drop.size == 0:
+            drop = S[[int(np.argmin(new))]]
+        active[drop] = False
+        if not active.any():
+            active[S[int(np.argmax(new))]] = True
+        lam /= max(lam.sum(), 1e-300)
+    return lam
+
+
+def min_norm_element(G: np.ndarray) -> np.ndarray:
+    """Smallest-norm point of the convex hull of the rows of G."""
+    lam = simplex_qp(G @ G.T, np.zeros(G.shape[0]))
+    return lam @ G
+
+
+def _step(values: np.ndarray, grads: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Direction of the minimax QP (values are offsets: their max is 0 at the current point)."""
+    HG = grads @ H
+    lam = simplex_qp(HG @ grads.T, values)
+    d = -lam @ HG
+    decrease = -float(np.max(values + grads @ d))
+    return d, lam, decrease
+
+
+def _bfgs_update(H: np.ndarray, s: np.ndarray, y: np.ndarray, first: bool) -> np.ndarray:
+    sy = float(s @ y)
+    if sy <= 1e-12 * np.linalg.norm(s) * np.linalg.norm(y):
+        return H
+    if first:
+        H = (sy / float(y @ y)) * np.eye(s.size)
+    rho = 1.0 / sy
+    V = np.eye(s.size) - rho * np.outer(s, y)
+    return V @ H @ V.T + rho * np.outer(s, s)
+
+
+def _initial_metric(x: np.ndarray, grads: np.ndarray) -> np.ndarray:
+    """A first step of about 10 % of |x| (or 0.1 where x = 0)."""
+    gnorm = max(float(np.linalg.norm(grads, axis=1).max()), 1e-12)
+    return (0.1 * max(1.0, float(np.linalg.norm(x))) / gnorm) * np.eye(x.size)
+
+
+def stabilize(problem: TuningProblem, x: np.ndarray, options: OptimizerOptions):
+    """Minimise the closed-loop spectral abscissa until the loop is stable (decay included)."""
+    vals, grads, target = problem.abscissa_pieces(x)
+    H = _initial_metric(x, grads)
+    first, evals = True, 1
+    alpha = float(vals.max())
+    for it in range(options.stabilize_iter):
+        if alpha < target:
+            return x, True, alpha, it, evals
+        d, lam, decrease = _step(vals - alpha, grads, H)
+        if decrease <= 0:
+            H = _initial_metric(x, grads)
+            d, lam, decrease = _step(vals - alpha, grads, H)
+        t = 1.0
+        for _ in range(40):
+            x_new = x + t * d
+            vals_new, grads_new, target_new = problem.abscissa_pieces(x_new)
+            evals += 1
+            if vals_new.size and vals_new.max() <= alpha - 1e-4 * t * decrease:
+                break
+            t *= 0.5
+        else:
+            return x, False, alpha, it, evals
+        y = _aggregate_abscissa(lam, vals, grads, vals_new, grads_new)
+        H = _bfgs_update(H, x_new - x, y, first)
+        first = False
+        x, vals, grads, alpha, target = x_new, vals_new, grads_new, float(vals_new.max()), target_new
+    return x, alpha < target, alpha, options.stabilize_iter, evals
+
+
+def _aggregate_abscissa(lam, vals, grads, vals_new, grads_new) -> np.ndarray:
+    """Change of the Lagrangian gradient; the pieces (eigenvalues) are matched by their rank."""
+    k = min(lam.size, grads_new.shape[0])
+    old, new = np.argsort(-vals)[:k], np.argsort(-vals_new)[:k]
+    return lam[old] @ (grads_new[new] - grads[old]) if k else np.zeros(grads.shape[1])
+
+
+def _progress_pieces(ev: Evaluation, mu: float, window: float) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Offsets of the pieces in the model of the progress function, and which pieces take part: all soft
+    ones, and the hard ones within ``window`` of their limit (a constraint far from active does not shape
+    the step; in the model it would only cap the decrease of f at its distance)."""
+    f, h = ev.soft_max, ev.hard_max
+    hp = max(h, 0.0)
+    offsets = np.where(ev.piece_hard, ev.piece_values - hp, ev.piece_values - f - mu * hp)
+    used = ~ev.piece_hard | (ev.piece_values > -window)
+    return offsets, used, f, hp
+
+
+def _progress(ev_new: Evaluation, f: float, hp: float, mu: float) -> float:
+    """Phi(x+) = max(f(x+) - f - mu h+, h(x+) - h+) with h+ = max(h, 0), where the hard term only counts
+    while x+ violates a hard piece: lower f while feasible, reduce the violation otherwise."""
+    if not ev_new.stable:
+        return np.inf
+    soft_term = ev_new.soft_max - f - mu * hp
+    return soft_term if ev_new.hard_max <= 0 else max(soft_term, ev_new.hard_max - hp)
+
+
+def _lagrangian_gradient(ev: Evaluation, weights: dict) -> np.ndarray:
+    g = np.zeros(ev.x.size)
+    blocks = np.flatnonzero(ev.piece_goal < 0)
+    for key, w in weights.items():
+        if key[0] == "goal":
+            g += w * ev.goal_grads[key[1]]
+        elif key[1] < blocks.size:
+            g += w * ev.piece_grads[blocks[key[1]]]
+    return g
+
+
+def _weights(ev: Evaluation, lam: np.ndarray) -> dict:
+    out: dict = {}
+    blocks = np.flatnonzero(ev.piece_goal < 0)
+    for k, lk in enumerate(lam):
+        if lk <= 0:
+            continue
+        if ev.piece_goal[k] >= 0:
+            key = ("goal", int(ev.piece_goal[k]))
+        else:
+            key = ("block", int(np.flatnonzero(blocks == k)[0]))
+        out[key] = out.get(key, 0.0) + float(lk)
+    return out
+
+
+def certificate(ev: Evaluation, active: float, decrease: float) -> Certificate:
+    f, h = ev.soft_max, ev.hard_max
+    level = f if np.any(~ev.piece_hard) else h
+    vals = ev.piece_values
+    window = active * max(abs(level), 1e-12)
+    sel = (~ev.piece_hard & (vals >= f - window)) | (ev.piece_hard & (vals >= -window))
+    G = ev.piece_grads[sel]
+    if G.shape[0] == 0:
+        return Certificate(0.0, 0.0, decrease, 0)
+    g = min_norm_element(G)
+    ref = max(float(np.linalg.norm(G, axis=1).max()), 1e-300)
+    return Certificate(float(np.linalg.norm(g)), float(np.linalg.norm(g) / ref), decrease, int(G.shape[0]))
+
+
+def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
+    """One local run from ``x0``: stabilise if needed, then descend on the progress function."""
+    start = time.perf_counter()
+    x = np.array(x0, dtype=float)
+    ev = problem.evaluate(x)
+    evals, stab_iters = 1, 0
+    if not ev.stable:
+        x, ok, alpha, stab_iters, n = stabilize(problem, x, options)
+        evals += n
+        if not ok:
+            return LocalResult(x, None, False, alpha, np.inf, np.inf, 0, stab_iters, evals, "not stabilised", None,
+                               time.perf_counter() - start)
+        ev = problem.evaluate(x)
+        evals += 1
+        if not ev.stable:  # the decay test of evaluate and the eigenvalue phase disagree at the boundary
+            return LocalResult(x, None, False, ev.abscissa, np.inf, np.inf, 0, stab_iters, evals,
+                               "not stabilised", None, time.perf_counter() - start)
+    mu = options.penalty
+    offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
+    H = _initial_metric(x, ev.piece_grads)
+    first, reset = True, False
+    history = [ev.soft_max + mu * max(ev.hard_max, 0)]
+    status, decrease, it = "max_iter", np.inf, 0
+    warm = ev.goal_peaks
+    for it in range(1, options.max_iter + 1):
+        d, lam_used, decrease = _step(offsets[used], ev.piece_grads[used], H)
+        lam = np.zeros(used.size)
+        lam[used] = lam_used
+        scale = max(1.0, abs(f))
+        if decrease < options.tol * scale:
+            if not reset and not first:
+                H, reset = _initial_metric(x, ev.piece_grads), True
+                continue
+            status = "stationary"
+            break
+        t, accepted = 1.0, None
+        for _ in range(options.max_backtracks):
+            ev_new = problem.evaluate(x + t * d, warm)
+            evals += 1
+            if _progress(ev_new, f, hp, mu) <= -1e-4 * t * decrease:
+                accepted = ev_new
+                break
+            t *= 0.5
+        if accepted is None:
+            if not reset:
+                H, reset = _initial_metric(x, ev.piece_grads), True
+                continue
+            status = "line search failed"
+            break
+        weights = _weights(ev, lam)
+        y = _lagrangian_gradient(accepted, weights) - _lagrangian_gradient(ev, weights)
+        H = _bfgs_update(H, accepted.x - x, y, first)
+        first, reset = False, False
+        x, ev = accepted.x, accepted
+        warm = ev.goal_peaks
+        offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
+        history.append(ev.soft_max + mu * max(ev.hard_max, 0))
+        if len(history) > options.stall_iter and \
+                history[-options.stall_iter - 1] - history[-1] < options.stall_tol * max(1.0, abs(history[-1])):
+            status = "stalled"
+            break
+    cert = certificate(ev, options.active, decrease)
+    return LocalResult(x, ev, True, ev.abscissa, ev.soft_max, ev.hard_max, it, stab_iters, evals, status, cert,
+                       time.perf_counter() - start, tuple(history))

@@ -1,0 +1,350 @@
+"""The H-infinity norm of one goal channel with its peak frequencies, fast enough to run at every
+iterate of the optimiser.
+
+Method: a lower bound from the frequency response on a grid built from the closed-loop poles (every
+resonance is near |Im p| or |p|) plus the previous iterate's peaks, local maxima refined by safeguarded
+parabolic steps in log-frequency, then the level-set test of Boyd-Balakrishnan / Bruinsma-Steinbuch:
+the Hamiltonian M(gamma) at gamma = (1 + rtol) * lower bound has no imaginary eigenvalue exactly when
+the lower bound is within rtol of the norm. If it has some, their midpoints are evaluated and the
+iteration continues, so the value returned is certified to ``rtol`` and never a grid artefact.
+
+Besides the global peak, the local peaks within ``active`` of it are returned: the optimiser needs
+them (Apkarian & Noll's enlarged set of active frequencies) so that its model of the max function
+does not step onto a neighbouring peak.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+GRID_POINTS = 24
+IMAG_RTOL = 1e-4
+NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located by a second level set
+SUBGRID_POINTS = 17  # samples per interval above that level
+
+
+# singular values within this (relative) of sigma_max count as a multiple top singular value
+MULTIPLICITY_RTOL = 1e-2
+
+
+@dataclass(frozen=True)
+class Peak:
+    """sigma_max at a peak with its singular vectors. Where the top singular value is (nearly) multiple,
+    ``directions`` holds several (u, v) pairs u = U_r y, v = V_r y: extreme points of the subdifferential
+    {Re tr(Y U_r^H dG V_r): Y >= 0, tr Y = 1} for a few unit vectors y (Apkarian & Noll 2006, Sec. IV)."""
+
+    value: float           # sigma_max(G(j omega))
+    omega: float           # rad/s; inf for a peak at infinite frequency (the D term)
+    directions: tuple      # ((value along y, u, v), ...), the principal pair first
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.directions[0][1]
+
+    @property
+    def v(self) -> np.ndarray:
+        return self.directions[0][2]
+
+
+def _directions(U: np.ndarray, s: np.ndarray, V: np.ndarray) -> tuple:
+    r = int(min(3, np.sum(s >= (1 - MULTIPLICITY_RTOL) * s[0])))
+    ys = [np.eye(r)[k] for k in range(r)]
+    for i in range(r):
+        for j in range(i + 1, r):
+            for c in (1, -1, 1j, -1j):
+                y = np.zeros(r, complex)
+                y[i], y[j] = 1 / np.sqrt(2), c / np.sqrt(2)
+                ys.append(y)
+    out = []
+    for y in ys:
+        out.append((float(np.real(np.vdot(y, s[:r] * y))), U[:, :r] @ y, V[:, :r] @ y))
+    return tuple(out)
+
+
+def _responses(A, B, C, D, omegas: np.ndarray) -> np.ndarray:
+    n = A.shape[0]
+    M = (1j * omegas)[:, None, None] * np.eye(n) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (omegas.size, *B.shape)))
+    return C @ X + D
+
+
+def _sigma(G: np.ndarray) -> np.ndarray:
+    if G.shape[1] == 1 or G.shape[2] == 1:
+        return np.sqrt(np.sum(np.abs(G) ** 2, axis=(1, 2)))
+    return np.linalg.svd(G, compute_uv=False)[:, 0]
+
+
+class _Response:
+    """sigma_max(G(j omega)) on many frequencies: in modal coordinates (G = sum_i c_i b_i' / (s - p_i) + D)
+    when the eigenvector basis is well conditioned, by linear solves otherwise. Only used to locate the
+    peaks; the value returned by ``channel_peaks`` is certified by the Hamiltonian test."""
+
+    def __init__(self, A, B, C, D, modal):
+        self.A, self.B, self.C, self.D = A, B, C, D
+        self.modal = None
+        if modal is not None:
+            poles, V, Vinv = modal
+            self.modal = (poles, C @ V, Vinv @ B)
+
+    def sigma(self, omegas) -> np.ndarray:
+        omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
+        if self.modal is None:
+            return _sigma(_responses(self.A, self.B, self.C, self.D, omegas))
+        poles, CV, VB = self.modal
+        inv = 1.0 / (1j * omegas[:, None] - poles[None, :])          # (N, n)
+        G = np.einsum("in,kn,nj->kij", CV, inv, VB, optimize=False) + self.D
+        return _sigma(G)
+
+    def newton_step(self, omega: float) -> tuple[float, float] | None:
+        """sigma and the Newton step -sigma'/sigma'' for a SISO channel in modal form (None otherwise)."""
+        if self.modal is None or self.D.shape != (1, 1):
+            return None
+        poles, CV, VB = self.modal
+        r = 1.0 / (1j * omega - poles)
+        w = CV[0] * VB[:, 0]
+        G = complex(np.sum(w * r)) + self.D[0, 0]
+        G1 = complex(np.sum(w * (-1j * r * r)))
+        G2 = complex(np.sum(w * (-2.0 * r * r * r)))
+        sig = abs(G)
+        if sig == 0:
+            return None
+        d1 = np.real(np.conj(G) * G1) / sig
+        d2 = (abs(G1) ** 2 + np.real(np.conj(G) * G2)) / sig - d1 * d1 / sig
+        if d2 >= 0:  # not concave here: no Newton step towards a maximum
+            return None
+        return sig, -d1 / d2
+
+    def slope(self, omega: float) -> tuple[float, float]:
+        """sigma_max(G(j omega)) and Re(u^H dG/domega v), with dG/domega = -j C (j omega - A)^-2 B."""
+        if self.modal is None:
+            M = 1j * omega * np.eye(self.A.shape[0]) - self.A
+            RB = np.linalg.solve(M, self.B)
+            G = self.C @ RB + self.D
+            dG = -1j * (self.C @ np.linalg.solve(M, RB))
+        else:
+            poles, CV, VB = self.modal
+            r = 1.0 / (1j * omega - poles)
+            G = (CV * r) @ VB + self.D
+            dG = (CV * (-1j * r * r)) @ VB
+        if G.shape == (1, 1):
+            g = complex(G[0, 0])
+            return abs(g), float(np.real(np.conj(g) * dG[0, 0])) / max(abs(g), 1e-300)
+        U, s, Vh = np.linalg.svd(G)
+        return float(s[0]), float(np.real(U[:, 0].conj() @ dG @ Vh[0].conj()))
+
+
+def _maximize(resp: _Response, lo: float, mid: float, hi: float, f_mid: float, iters: int = 14
+              ) -> tuple[float, float]:
+    """Local maximum of sigma on [lo, hi] around ``mid``: the zero of d sigma / d omega by bracketed secant
+    (Illinois) steps, to near machine precision. The goal's subgradient is evaluated at this frequency,
+    and a frequency off by 1e-5 already costs 1e-3 in it (seen on COMPleib HE3)."""
+    if mid <= 0:
+        return mid, f_mid
+    lo = lo if lo > 0 else mid * 1e-3
+    w = mid
+    for _ in range(8):  # Newton first (SISO, modal form): quadratic convergence from a grid point
+        step = resp.newton_step(w)
+        if step is None or not (lo < w + step[1] < hi):
+            break
+        w_new = w + step[1]
+        if abs(w_new - w) < 1e-12 * w:
+            s_new = resp.sigma([w_new])[0]
+            return (w_new, s_new) if s_new >= f_mid else (mid, f_mid)
+        w = w_new
+    (_, ga), (_, gb) = resp.slope(lo), resp.slope(hi)
+    if not (ga > 0 > gb):
+        return _refine(resp, lo, mid, hi, f_mid)
+    a, b = lo, hi
+    best_w, best_s = mid, f_mid
+    side, w_prev = 0, mid
+    for _ in range(iters):
+        w = b - gb * (b - a) / (gb - ga)
+        if not (a < w < b):
+            w = 0.5 * (a + b)
+        s_w, g_w = resp.slope(w)
+        if s_w > best_s:
+            best_w, best_s = w, s_w
+        if g_w == 0 or abs(w - w_prev) < 1e-11 * w:
+            break
+        w_prev = w
+        if g_w > 0:
+            a, ga = w, g_w
+            if side == 1:
+                gb *= 0.5
+            side = 1
+        else:
+            b, gb = w, g_w
+            if side == -1:
+                ga *= 0.5
+            side = -1
+    return best_w, best_s
+
+
+def _refine(resp: _Response, lo: float, mid: float, hi: float, f_mid: float, iters: int = 8) -> tuple[float, float]:
+    """Maximise sigma on [lo, hi] around ``mid`` by parabolic steps in log omega, kept inside the bracket
+    (the fallback of ``_maximize`` where the slope does not change sign across the bracket)."""
+    if lo <= 0:
+        lo = mid * 1e-3 if mid > 0 else 0.0
+    if lo <= 0 or mid <= 0:
+        return mid, f_mid
+    xs = np.log([lo, mid, hi])
+    fs = resp.sigma(np.exp(xs))
+    fs[1] = f_mid
+    best_x, best_f = xs[1], f_mid
+    for _ in range(iters):
+        a, b, c = xs
+        fa, fb, fc = fs
+        den = (b - a) * (fb - fc) - (b - c) * (fb - fa)
+        if den == 0:
+            break
+        x = b - 0.5 * ((b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa)) / den
+        if not (a < x < c) or abs(x - b) < 1e-10 * (1 + abs(b)):
+            break
+        fx = resp.sigma([np.exp(x)])[0]
+        if fx > best_f:
+            best_x, best_f = x, fx
+        if x < b:
+            xs, fs = (np.array([a, x, b]), np.array([fa, fx, fb])) if fx > fb else \
+                (np.array([x, b, c]), np.array([fx, fb, fc]))
+        else:
+            xs, fs = (np.array([b, x, c]), np.array([fb, fx, fc])) if fx > fb else \
+                (np.array([a, b, x]), np.array([fa, fb, fx]))
+    return float(np.exp(best_x)), float(best_f)
+
+
+def _hamiltonian_crossings(A, B, C, D, gamma: float) -> np.ndarray:
+    """Frequencies where gamma is a singular value of G(j omega) (imaginary eigenvalues of M(gamma))."""
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if m == 1 and p == 1:
+        r = float(D[0, 0] ** 2 - gamma**2)
+        RinvDtC, RinvBt, SinvC = (D[0, 0] / r) * C, B.T / r, C / r
+    else:
+        R = D.T @ D - gamma**2 * np.eye(m)
+        S = D @ D.T - gamma**2 * np.eye(p)
+        RinvDtC, RinvBt, SinvC = np.linalg.solve(R, D.T @ C), np.linalg.solve(R, B.T), np.linalg.solve(S, C)
+    H = np.empty((2 * n, 2 * n))
+    H[:n, :n] = A - B @ RinvDtC
+    H[:n, n:] = -gamma * (B @ RinvBt)
+    H[n:, :n] = gamma * (C.T @ SinvC)
+    H[n:, n:] = -A.T + (C.T @ D) @ RinvBt
+    lam = np.linalg.eigvals(H)
+    # generous on purpose: two crossings of a narrow peak nearly coalesce and rounding moves them off the
+    # axis by ~1e-6 |lam| (seen on COMPleib HE3); a spurious crossing only costs one more evaluation
+    scale = max(1.0, float(np.abs(lam).max()) * 1e-9)
+    imag = lam[(np.abs(lam.real) <= IMAG_RTOL * np.maximum(np.abs(lam), scale)) & (lam.imag >= 0)]
+    return np.sort(imag.imag)
+
+
+def _peak_at(A, B, C, D, omega: float) -> Peak:
+    G = D.astype(complex) if not np.isfinite(omega) else _responses(A, B, C, D, np.array([omega]))[0]
+    if G.shape == (1, 1):
+        g = complex(G[0, 0])
+        u = np.array([g / abs(g) if g != 0 else 1.0 + 0j])
+        return Peak(abs(g), omega, ((abs(g), u, np.ones(1, complex)),))
+    U, s, Vh = np.linalg.svd(G)
+    return Peak(float(s[0]), omega, _directions(U, s, Vh.conj().T))
+
+
+def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known: list[tuple[float, float]]
+                ) -> list[tuple[float, float]]:
+    """Every local peak above ``level`` (just below the norm). The crossings of M(level) bound the
+    intervals where sigma > level; each is sampled finely (an interval can hold several humps with a
+    shallow valley between them) and every local maximum is located. The coarse grid can miss one of
+    several peaks the optimiser has equalised; missing it by even 1e-7 makes the goal jump between
+    iterates and stalls the line search."""
+    if level <= d_gain:
+        return []
+    cross = _hamiltonian_crossings(A, B, C, D, level)
+    edges = np.concatenate([[0.0], cross, [np.inf]])
+    found = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        if not np.isfinite(hi) or hi <= lo:
+            continue
+        sub = np.exp(np.linspace(np.log(lo if lo > 0 else hi * 1e-4), np.log(hi), SUBGRID_POINTS))
+        sig = resp.sigma(sub)
+        if sig.max() <= level:
+            continue
+        for i in range(1, sub.size - 1):
+            if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1] and sig[i] > level:
+                w, v = _maximize(resp, sub[i - 1], sub[i], sub[i + 1], sig[i])
+                if not any(np.isfinite(kw) and abs(w - kw) <= 1e-6 * kw for kw, _ in known + found):
+                    found.append((w, v))
+    return found
+
+
+def modal_basis(A: np.ndarray, max_condition: float = 1e8):
+    """(poles, V, V^-1) of A, or None where the eigenvector basis is too ill-conditioned to use."""
+    poles, V = np.linalg.eig(A)
+    if np.linalg.cond(V) > max_condition:
+        return poles, None
+    return poles, (poles, V, np.linalg.inv(V))
+
+
+def channel_peaks(A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
+                  active: float = 0.1, max_iter: int = 30) -> list[Peak]:
+    """Peaks of sigma_max(C (j omega - A)^{-1} B + D) for a stable A, the global one first.
+
+    ``poles`` are the eigenvalues of A (already computed by the caller), ``modal`` optionally the
+    eigenvector basis of ``modal_basis``; ``warm`` are frequencies worth trying (the previous iterate's
+    peaks).
+    """
+    n = A.shape[0]
+    d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
+    if n == 0:
+        return [_peak_at(A, B, C, D, np.inf)]
+    mags = np.abs(poles)
+    mags = mags[mags > 0]
+    lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
+    log_grid = np.exp(np.linspace(np.log(lo / 10), np.log(hi * 10), GRID_POINTS))
+    grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(list(warm), dtype=float)])
+    grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
+    resp = _Response(A, B, C, D, modal)
+    sig = resp.sigma(grid)
+    top = sig.max()
+    # local maxima of the grid response (ends included), refined
+    peaks: list[tuple[float, float]] = []
+    for i in range(grid.size):
+        left = sig[i - 1] if i > 0 else -np.inf
+        right = sig[i + 1] if i + 1 < grid.size else -np.inf
+        if sig[i] >= left and sig[i] >= right and sig[i] >= (1 - active) * top:
+            if 0 < i < grid.size - 1:
+                peaks.append(_maximize(resp, grid[i - 1], grid[i], grid[i + 1], sig[i]))
+            else:
+                peaks.append((grid[i], sig[i]))
+    # the level-set test needs a true lower bound: re-evaluate the candidates by direct solves (the modal
+    # formula only locates them, and is inexact near defective pole pairs)
+    finite = [p[0] for p in peaks if np.isfinite(p[0])]
+    if finite:
+        exact = _sigma(_responses(A, B, C, D, np.array(finite)))
+        peaks = [(w, float(v)) for w, v in zip(finite, exact)]
+    if d_gain > 0:
+        peaks.append((np.inf, d_gain))
+    gamma = max(p[1] for p in peaks)
+    # level-set certification (Bruinsma & Steinbuch 1990)
+    for _ in range(max_iter):
+        cross = _hamiltonian_crossings(A, B, C, D, gamma * (1 + rtol))
+        if cross.size == 0:
+            break
+        mids = np.concatenate([cross, 0.5 * (cross[:-1] + cross[1:])]) if cross.size > 1 else cross
+        vals = _sigma(_responses(A, B, C, D, mids))
+        k = int(np.argmax(vals))
+        if vals[k] <= gamma * (1 + rtol):
+            break
+        i = np.searchsorted(grid, mids[k])
+        lo_b = mids[k] * 0.5 if i == 0 else min(grid[i - 1], mids[k] * 0.99)
+        hi_b = mids[k] * 2.0 if i >= grid.size else max(grid[i], mids[k] * 1.01)
+        peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
+        gamma = max(gamma, peaks[-1][1])
+    peaks += _near_peaks(A, B, C, D, resp, gamma * (1 - NEAR_RTOL), d_gain, peaks)
+    peaks.sort(key=lambda p: -p[1])
+    out: list[Peak] = []
+    for omega, value in peaks:
+        if value < (1 - active) * gamma or any(omega == q.omega or abs(omega - q.omega) <= 1e-3 * abs(q.omega)
+                                               for q in out):
+            continue
+        peak = _peak_at(A, B, C, D, omega)
+        if peak.value >= (1 - active) * gamma:
+            out.append(peak)
+    return out

@@ -1,0 +1,312 @@
+"""The tuning problem: goals on channels of the closed loop, evaluated with their Clarke subgradients.
+
+Closed loop in "Omega form" (Apkarian & Noll 2006, Sec. II): with the structure's static wiring absorbed
+(structure.AugmentedPlant), the tunable part is Omega = [[AK, BK], [CK, DK]] = blockdiag of the blocks'
+data, and with x~ = [x; xK], v~ = [xK'; v], y~ = [xK; b]
+
+    x~' = A0 x~ + B1~ w + B0 v~,   z = C1~ x~ + D11 w + D12~ v~,   y~ = C0 x~ + D21~ w + D0 v~,   v~ = Omega y~.
+
+For a peak of goal T_wz at omega with singular vectors (u, v), the derivative of sigma_max is
+
+    d sigma = Re( u^H T_zv~(j omega) dOmega T_y~w(j omega) v )
+
+where T_zv~ is the closed loop from a signal added to v~ to z and T_y~w the one from w to y~. The
+Jacobian of each block chains this to its parameters. Where the peak is simple this is the gradient;
+where several peaks (or goals) are active the subdifferential is the convex hull of these gradients,
+which is what the optimiser's model uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from indihinf.errors import InputError
+from indihinf.synth.structured.peaks import channel_peaks, modal_basis
+from indihinf.synth.structured.structure import AugmentedPlant, ControllerStructure
+
+
+# closed-loop poles with real part above -STABILITY_RTOL * max|pole| count as unstable
+STABILITY_RTOL = 1e-10
+
+
+@dataclass(frozen=True)
+class Goal:
+    """||T_{w->z}||_inf * scale as a goal: soft goals are minimised (their maximum), hard ones kept <= 1."""
+
+    name: str
+    z: tuple[int, ...]
+    w: tuple[int, ...]
+    hard: bool = False
+    scale: float = 1.0
+    channel: str = ""
+
+
+@dataclass
+class Evaluation:
+    """Everything the optimiser needs at one parameter point x (see ``TuningProblem.evaluate``)."""
+
+    x: np.ndarray
+    theta: np.ndarray
+    stable: bool
+    abscissa: float                       # closed-loop spectral abscissa, rad/s
+    goal_values: np.ndarray               # inf when unstable
+    goal_grads: np.ndarray                # gradient of each goal at its global peak (rows)
+    goal_peaks: list = field(default_factory=list)   # peak frequencies per goal (warm start)
+    piece_values: np.ndarray = None       # every active peak of every goal, and block constraints
+    piece_grads: np.ndarray = None
+    piece_goal: np.ndarray = None         # index of the goal, -1 for a block-pole constraint
+    piece_hard: np.ndarray = None
+    block_abscissa: float = -np.inf       # max over constrained blocks (<= 0 wanted)
+
+    @property
+    def soft_max(self) -> float:
+        vals = self.piece_values[~self.piece_hard]
+        return float(vals.max()) if vals.size else 0.0
+
+    @property
+    def hard_max(self) -> float:
+        """max over hard pieces of (value - 1) for goals and the block abscissa; <= 0 is feasible."""
+        vals = self.piece_values[self.piece_hard]
+        return float(vals.max()) if vals.size else -np.inf
+
+
+class _Reparam:
+    """theta = lo + x^2 on a lower bound, hi - x^2 on an upper-only one; only free parameters are in x.
+    A parameter bounded on both sides keeps the lower mapping, and its upper bound is a hard constraint
+    piece of the optimiser (a sin mapping of a wide range such as [0, 3e4] rad/s has a vanishing
+    derivative near the ends and stalls the method)."""
+
+    def __init__(self, lower: np.ndarray, upper: np.ndarray, free: np.ndarray, theta0: np.ndarray):
+        self.lower, self.upper, self.free = lower, upper, free
+        self.fixed_values = theta0.copy()
+
+    def to_theta(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        theta = self.fixed_values.copy()
+        dtheta = np.ones(x.size)
+        lo, hi = self.lower[self.free], self.upper[self.free]
+        t = x.copy()
+        only_lo = np.isfinite(lo)
+        only_hi = ~np.isfinite(lo) & np.isfinite(hi)
+        t[only_lo] = lo[only_lo] + x[only_lo] ** 2
+        dtheta[only_lo] = 2 * x[only_lo]
+        t[only_hi] = hi[only_hi] - x[only_hi] ** 2
+        dtheta[only_hi] = -2 * x[only_hi]
+        theta[self.free] = t
+        return theta, dtheta
+
+    def to_x(self, theta: np.ndarray) -> np.ndarray:
+        th = theta[self.free]
+        lo, hi = self.lower[self.free], self.upper[self.free]
+        x = th.copy()
+        only_lo = np.isfinite(lo)
+        only_hi = ~np.isfinite(lo) & np.isfinite(hi)
+        x[only_lo] = np.sqrt(np.maximum(th[only_lo] - lo[only_lo], 0.0))
+        x[only_hi] = np.sqrt(np.maximum(hi[only_hi] - th[only_hi], 0.0))
+        return x
+
+    def upper_constraints(self) -> np.ndarray:
+        """Indices (in x) of the upper bounds handled as constraint pieces."""
+        lo, hi = self.lower[self.free], self.upper[self.free]
+        return np.flatnonzero(np.isfinite(lo) & np.isfinite(hi))
+
+
+class TuningProblem:
+    """Goals of a structure on an augmented plant; ``evaluate(x)`` gives values and subgradients."""
+
+    def __init__(self, plant: AugmentedPlant, structure: ControllerStructure, goals: list[Goal], *,
+                 min_decay: float = 0.0):
+        if not goals:
+            raise InputError("structured synthesis needs at least one goal")
+        nz, nw = plant.C1.shape[0], plant.B1.shape[1]
+        for g in goals:
+            if not g.z or not g.w or max(g.z) >= nz or max(g.w) >= nw:
+                raise InputError(f"goal {g.name}: channel indices outside the plant's w/z")
+        self.plant, self.structure, self.goals = plant, structure, list(goals)
+        self.min_decay = float(min_decay)
+        nx, nk = plant.A.shape[0], structure.order
+        nv, nb = plant.B2.shape[1], plant.C2.shape[0]
+        self.nx, self.nk = nx, nk
+        self.A0 = np.block([[plant.A, np.zeros((nx, nk))], [np.zeros((nk, nx + nk))]])
+        self.B0 = np.block([[np.zeros((nx, nk)), plant.B2], [np.eye(nk), np.zeros((nk, nv))]])
+        self.C0 = np.block([[np.zeros((nk, nx)), np.eye(nk)], [plant.C2, np.zeros((nb, nk))]])
+        self.D0 = np.block([[np.zeros((nk, nk + nv))], [np.zeros((nb, nk)), plant.D22]])
+        self.B1t = np.vstack([plant.B1, np.zeros((nk, nw))])
+        self.C1t = np.hstack([plant.C1, np.zeros((nz, nk))])
+        self.D12t = np.hstack([np.zeros((nz, nk)), plant.D12])
+        self.D21t = np.vstack([np.zeros((nk, nw)), plant.D21])
+        self.has_D0 = bool(np.any(plant.D22))
+        # where each block's Omega_b sits in Omega (rows: xK' then v; cols: xK then b)
+        self._slots = []
+        ks = vs = bs = 0
+        for blk in structure.blocks:
+            n, ni, no = blk.order, blk.n_in, blk.n_out
+            rows = np.concatenate([ks + np.arange(n), nk + vs + np.arange(no)]).astype(int)
+            cols = np.concatenate([ks + np.arange(n), nk + bs + np.arange(ni)]).astype(int)
+            self._slots.append((rows, cols))
+            ks, vs, bs = ks + n, vs + no, bs + ni
+        self.omega_shape = (nk + nv, nk + nb)
+        lower = np.concatenate([b.lower for b in structure.blocks])
+        upper = np.concatenate([b.upper for b in structure.blocks])
+        free = np.concatenate([b.free for b in structure.blocks])
+        self.reparam = _Reparam(lower, upper, free, structure.initial())
+        # affine blocks have a constant Jacobian; keep it flattened against their slot in Omega
+        self._affine_jac = [None if type(b).__name__ == "PID" else b.jacobian(b.initial).reshape(b.n_params, -1)
+                            for b in structure.blocks]
+        self._flat_slots = [(rows[:, None] * self.omega_shape[1] + cols[None, :]).ravel() for rows, cols in self._slots]
+
+    @property
+    def n_free(self) -> int:
+        return int(self.reparam.free.sum())
+
+    def x_from_theta(self, theta: np.ndarray) -> np.ndarray:
+        return self.reparam.to_x(np.asarray(theta, dtype=float))
+
+    def omega(self, theta: np.ndarray) -> np.ndarray:
+        Om = np.zeros(self.omega_shape)
+        for blk, th, (rows, cols) in zip(self.structure.blocks, self.structure.split(theta), self._slots):
+            Om[np.ix_(rows, cols)] = blk.omega(th)
+        return Om
+
+    def closed_loop(self, Om: np.ndarray):
+        """A_cl, B_cl, C_cl, D_cl and the factors of the gradient formula (module docstring)."""
+        if self.has_D0:
+            E = np.linalg.inv(np.eye(self.D0.shape[0]) - self.D0 @ Om)
+            F = np.linalg.inv(np.eye(Om.shape[0]) - Om @ self.D0)
+        else:
+            E, F = np.eye(self.D0.shape[0]), np.eye(Om.shape[0])
+        OmE = Om @ E
+        A = self.A0 + self.B0 @ OmE @ self.C0
+        B = self.B1t + self.B0 @ OmE @ self.D21t
+        C = self.C1t + self.D12t @ OmE @ self.C0
+        D = self.plant.D11 + self.D12t @ OmE @ self.D21t
+        Bv, Dzv = self.B0 @ F, self.D12t @ F
+        Cy, Dyw = E @ self.C0, E @ self.D21t
+        return A, B, C, D, Bv, Dzv, Cy, Dyw
+
+    def _chain(self, G_omega: np.ndarray, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """d/dx of a function whose gradient with respect to Omega is ``G_omega``."""
+        flat = G_omega.ravel()
+        grads = []
+        for blk, th, idx, J in zip(self.structure.blocks, self.structure.split(theta), self._flat_slots,
+                                   self._affine_jac):
+            Jb = J if J is not None else blk.jacobian(th).reshape(blk.n_params, -1)
+            grads.append(Jb @ flat[idx])
+        g = np.concatenate(grads) if grads else np.zeros(0)
+        return g[self.reparam.free] * dtheta
+
+    def _block_pieces(self, theta, dtheta):
+        """Hard constraint pieces of the blocks: spectral abscissa of each constrained block (<= 0) and the
+        upper bounds the parameter mapping leaves out ((theta - hi) / |hi| <= 0), with their gradients."""
+        values, grads = [], []
+        free_theta = theta[self.reparam.free]
+        for i in self.reparam.upper_constraints():
+            hi = self.reparam.upper[self.reparam.free][i]
+            g = np.zeros(dtheta.size)
+            g[i] = dtheta[i] / max(abs(hi), 1e-300)
+            values.append(float((free_theta[i] - hi) / max(abs(hi), 1e-300)))
+            grads.append(g)
+        for k, (blk, th) in enumerate(zip(self.structure.blocks, self.structure.split(theta))):
+            if not blk.needs_abscissa_constraint:
+                continue
+            A_b = blk.split(th)[0]
+            lam, L, R = _eig_left_right(A_b)
+            i = int(np.argmax(lam.real))
+            G_A = _abscissa_gradient(L[:, i], R[:, i])
+            G_omega = np.zeros(self.omega_shape)
+            rows, cols = self._slots[k]
+            G_omega[np.ix_(rows[: blk.order], cols[: blk.order])] = G_A
+            values.append(float(lam[i].real))
+            grads.append(self._chain(G_omega, theta, dtheta))
+        return values, grads
+
+    def evaluate(self, x: np.ndarray, warm: list | None = None) -> Evaluation:
+        theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
+        Om = self.omega(theta)
+        A, B, C, D, Bv, Dzv, Cy, Dyw = self.closed_loop(Om)
+        if not np.all(np.isfinite(A)):
+            poles, modal = np.array([np.inf + 0j]), None
+        elif A.size:
+            poles, modal = modal_basis(A)
+        else:
+            poles, modal = np.zeros(0, complex), None
+        alpha = float(poles.real.max()) if poles.size else -np.inf
+        n_goals = len(self.goals)
+        nxf = x.size
+        b_vals, b_grads = self._block_pieces(theta, dtheta)
+        # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
+        margin = STABILITY_RTOL * max(1.0, float(np.abs(poles).max())) if poles.size else 0.0
+        if alpha >= -self.min_decay - margin:
+            return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
+                              goal_grads=np.zeros((n_goals, nxf)), piece_values=np.zeros(0),
+                              piece_grads=np.zeros((0, nxf)), piece_goal=np.zeros(0, int),
+                              piece_hard=np.zeros(0, bool), block_abscissa=max(b_vals, default=-np.inf))
+        values, grads, owner, hard = [], [], [], []
+        goal_values, goal_grads, goal_peaks = np.zeros(n_goals), np.zeros((n_goals, nxf)), []
+        n = A.shape[0]
+        eye = np.eye(n)
+        for k, goal in enumerate(self.goals):
+            zi, wi = list(goal.z), list(goal.w)
+            Bg, Cg, Dg = B[:, wi], goal.scale * C[zi], goal.scale * D[np.ix_(zi, wi)]
+            peaks = channel_peaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal)
+            goal_peaks.append([p.omega for p in peaks if np.isfinite(p.omega)])
+            for j, pk in enumerate(peaks):
+                M = 1j * pk.omega * eye - A if np.isfinite(pk.omega) else None
+                for d, (value, u, v) in enumerate(pk.directions):
+                    if M is not None:
+                        row = np.linalg.solve(M.T, (u.conj() @ Cg))
+                        a = row @ Bv + u.conj() @ (goal.scale * Dzv[zi])
+                        b = Cy @ np.linalg.solve(M, Bg @ v) + Dyw[:, wi] @ v
+                    else:
+                        a = u.conj() @ (goal.scale * Dzv[zi])
+                        b = Dyw[:, wi] @ v
+                    g = self._chain(np.real(np.outer(a, b)), theta, dtheta)
+                    if j == 0 and d == 0:
+                        goal_values[k], goal_grads[k] = pk.value, g
+                    values.append(value - (1.0 if goal.hard else 0.0))
+                    grads.append(g)
+                    owner.append(k)
+                    hard.append(goal.hard)
+        for v, g in zip(b_vals, b_grads):
+            values.append(v)
+            grads.append(g)
+            owner.append(-1)
+            hard.append(True)
+        return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=goal_values,
+                          goal_grads=goal_grads, goal_peaks=goal_peaks, piece_values=np.array(values),
+                          piece_grads=np.array(grads).reshape(len(values), nxf), piece_goal=np.array(owner),
+                          piece_hard=np.array(hard, dtype=bool), block_abscissa=max(b_vals, default=-np.inf))
+
+    def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
+        """Real parts of the rightmost closed-loop poles (within ``active`` x scale) and their gradients:
+        the pieces of the stabilisation phase; and the abscissa ``evaluate`` needs for stability."""
+        theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
+        Om = self.omega(theta)
+        A, _, _, _, Bv, _, Cy, _ = self.closed_loop(Om)
+        lam, L, R = _eig_left_right(A)
+        alpha = lam.real.max()
+        tol = active * max(1.0, abs(alpha))
+        vals, grads = [], []
+        for i in np.flatnonzero(lam.real >= alpha - tol):
+            if lam[i].imag < 0:
+                continue
+            # d lambda = l^H dA r / (l^H r) and dA = Bv dOmega Cy
+            l, r = L[:, i], R[:, i]
+            scale = np.vdot(l, r)
+            G_omega = np.real(np.outer((l.conj() @ Bv), (Cy @ r)) / scale)
+            vals.append(float(lam[i].real))
+            grads.append(self._chain(G_omega, theta, dtheta))
+        needed = -self.min_decay - 10 * STABILITY_RTOL * max(1.0, float(np.abs(lam).max()))
+        return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
+
+
+def _eig_left_right(A: np.ndarray):
+    from scipy.linalg import eig
+
+    lam, L, R = eig(A, left=True, right=True)
+    return lam, L, R
+
+
+def _abscissa_gradient(l: np.ndarray, r: np.ndarray) -> np.ndarray:
+    return np.real(np.outer(l.conj(), r) / np.vdot(l, r))
