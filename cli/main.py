@@ -3,22 +3,17 @@
 from __future__ import annotations
 
 import sys
-from enum import Enum
 from pathlib import Path
 
 import typer
 
-from indihinf.errors import IndihinfError
+from indihinf.errors import IndihinfError, InputError
 
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="INDI + H-infinity flight-control design and verification: identify -> synth -> simulate -> report.",
 )
-
-
-class Order(str, Enum):
-    full = "full"
 
 
 def _fail(exc: IndihinfError) -> None:
@@ -36,7 +31,11 @@ def synth(
     source: Path = typer.Argument(..., help="design config (.yaml) or generalized plant file (.npz / .mat with "
                                             "A, B1, B2, C1, C2, D11, D12, D21[, D22]; convention u = K y)"),
     out: Path = typer.Option(..., "--out", "-o", help="output folder for synth.json, summary.md and figures"),
-    order: Order = typer.Option(Order.full, help="controller order for a plant file (full = plant order)"),
+    order: str = typer.Option("full", help="plant files: 'full' (full-order LMI synthesis) or an integer order "
+                                           "for the structured synthesis (0 = static output feedback u = K y)"),
+    starts: int = typer.Option(10, min=1, help="plant files, structured synthesis: number of starts (the first "
+                                               "is K = 0, the others random)"),
+    seed: int = typer.Option(0, min=0, help="plant files, structured synthesis: seed of the random starts"),
 ) -> None:
     """Synthesise and verify the controllers of a design config, or an H-infinity controller for a plant file.
 
@@ -49,8 +48,11 @@ def synth(
     from indihinf.synth.output import summary_markdown, write_synth_outputs
 
     try:
+        if order != "full" and not (order.isdigit()):
+            raise InputError(f"--order {order!r}: give 'full' or a non-negative integer")
         if source.suffix in (".npz", ".mat"):
-            result = synthesize_plant(load_plant_file(source), str(source), order=order.value)
+            result = synthesize_plant(load_plant_file(source), str(source),
+                                      order=order if order == "full" else int(order), starts=starts, seed=seed)
         else:
             result = synthesize_config(load_design_config(source), source)
         write_synth_outputs(result, out)

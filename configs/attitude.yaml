@@ -28,6 +28,30 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+  structured:
+    # Low-order controllers tuned by nonsmooth optimisation (indihinf's systune), minimising the maximum
+    # of the eq. (5) goals; block poles kept stable or integrating, so the controller can fly.
+    reduced:
+      # K(s) = K_Omega(s) [K_mu(s), -1] with two first-order blocks (b1 s + b0)/(s + a0) (Sec. IV-A2);
+      # the given start is the PD (b0 = a0 b1 makes each block static)
+      blocks:
+        K_mu: {type: first_order, input: e, start: {b1: 10.7, b0: 107.0, a0: 10.0}}
+        K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 28.0, b0: 280.0, a0: 10.0}}
+      output: K_Omega
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      starts: 10          # the PD and 9 random starts drawn from the seed
+      seed: 0
+    pd_tuned:
+      # the same cascade with static blocks. Without integral action ||Wd S_di|| cannot come near 1, and
+      # minimising it would only raise the gains until |KS| equals it: it is left out, and the control
+      # sensitivity is a hard bound instead (|KS| <= Wu)
+      blocks:
+        K_mu: {type: gain, input: e, start: {k: 10.7}}
+        K_Omega: {type: gain, input: K_mu - rate, start: {k: 28.0}}
+      output: K_Omega
+      goals: {We_S: soft, Wd_S_di: off, KS: hard, S_n: soft}
+      starts: 10
+      seed: 0
 discretization:
   rate_hz: 500.0          # Sec. V-A: Tustin at 500 Hz
 analysis:

@@ -34,6 +34,25 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+  structured:
+    reduced:
+      # K(s) = K_v(s) [K_xi(s), -1] with two first-order blocks; the given start is the PD
+      blocks:
+        K_xi: {type: first_order, input: e, start: {b1: 0.7, b0: 0.7, a0: 1.0}}
+        K_v: {type: first_order, input: K_xi - rate, start: {b1: 1.5, b0: 1.5, a0: 1.0}}
+      output: K_v
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      starts: 10
+      seed: 0
+    pd_tuned:
+      # static blocks: as in attitude.yaml, S_di is left out and |KS| <= Wu is a hard bound
+      blocks:
+        K_xi: {type: gain, input: e, start: {k: 0.7}}
+        K_v: {type: gain, input: K_xi - rate, start: {k: 1.5}}
+      output: K_v
+      goals: {We_S: soft, Wd_S_di: off, KS: hard, S_n: soft}
+      starts: 10
+      seed: 0
 discretization:
   rate_hz: 500.0
 analysis:

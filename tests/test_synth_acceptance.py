@@ -55,10 +55,100 @@ def test_attitude_full_order_flies_at_500_hz(attitude):
     assert (attitude[1] / "sensitivities.png").stat().st_size > 10_000
 
 
-def test_position_synthesises_with_the_attitude_loop_inside(tmp_path):
-    result = runner.invoke(app, ["synth", str(CONFIGS / "position.yaml"), "--out", str(tmp_path)])
+@pytest.fixture(scope="module")
+def position(tmp_path_factory):
+    out = tmp_path_factory.mktemp("position")
+    result = runner.invoke(app, ["synth", str(CONFIGS / "position.yaml"), "--out", str(out)])
     assert result.exit_code == 0, result.output
-    data = json.loads((tmp_path / "synth.json").read_text())
+    return json.loads((out / "synth.json").read_text())
+
+
+def _controller(doc, name):
+    from indihinf.synth.controller import Controller
+
+    return Controller.from_dict(doc["controllers"][name]["continuous"])
+
+
+def _recomputed_goals(doc, name):
+    """Each eq. (5) goal rebuilt from the written plant and controller matrices."""
+    from indihinf.lti.analysis import GOAL_CHANNELS
+    from indihinf.lti.norms import closed_loop, hinf_norm
+
+    plant = doc["plant"]
+    P = [np.array(plant[k], dtype=float) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")]
+    K = _controller(doc, name)
+    cl = closed_loop(*P, K.A, K.B, K.C, K.D)
+    w, z = plant["signals"]["w"], plant["signals"]["z"]
+    return {g: hinf_norm(cl.A, cl.B[:, [w.index(wi)]], cl.C[[z.index(zi)]], cl.D[[z.index(zi)]][:, [w.index(wi)]]).value
+            for g, (wi, zi, _) in GOAL_CHANNELS.items()}
+
+
+def test_attitude_reduced_order_structured_design(attitude):
+    """Issue 3 acceptance: two first-order blocks with stable or integrating poles, max of the eq. (5)
+    goals <= 1.11 (REFERENCE.md: restarted Nelder-Mead reaches 1.1069), recomputed from synth.json."""
+    doc = attitude[0]
+    red = doc["controllers"]["reduced"]
+    assert red["order"] == 2 and red["inputs"] == ["e", "rate"] and red["output"] == "nu"
+    goals = _recomputed_goals(doc, "reduced")
+    assert max(goals.values()) <= 1.11
+    assert max(goals.values()) == pytest.approx(red["goals_max"], rel=1e-6)
+    assert all(p[0] <= 0 for p in red["controller_poles"])
+    assert red["discrete_check"]["stable"]
+    info = red["synthesis"]
+    assert info["seed"] == 0 and len(info["per_start"]) == 10
+    assert info["certificate"]["relative"] < 1e-3
+    assert {b: set(v) >= {"b1", "b0", "a0"} for b, v in info["blocks"].items()} == {"K_mu": True, "K_Omega": True}
+
+
+def _peak_angle_after_unit_step(model, K, disturbance):
+    import control as ct
+
+    from indihinf.lti.loops import close_loop
+
+    cl = close_loop(model.analysis, K)
+    sys = cl[list(cl.output_labels).index("angle"), list(cl.input_labels).index(disturbance)]
+    return np.abs(ct.step_response(sys, np.linspace(0, 5, 50001)).outputs).max()
+
+
+def test_attitude_reduced_halves_the_peak_roll_after_an_input_disturbance_step(attitude):
+    """REFERENCE.md linear check: PD 3.34e-3 rad after a unit step on d; the structured design at least
+    50 % lower (the 1.1069 design gives 53 %)."""
+    from indihinf.config import load_design_config
+    from indihinf.lti.loops import build_loop_model
+
+    model = build_loop_model(load_design_config(CONFIGS / "attitude.yaml"), CONFIGS / "attitude.yaml")
+    pd = _peak_angle_after_unit_step(model, _controller(attitude[0], "pd"), "d_i")
+    reduced = _peak_angle_after_unit_step(model, _controller(attitude[0], "reduced"), "d_i")
+    assert pd == pytest.approx(3.34e-3, rel=1e-2)
+    assert reduced <= 0.5 * pd
+
+
+def test_attitude_pd_tuned_keeps_ks_bound_and_improves_tracking(attitude):
+    tuned = attitude[0]["controllers"]["pd_tuned"]
+    assert tuned["order"] == 0
+    assert tuned["goals"]["KS"]["value"] <= 1 + 1e-6           # hard: |KS| <= Wu
+    assert tuned["goals"]["We_S"]["value"] < 1.057              # the PD's ||We S||
+    assert tuned["discrete_check"]["stable"]
+
+
+def test_position_reduced_beats_the_pd_on_disturbances_at_low_frequency(position):
+    """Issue 3 acceptance (Fig. 9): |S_di| and |S_do| of the reduced design below the PD's at low frequency."""
+    from indihinf.config import load_design_config
+    from indihinf.lti.analysis import sensitivities
+    from indihinf.lti.loops import build_loop_model
+
+    model = build_loop_model(load_design_config(CONFIGS / "position.yaml"), CONFIGS / "position.yaml")
+    omega = np.logspace(-4, -1, 31)   # rad/s, below the 0.1 Hz tracking bandwidth of Table II
+    pd = sensitivities(model, _controller(position, "pd"), omega)
+    reduced = sensitivities(model, _controller(position, "reduced"), omega)
+    assert np.all(reduced["S_di"] < pd["S_di"])
+    assert np.all(reduced["S_do"] < pd["S_do"])
+    red = position["controllers"]["reduced"]
+    assert red["discrete_check"]["stable"] and all(p[0] <= 0 for p in red["controller_poles"])
+
+
+def test_position_synthesises_with_the_attitude_loop_inside(position):
+    data = position
     assert data["design_plant_order"] == 9
     assert data["inner_controller"] == "pd"
     full = data["controllers"]["full"]

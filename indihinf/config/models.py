@@ -160,6 +160,14 @@ class StructuredConfig(_Strict):
     min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
     max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
 
+    @field_validator("goals", mode="before")
+    @classmethod
+    def _yaml_off(cls, v):
+        # YAML 1.1 reads an unquoted off as false: take it as the user meant it
+        if isinstance(v, dict):
+            return {k: ("off" if val is False else val) for k, val in v.items()}
+        return v
+
     @model_validator(mode="after")
     def _usable(self) -> StructuredConfig:
         if not self.blocks:

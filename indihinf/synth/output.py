@@ -36,6 +36,25 @@ def _fmt(x) -> str:
     return str(x)
 
 
+def _structured_lines(name: str, dc) -> list[str]:
+    """What a structured design did: each goal (soft/hard, active), gamma, effort, the certificate."""
+    info = dc.synthesis
+    cert = info["certificate"]
+    ok = sum(1 for s in info["per_start"] if s["stable"])
+    lines = [f"- `{name}` ({info['structure']}): gamma {info['gamma']:.6g} (max of the soft goals, recomputed); "
+             f"{info['starts']} starts (seed {info['seed']}, {ok} stabilising, best: start {info['best_start']}), "
+             f"{info['iterations']} iterations in {info['time_s']:.2f} s on {info['workers']} worker(s); "
+             f"certificate: min-norm subgradient {cert['min_norm_subgradient']:.2e} "
+             f"(relative {cert['relative']:.1e}) over {cert['active_pieces']} active pieces"]
+    goals = ", ".join(f"{g} = {v['value']:.5g} ({'hard' if v['hard'] else 'soft'}{', active' if v['active'] else ''})"
+                      for g, v in info["goals"].items())
+    lines.append(f"  - goals: {goals}")
+    blocks = "; ".join(f"{b} = {v['transfer']}" if "transfer" in v else
+                       f"{b}: " + ", ".join(f"{k} = {x:.6g}" for k, x in v.items()) for b, v in info["blocks"].items())
+    lines.append(f"  - blocks: {blocks}")
+    return lines
+
+
 def summary_markdown(result: DesignResult) -> str:
     lines = [f"# indihinf synth: {result.source}", ""]
     if result.model is not None:
@@ -63,6 +82,8 @@ def summary_markdown(result: DesignResult) -> str:
             d = dc.discrete_check
             lines.append(f"- `{name}` at dt = {dc.discrete.dt:g} s (Tustin): sampled loop "
                          f"{'stable' if d.stable else 'UNSTABLE'}, stacked gamma {_fmt(d.gamma_stacked)}.")
+        if dc.structure == "structured":
+            lines += _structured_lines(name, dc)
         for note in dc.synthesis.get("notes", []):
             lines.append(f"- `{name}` synthesis: {note}")
         for w in dc.warnings:

@@ -203,22 +203,34 @@ class StateSpaceBlock(TunableBlock):
     reached continuously; entries are of the size of the poles (well conditioned, unlike companion forms);
     no continuous similarity transformation maps the family into itself (rotations break the diagonal
     part, scalings the skew part), so the remaining redundancy is in B and C only; Omega is affine.
+
+    ``form="full"`` makes A a full matrix instead (HIFOO's parameterisation): redundant, but at full order
+    the extra freedom lets the search move between pole configurations the modal form separates.
     """
 
     def __init__(self, name: str, order: int, n_in: int, n_out: int, initial=None, *,
-                 poles: str = "stable_or_integrating", fixed: dict | None = None):
+                 poles: str = "stable_or_integrating", fixed: dict | None = None, form: str = "modal"):
         if order < 1:
             raise InputError(f"block {name}: a state-space block needs order >= 1 (use a static gain for 0)")
+        if form not in ("modal", "full"):
+            raise InputError(f"block {name}: form must be 'modal' or 'full', got {form!r}")
+        object.__setattr__(self, "form", form)
         positions: list[tuple[int, int]] = []
         object.__setattr__(self, "_positions", positions)  # frozen dataclass base
         names = []
-        for k in range(0, order - 1, 2):
-            for label, pos in (("a", (k, k)), ("b", (k, k + 1)), ("c", (k + 1, k + 1))):
-                names.append(f"A{k // 2}.{label}")
-                positions.append(pos)
-        if order % 2:
-            names.append(f"A{order // 2}.a")
-            positions.append((order - 1, order - 1))
+        if form == "full":
+            for i in range(order):
+                for j in range(order):
+                    names.append(f"A[{i},{j}]")
+                    positions.append((i, j))
+        else:
+            for k in range(0, order - 1, 2):
+                for label, pos in (("a", (k, k)), ("b", (k, k + 1)), ("c", (k + 1, k + 1))):
+                    names.append(f"A{k // 2}.{label}")
+                    positions.append(pos)
+            if order % 2:
+                names.append(f"A{order // 2}.a")
+                positions.append((order - 1, order - 1))
         object.__setattr__(self, "_n_a", len(names))
         for i in range(order):
             for j in range(n_in):
@@ -246,15 +258,17 @@ class StateSpaceBlock(TunableBlock):
         om = np.zeros(self.shape)
         for (i, j), v in zip(self._positions, theta):
             om[i, j] = v
-        for k in range(0, self.order - 1, 2):  # the skew entry of each 2x2 block
-            om[k + 1, k] = -om[k, k + 1]
+        if self.form == "modal":
+            for k in range(0, self.order - 1, 2):  # the skew entry of each 2x2 block
+                om[k + 1, k] = -om[k, k + 1]
         return om
 
     def jacobian(self, theta):
         J = _affine_jacobian(self.shape, self._positions)
-        for p, (i, j) in enumerate(self._positions[: self._n_a]):
-            if i != j:
-                J[p, j, i] = -1.0
+        if self.form == "modal":
+            for p, (i, j) in enumerate(self._positions[: self._n_a]):
+                if i != j:
+                    J[p, j, i] = -1.0
         return J
 
     def random_start(self, rng):

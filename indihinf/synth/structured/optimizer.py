@@ -45,6 +45,12 @@ class OptimizerOptions:
     penalty: float = 10.0              # mu of the progress function
     active: float = 0.1                # relative window for active pieces in the certificate
     max_backtracks: int = 12           # step halvings before the metric is reset (then the run stops)
+    certificate_window: float = 1e-3   # pieces within this (relative) of the maximum count as active
+    gs_radius: float = 1e-4            # gradient sampling: first radius, relative to |x|
+    gs_min_radius: float = 1e-9        # ... below which x counts as stationary
+    gs_samples: int = 30               # ... at most this many sampled points per radius
+    gs_tol: float = 1e-6               # ... a min-norm subgradient below this (relative) is stationary
+    gs_max_steps: int = 10             # ... at most this many gradient-sampling steps per run
 
 
 @dataclass(frozen=True)
@@ -263,8 +269,68 @@ def certificate(ev: Evaluation, active: float, decrease: float) -> Certificate:
     return Certificate(float(np.linalg.norm(g)), float(np.linalg.norm(g) / ref), decrease, int(G.shape[0]))
 
 
+def _line_search(problem, x, d, decrease, f, hp, mu, warm, options):
+    """Backtracking on the progress function. Unstable trials are cheap (no norm is computed), so they
+    get a larger halving budget than stable ones that do not decrease enough."""
+    t, n, rejected, unstable = 1.0, 0, 0, 0
+    while rejected < options.max_backtracks and unstable < 3 * options.max_backtracks:
+        ev_new = problem.evaluate(x + t * d, warm)
+        n += 1
+        if _progress(ev_new, f, hp, mu) <= -1e-4 * t * decrease:
+            return ev_new, n
+        if ev_new.stable:
+            rejected += 1
+        else:
+            unstable += 1
+        t *= 0.5
+    return None, n
+
+
+def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
+    """One step of gradient sampling (Burke, Lewis & Overton 2005, the second phase of HANSO): the
+    gradients of the maximal piece at points sampled in a ball of ``radius`` around x, with those of the
+    active pieces at x, approximate the Clarke subdifferential; minus its minimum-norm element is a
+    descent direction unless x is stationary at this radius, in which case the radius shrinks."""
+    rng = np.random.default_rng(it)  # deterministic along a run
+    n_used = 0
+    x = ev.x
+    offsets, used, _, _ = _progress_pieces(ev, mu, options.active)
+    while radius >= options.gs_min_radius:
+        window = options.certificate_window * max(1.0, abs(f))
+        grads = [ev.piece_grads[k] for k in np.flatnonzero(used & (offsets >= offsets.max() - window))]
+        for _ in range(min(x.size + 1, options.gs_samples)):
+            u = rng.normal(size=x.size)
+            u *= radius * rng.uniform() ** (1.0 / x.size) / np.linalg.norm(u)
+            ev_s = problem.evaluate(x + u, warm)
+            n_used += 1
+            if ev_s.stable and ev_s.piece_values.size:
+                off_s, used_s, _, _ = _progress_pieces(ev_s, mu, options.active)
+                k = int(np.argmax(np.where(used_s, off_s, -np.inf)))
+                grads.append(ev_s.piece_grads[k])
+        g = min_norm_element(np.array(grads))
+        gnorm = float(np.linalg.norm(g))
+        if gnorm <= options.gs_tol * max(1.0, abs(f)):
+            radius *= 0.1
+            continue
+        d = -g * (radius / gnorm)
+        t = 1.0
+        for _ in range(options.max_backtracks):
+            ev_new = problem.evaluate(x + t * d, warm)
+            n_used += 1
+            if _progress(ev_new, f, hp, mu) <= -1e-4 * t * radius * gnorm:
+                return ev_new, n_used, radius
+            t *= 0.5
+        radius *= 0.1
+    return None, n_used, radius
+
+
 def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
     """One local run from ``x0``: stabilise if needed, then descend on the progress function."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # wild trial points are rejected
+        return _minimize(problem, x0, options)
+
+
+def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
     start = time.perf_counter()
     x = np.array(x0, dtype=float)
     ev = problem.evaluate(x)
@@ -283,7 +349,8 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
     mu = options.penalty
     offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
     H = _initial_metric(x, ev.piece_grads)
-    first, reset = True, False
+    first, failures, gs_steps = True, 0, 0
+    radius = options.gs_radius * max(1.0, float(np.linalg.norm(x)))
     history = [ev.soft_max + mu * max(ev.hard_max, 0)]
     status, decrease, it = "max_iter", np.inf, 0
     warm = ev.goal_peaks
@@ -293,29 +360,41 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
         lam[used] = lam_used
         scale = max(1.0, abs(f))
         if decrease < options.tol * scale:
-            if not reset and not first:
-                H, reset = _initial_metric(x, ev.piece_grads), True
+            if failures == 0 and not first:
+                H, failures = _initial_metric(x, ev.piece_grads), 1
                 continue
             status = "stationary"
             break
-        t, accepted = 1.0, None
-        for _ in range(options.max_backtracks):
-            ev_new = problem.evaluate(x + t * d, warm)
-            evals += 1
-            if _progress(ev_new, f, hp, mu) <= -1e-4 * t * decrease:
-                accepted = ev_new
-                break
-            t *= 0.5
+        accepted, n = _line_search(problem, x, d, decrease, f, hp, mu, warm, options)
+        evals += n
         if accepted is None:
-            if not reset:
-                H, reset = _initial_metric(x, ev.piece_grads), True
+            failures += 1
+            if failures == 1:  # the quasi-Newton metric may be stale: start it afresh
+                H = _initial_metric(x, ev.piece_grads)
                 continue
-            status = "line search failed"
-            break
+            # the model keeps failing (a kink it does not resolve): a gradient-sampling step
+            if gs_steps >= options.gs_max_steps:
+                status = "line search failed"
+                break
+            gs_steps += 1
+            accepted, n, radius = _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options)
+            evals += n
+            if accepted is None:
+                status = "stationary (gradient sampling)" if radius < options.gs_min_radius else "line search failed"
+                break
+            H = _initial_metric(accepted.x, accepted.piece_grads)
+            first = True
+            x, ev = accepted.x, accepted
+            warm = ev.goal_peaks
+            offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
+            history.append(ev.soft_max + mu * max(ev.hard_max, 0))
+            failures = 0
+            continue
+        failures = 0
         weights = _weights(ev, lam)
         y = _lagrangian_gradient(accepted, weights) - _lagrangian_gradient(ev, weights)
         H = _bfgs_update(H, accepted.x - x, y, first)
-        first, reset = False, False
+        first = False
         x, ev = accepted.x, accepted
         warm = ev.goal_peaks
         offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
@@ -324,6 +403,6 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
                 history[-options.stall_iter - 1] - history[-1] < options.stall_tol * max(1.0, abs(history[-1])):
             status = "stalled"
             break
-    cert = certificate(ev, options.active, decrease)
+    cert = certificate(ev, options.certificate_window, decrease)
     return LocalResult(x, ev, True, ev.abscissa, ev.soft_max, ev.hard_max, it, stab_iters, evals, status, cert,
                        time.perf_counter() - start, tuple(history))

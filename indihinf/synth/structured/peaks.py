@@ -23,6 +23,7 @@ GRID_POINTS = 24
 IMAG_RTOL = 1e-4
 NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located by a second level set
 SUBGRID_POINTS = 17  # samples per interval above that level
+SHOULDER_POINTS = 3  # fixed-frequency pieces per interval where sigma rises without a local maximum
 
 
 # singular values within this (relative) of sigma_max count as a multiple top singular value
@@ -247,30 +248,38 @@ def _peak_at(A, B, C, D, omega: float) -> Peak:
     return Peak(float(s[0]), omega, _directions(U, s, Vh.conj().T))
 
 
-def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known: list[tuple[float, float]]
-                ) -> list[tuple[float, float]]:
-    """Every local peak above ``level`` (just below the norm). The crossings of M(level) bound the
-    intervals where sigma > level; each is sampled finely (an interval can hold several humps with a
-    shallow valley between them) and every local maximum is located. The coarse grid can miss one of
-    several peaks the optimiser has equalised; missing it by even 1e-7 makes the goal jump between
-    iterates and stalls the line search."""
-    if level <= d_gain:
-        return []
-    cross = _hamiltonian_crossings(A, B, C, D, level)
+def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known: list[tuple[float, float]],
+                top_frequency: float) -> list[tuple[float, float]]:
+    """Frequencies where sigma is above ``level`` (just below the norm), for the optimiser's model.
+
+    The crossings of M(level) bound the intervals where sigma > level; each is sampled finely (an
+    interval can hold several humps with a shallow valley between them) and every local maximum is
+    located, because the coarse grid can miss one of several peaks the optimiser has equalised (missing
+    it by 1e-7 makes the goal jump between iterates and stalls the line search). Where sigma rises
+    towards its value at infinite frequency, a shoulder that is no local maximum yet becomes the peak as
+    soon as the D term is lowered; a few of the highest samples are returned as fixed-frequency pieces,
+    the enlarged set of active frequencies of Apkarian & Noll.
+    """
+    cross = _hamiltonian_crossings(A, B, C, D, level) if level > d_gain else np.zeros(0)
     edges = np.concatenate([[0.0], cross, [np.inf]])
     found = []
     for lo, hi in zip(edges[:-1], edges[1:]):
-        if not np.isfinite(hi) or hi <= lo:
+        if hi <= lo or (not np.isfinite(hi) and level > d_gain):
             continue
-        sub = np.exp(np.linspace(np.log(lo if lo > 0 else hi * 1e-4), np.log(hi), SUBGRID_POINTS))
+        start = lo if lo > 0 else (hi if np.isfinite(hi) else top_frequency) * 1e-4
+        stop = hi if np.isfinite(hi) else max(10 * start, top_frequency)
+        sub = np.exp(np.linspace(np.log(start), np.log(stop), SUBGRID_POINTS))
         sig = resp.sigma(sub)
         if sig.max() <= level:
             continue
-        for i in range(1, sub.size - 1):
-            if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1] and sig[i] > level:
+        maxima = [i for i in range(1, sub.size - 1) if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1]]
+        for i in maxima:
+            if sig[i] > level:
                 w, v = _maximize(resp, sub[i - 1], sub[i], sub[i + 1], sig[i])
                 if not any(np.isfinite(kw) and abs(w - kw) <= 1e-6 * kw for kw, _ in known + found):
                     found.append((w, v))
+        shoulders = [i for i in np.argsort(-sig) if sig[i] > level and i not in maxima][:SHOULDER_POINTS]
+        found += [(float(sub[i]), float(sig[i])) for i in shoulders]
     return found
 
 
@@ -337,12 +346,13 @@ def channel_peaks(A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: f
         hi_b = mids[k] * 2.0 if i >= grid.size else max(grid[i], mids[k] * 1.01)
         peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
         gamma = max(gamma, peaks[-1][1])
-    peaks += _near_peaks(A, B, C, D, resp, gamma * (1 - NEAR_RTOL), d_gain, peaks)
+    top_frequency = 10 * hi
+    peaks += _near_peaks(A, B, C, D, resp, gamma * (1 - NEAR_RTOL), d_gain, peaks, top_frequency)
     peaks.sort(key=lambda p: -p[1])
     out: list[Peak] = []
     for omega, value in peaks:
-        if value < (1 - active) * gamma or any(omega == q.omega or abs(omega - q.omega) <= 1e-3 * abs(q.omega)
-                                               for q in out):
+        if value < (1 - active) * gamma or any(omega == q.omega or (np.isfinite(q.omega) and abs(omega - q.omega)
+                                                                                <= 1e-3 * q.omega) for q in out):
             continue
         peak = _peak_at(A, B, C, D, omega)
         if peak.value >= (1 - active) * gamma:

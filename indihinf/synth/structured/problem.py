@@ -222,6 +222,11 @@ class TuningProblem:
         return values, grads
 
     def evaluate(self, x: np.ndarray, warm: list | None = None) -> Evaluation:
+        # trial points of a line search can be wild: overflow there just makes the point unacceptable
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._evaluate(x, warm)
+
+    def _evaluate(self, x: np.ndarray, warm: list | None) -> Evaluation:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         Om = self.omega(theta)
         A, B, C, D, Bv, Dzv, Cy, Dyw = self.closed_loop(Om)

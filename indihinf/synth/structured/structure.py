@@ -212,12 +212,13 @@ def _blockdiag(mats, rows=None, cols=None) -> np.ndarray:
     return out
 
 
-def output_feedback_structure(plant: GeneralizedPlant, order: int) -> ControllerStructure:
-    """u = K(s) y with one block K of the given order (0: static output feedback), for plant files."""
+def output_feedback_structure(plant: GeneralizedPlant, order: int, form: str = "modal") -> ControllerStructure:
+    """u = K(s) y with one block K of the given order (0: static output feedback), for plant files;
+    ``form`` is the state-space block's parameterisation of A (blocks.StateSpaceBlock)."""
     from indihinf.synth.structured.blocks import StateSpaceBlock, StaticGain
 
     if order < 0:
         raise InputError(f"--order {order}: the order must be >= 0")
     block = StaticGain("K", plant.ny, plant.nu) if order == 0 else \
-        StateSpaceBlock("K", order, plant.ny, plant.nu, poles="any")
+        StateSpaceBlock("K", order, plant.ny, plant.nu, poles="any", form=form)
     return ControllerStructure((block,), {"K": "y"}, {u: "K" for u in plant.u}, tuple(plant.y))

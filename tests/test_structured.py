@@ -1,0 +1,238 @@
+"""Structured H-infinity synthesis: subgradients, realisation invariance, determinism, failures, COMPleib.
+
+References: finite differences (central, step 1e-6) for the gradients; COMPleib static-output-feedback
+gammas reached by HIFOO 3.5 on this project's machines (tests/data/compleib/index.json); the full-order
+LMI synthesis of the design-core issue for the full-order comparison.
+"""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import CONFIGS, DATA
+from indihinf_cli.main import app
+from typer.testing import CliRunner
+
+from indihinf.config import load_design_config
+from indihinf.errors import DesignError
+from indihinf.lti.analysis import GOAL_CHANNELS
+from indihinf.lti.loops import build_loop_model
+from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant, load_plant_file
+from indihinf.synth.lmi import lmi_hinf_synthesis
+from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock
+from indihinf.synth.structured.problem import Goal, TuningProblem
+from indihinf.synth.structured.structure import ControllerStructure, output_feedback_structure
+from indihinf.synth.structured.tune import start_points, tune
+
+runner = CliRunner()
+INDEX = json.loads((DATA / "compleib" / "index.json").read_text())["plants"]
+
+
+@pytest.fixture(scope="module")
+def attitude_plant() -> GeneralizedPlant:
+    config = load_design_config(CONFIGS / "attitude.yaml")
+    return build_loop_model(config, CONFIGS / "attitude.yaml").design
+
+
+def _eq5_goals(plant, hard=()):
+    return [Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=name in hard)
+            for name, (w, z, _) in GOAL_CHANNELS.items()]
+
+
+def _cascade(plant, inner="first_order"):
+    k_mu = FirstOrder("K_mu", b1=10.7, b0=107.0, a0=10.0)
+    k_om = FirstOrder("K_Omega", b1=28.0, b0=280.0, a0=10.0) if inner == "first_order" else \
+        PID("K_Omega", Kp=28.0, Ki=5.0, Kd=0.2, Tf=0.01)
+    return ControllerStructure((k_mu, k_om), {"K_mu": "e", "K_Omega": "K_mu - rate"}, {"nu": "K_Omega"}, plant.y)
+
+
+def _central_differences(problem, x, k, step=1e-6):
+    grad = np.zeros(x.size)
+    for i in range(x.size):
+        h = step * max(1.0, abs(x[i]))
+        e = np.zeros(x.size)
+        e[i] = h
+        grad[i] = (problem.evaluate(x + e).goal_values[k] - problem.evaluate(x - e).goal_values[k]) / (2 * h)
+    return grad
+
+
+def _away_from_kinks(ev, margin=1e-3) -> bool:
+    """Each goal's global peak clearly above its other peaks: the goal is differentiable there."""
+    for k in range(ev.goal_values.size):
+        vals = np.sort(ev.piece_values[ev.piece_goal == k])[::-1]
+        if vals.size > 1 and vals[1] >= (1 - margin) * vals[0]:
+            return False
+    return True
+
+
+def _stable_random_points(problem, structure, count, seed):
+    points, _ = start_points(structure, problem, 40, seed)
+    good = []
+    for x in points[1:]:
+        ev = problem.evaluate(x)
+        if ev.stable and _away_from_kinks(ev):
+            good.append(x)
+        if len(good) == count:
+            break
+    return good
+
+
+@pytest.mark.parametrize("inner", ["first_order", "pid"])
+def test_goal_subgradients_match_finite_differences(attitude_plant, inner):
+    structure = _cascade(attitude_plant, inner)
+    problem = TuningProblem(structure.augment(attitude_plant), structure, _eq5_goals(attitude_plant))
+    points = [problem.x_from_theta(structure.initial())] + _stable_random_points(problem, structure, 2, seed=1)
+    assert len(points) == 3
+    for x in points:
+        ev = problem.evaluate(x)
+        for k in range(len(problem.goals)):
+            fd = _central_differences(problem, x, k)
+            assert np.allclose(ev.goal_grads[k], fd, rtol=1e-4, atol=1e-6 * max(1.0, np.abs(fd).max())), \
+                (problem.goals[k].name, ev.goal_grads[k], fd)
+
+
+def test_mimo_state_space_subgradient_matches_finite_differences():
+    plant = load_plant_file(DATA / "compleib" / "AC8.npz")  # 5 measurements, MIMO T_wz (10 x 2)
+    structure = output_feedback_structure(plant, 2)
+    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", tuple(range(plant.nz)),
+                                                                      tuple(range(plant.nw)))])
+    result = tune(plant, structure, list(problem.goals), starts=2, seed=0, workers=1)
+    x = problem.x_from_theta(result.theta) + 1e-3 * np.random.default_rng(0).normal(size=problem.n_free)
+    ev = problem.evaluate(x)
+    assert ev.stable
+    fd = _central_differences(problem, x, 0)
+    assert np.allclose(ev.goal_grads[0], fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
+
+
+def test_abscissa_subgradient_matches_finite_differences(attitude_plant):
+    structure = _cascade(attitude_plant)
+    problem = TuningProblem(structure.augment(attitude_plant), structure, _eq5_goals(attitude_plant))
+    # a destabilising start: negative inner gain
+    x = problem.x_from_theta(np.array([10.0, 0.0, 10.7, 10.0, 0.0, -28.0]))
+    vals, grads, _ = problem.abscissa_pieces(x)
+    assert vals.max() > 0
+    k = int(np.argmax(vals))
+    fd = np.zeros(x.size)
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = 1e-6
+        fd[i] = (problem.abscissa_pieces(x + e)[0].max() - problem.abscissa_pieces(x - e)[0].max()) / 2e-6
+    assert np.allclose(grads[k], fd, rtol=1e-4, atol=1e-7)
+
+
+def test_gamma_does_not_depend_on_the_blocks_realisation(attitude_plant):
+    """The tuned 2nd-order attitude controller, entered as a state-space block from three different
+    realisations (similarity transforms), gives the same goal values to 1e-9."""
+    structure = _cascade(attitude_plant)
+    result = tune(attitude_plant, structure, _eq5_goals(attitude_plant), starts=1, seed=0, workers=1)
+    K = result.controller
+    ss = ControllerStructure((StateSpaceBlock("K", 2, 2, 1),), {"K": "y"}, {"nu": "K"}, attitude_plant.y)
+    problem = TuningProblem(ss.augment(attitude_plant), ss, _eq5_goals(attitude_plant))
+    rng = np.random.default_rng(7)
+    values = []
+    for _ in range(3):
+        T = rng.normal(size=(2, 2)) + 2 * np.eye(2)
+        A, B, C = np.linalg.solve(T, K.A @ T), np.linalg.solve(T, K.B), K.C @ T
+        block = StateSpaceBlock.from_matrices("K", A, B, C, K.D)
+        values.append(problem.evaluate(problem.x_from_theta(block.initial)).goal_values)
+    for v in values:
+        assert np.allclose(v, [g.value for g in result.goals.values()], rtol=1e-9)
+
+
+def test_same_seed_same_controller_on_one_or_two_cores():
+    plant = load_plant_file(DATA / "compleib" / "AC4.npz")
+    structure = output_feedback_structure(plant, 1)
+    goal = [Goal("T_wz", (0, 1), (0, 1))]
+    serial = tune(plant, structure, goal, starts=4, seed=3, workers=1)
+    parallel = tune(plant, structure, goal, starts=4, seed=3, workers=2)
+    assert np.array_equal(serial.theta, parallel.theta)
+    assert [s.soft for s in serial.starts] == [s.soft for s in parallel.starts]
+    problem = TuningProblem(structure.augment(plant), structure, goal)
+    other = start_points(structure, problem, 4, seed=4)[0]
+    assert not np.allclose(other[1], start_points(structure, problem, 4, seed=3)[0][1])
+
+
+def test_hard_goal_is_met_and_soft_goals_minimised(attitude_plant):
+    """pd_tuned of attitude.yaml: |KS| <= Wu hard; the soft maximum is then lower than the PD's 1.057."""
+    structure = ControllerStructure(
+        (StateSpaceBlock("K", 1, 2, 1),), {"K": "y"}, {"nu": "K"}, attitude_plant.y)
+    goals = [g for g in _eq5_goals(attitude_plant, hard=("KS",)) if g.name != "Wd_S_di"]
+    result = tune(attitude_plant, structure, goals, starts=3, seed=0, workers=1)
+    assert result.hard_satisfied
+    assert result.goals["KS"].value <= 1 + 1e-6
+    assert result.gamma < 1.057
+
+
+def _plant(A, B2, C2, nz=1):
+    n = A.shape[0]
+    return GeneralizedPlant(A=A, B1=np.eye(n)[:, :1], B2=B2, C1=np.vstack([np.eye(n)[:1], np.zeros((1, n))]),
+                            C2=C2, D11=np.zeros((2, 1)), D12=np.array([[0.0], [1.0]]), D21=np.ones((C2.shape[0], 1)),
+                            D22=np.zeros((C2.shape[0], 1)))
+
+
+def test_static_feedback_cannot_stabilise_a_double_integrator_measured_in_position(tmp_path):
+    """u = k x1 on x1'' = u gives s^2 - k: never asymptotically stable; every start must fail, exit 3."""
+    P = _plant(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
+    path = tmp_path / "dint.npz"
+    np.savez(path, **{k: getattr(P, k) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")})
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["synth", str(path), "--order", "0", "--starts", "3", "--out", str(out)])
+    assert result.exit_code == 3
+    assert "no start of the structured synthesis stabilised" in result.output
+    assert "raise the order" in result.output
+    assert not out.exists()
+    # one state more (a lead filter) does it
+    ok = runner.invoke(app, ["synth", str(path), "--order", "1", "--starts", "3", "--out", str(out)])
+    assert ok.exit_code == 0, ok.output
+
+
+def test_unreachable_unstable_mode_is_named():
+    P = _plant(np.diag([1.0, -2.0]), np.array([[0.0], [1.0]]), np.array([[1.0, 1.0]]))
+    with pytest.raises(DesignError, match=r"plant pole \+1.*not reachable"):
+        tune(P, output_feedback_structure(P, 0), [Goal("T_wz", (0, 1), (0,))], starts=2, workers=1)
+
+
+def test_structure_naming_an_unknown_signal_is_a_design_error(write_config, tmp_path):
+    path = write_config("bad.yaml", "input: K_mu - rate", "input: K_mu - pitch_rate")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["synth", str(path), "--out", str(out)])
+    assert result.exit_code == 3
+    assert "pitch_rate" in result.output and "known: e, rate" in result.output
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("old, new, expected", [
+    ("K_mu: {type: first_order,", "K_mu: {type: second_order,", "type"),
+    ("start: {b1: 10.7, b0: 107.0, a0: 10.0}", "start: {b1: 10.7, kp: 1.0}", "'kp' is not a parameter"),
+    ("      starts: 10          # the PD", "      starts: 0          # the PD", "starts"),
+])
+def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new, expected):
+    path = write_config("bad.yaml", old, new)
+    result = runner.invoke(app, ["synth", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert expected in result.output
+    assert "controllers.structured.reduced" in result.output
+
+
+@pytest.mark.parametrize("name", ["AC4", "HE1", "AC7", "NN2", "REA2"])
+def test_static_output_feedback_matches_hifoo(name):
+    """gamma within 5 % of HIFOO 3.5 (index.json), a stabilising K, recomputed independently."""
+    plant = load_plant_file(DATA / "compleib" / f"{name}.npz")
+    result = tune(plant, output_feedback_structure(plant, 0), [Goal("T_wz", tuple(range(plant.nz)),
+                                                                    tuple(range(plant.nw)))], starts=6, seed=0)
+    K = result.controller
+    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
+    recomputed = hinf_norm(cl.A, cl.B, cl.C, cl.D)
+    assert recomputed.stable
+    assert recomputed.value == pytest.approx(result.gamma, rel=1e-6)
+    assert result.gamma <= 1.05 * INDEX[name]["hifoo_static_gamma"]
+
+
+def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
+    """AC4 (D12, D21 full rank: the optimum is attained by a finite controller): within 1 %."""
+    plant = load_plant_file(DATA / "compleib" / "AC4.npz")
+    lmi = lmi_hinf_synthesis(*plant.matrices())
+    result = tune(plant, output_feedback_structure(plant, plant.nx), [Goal("T_wz", (0, 1), (0, 1))],
+                  starts=6, seed=0)
+    assert result.gamma <= 1.01 * lmi.gamma
