@@ -57,11 +57,16 @@ def _central_differences(problem, x, k, step=1e-6):
     return grad
 
 
-def _away_from_kinks(ev, margin=1e-3) -> bool:
-    """Each goal's global peak clearly above its other peaks: the goal is differentiable there."""
-    for k in range(ev.goal_values.size):
-        vals = np.sort(ev.piece_values[ev.piece_goal == k])[::-1]
-        if vals.size > 1 and vals[1] >= (1 - margin) * vals[0]:
+def _away_from_kinks(problem, x, step=1e-6) -> bool:
+    """Forward and backward differences of every goal agree: no two peaks of a goal are equal at x (there
+    only one-sided derivatives exist, and the gradient at the global peak is one of several)."""
+    f0 = problem.evaluate(x).goal_values
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = step * max(1.0, abs(x[i]))
+        fwd = problem.evaluate(x + e).goal_values - f0
+        bwd = f0 - problem.evaluate(x - e).goal_values
+        if not np.allclose(fwd, bwd, rtol=1e-2, atol=1e-9):
             return False
     return True
 
@@ -71,7 +76,7 @@ def _stable_random_points(problem, structure, count, seed):
     good = []
     for x in points[1:]:
         ev = problem.evaluate(x)
-        if ev.stable and _away_from_kinks(ev):
+        if ev.stable and _away_from_kinks(problem, x):
             good.append(x)
         if len(good) == count:
             break
