@@ -404,5 +404,6 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
             status = "stalled"
             break
     cert = certificate(ev, options.certificate_window, decrease)
+    ev.materialize()
     return LocalResult(x, ev, True, ev.abscissa, ev.soft_max, ev.hard_max, it, stab_iters, evals, status, cert,
                        time.perf_counter() - start, tuple(history))

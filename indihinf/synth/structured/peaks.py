@@ -23,6 +23,7 @@ GRID_POINTS = 24
 IMAG_RTOL = 1e-4
 NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located by a second level set
 SUBGRID_POINTS = 17  # samples per interval above that level
+EXACT_MODAL_CONDITION = 1e3  # below it, modal-form values need no re-evaluation by linear solves
 SHOULDER_POINTS = 3  # fixed-frequency pieces per interval where sigma rises without a local maximum
 
 
@@ -84,10 +85,13 @@ class _Response:
 
     def __init__(self, A, B, C, D, modal):
         self.A, self.B, self.C, self.D = A, B, C, D
+        self._residues = None
         self.modal = None
+        self.exact = False  # modal values good to rounding (a well-conditioned basis)
         if modal is not None:
-            poles, V, Vinv = modal
+            poles, V, Vinv, cond = modal
             self.modal = (poles, C @ V, Vinv @ B)
+            self.exact = cond < EXACT_MODAL_CONDITION
 
     def sigma(self, omegas) -> np.ndarray:
         omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
@@ -104,10 +108,12 @@ class _Response:
             return None
         poles, CV, VB = self.modal
         r = 1.0 / (1j * omega - poles)
-        w = CV[0] * VB[:, 0]
-        G = complex(np.sum(w * r)) + self.D[0, 0]
-        G1 = complex(np.sum(w * (-1j * r * r)))
-        G2 = complex(np.sum(w * (-2.0 * r * r * r)))
+        w = self._residues if self._residues is not None else CV[0] * VB[:, 0]
+        self._residues = w
+        r2 = r * r
+        G = complex(w @ r) + self.D[0, 0]
+        G1 = -1j * complex(w @ r2)
+        G2 = -2.0 * complex(w @ (r2 * r))
         sig = abs(G)
         if sig == 0:
             return None
@@ -278,83 +284,112 @@ def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known:
                 w, v = _maximize(resp, sub[i - 1], sub[i], sub[i + 1], sig[i])
                 if not any(np.isfinite(kw) and abs(w - kw) <= 1e-6 * kw for kw, _ in known + found):
                     found.append((w, v))
-        shoulders = [i for i in np.argsort(-sig) if sig[i] > level and i not in maxima][:SHOULDER_POINTS]
-        found += [(float(sub[i]), float(sig[i])) for i in shoulders]
+        if not maxima or not np.isfinite(hi) or sig[-1] > level:  # sigma still rising at an end: shoulders
+            shoulders = [i for i in np.argsort(-sig) if sig[i] > level and i not in maxima][:SHOULDER_POINTS]
+            found += [(float(sub[i]), float(sig[i])) for i in shoulders]
     return found
 
 
 def modal_basis(A: np.ndarray, max_condition: float = 1e8):
-    """(poles, V, V^-1) of A, or None where the eigenvector basis is too ill-conditioned to use."""
+    """(poles, V, V^-1, cond(V)) of A, or None where the eigenvector basis is too ill-conditioned to use."""
     poles, V = np.linalg.eig(A)
-    if np.linalg.cond(V) > max_condition:
+    cond = np.linalg.cond(V)
+    if cond > max_condition:
         return poles, None
-    return poles, (poles, V, np.linalg.inv(V))
+    return poles, (poles, V, np.linalg.inv(V), cond)
 
 
-def channel_peaks(A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
-                  active: float = 0.1, max_iter: int = 30) -> list[Peak]:
-    """Peaks of sigma_max(C (j omega - A)^{-1} B + D) for a stable A, the global one first.
+class ChannelPeaks:
+    """The H-infinity norm of one channel (certified on construction) and, on demand, the peaks the
+    optimiser's model needs (``model_peaks``): a line search only needs the norm of its trial points.
 
     ``poles`` are the eigenvalues of A (already computed by the caller), ``modal`` optionally the
     eigenvector basis of ``modal_basis``; ``warm`` are frequencies worth trying (the previous iterate's
-    peaks).
+    peaks). A must be stable.
     """
-    n = A.shape[0]
-    d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
-    if n == 0:
-        return [_peak_at(A, B, C, D, np.inf)]
-    mags = np.abs(poles)
-    mags = mags[mags > 0]
-    lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
-    log_grid = np.exp(np.linspace(np.log(lo / 10), np.log(hi * 10), GRID_POINTS))
-    grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(list(warm), dtype=float)])
-    grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
-    resp = _Response(A, B, C, D, modal)
-    sig = resp.sigma(grid)
-    top = sig.max()
-    # local maxima of the grid response (ends included), refined
-    peaks: list[tuple[float, float]] = []
-    for i in range(grid.size):
-        left = sig[i - 1] if i > 0 else -np.inf
-        right = sig[i + 1] if i + 1 < grid.size else -np.inf
-        if sig[i] >= left and sig[i] >= right and sig[i] >= (1 - active) * top:
-            if 0 < i < grid.size - 1:
-                peaks.append(_maximize(resp, grid[i - 1], grid[i], grid[i + 1], sig[i]))
-            else:
-                peaks.append((grid[i], sig[i]))
-    # the level-set test needs a true lower bound: re-evaluate the candidates by direct solves (the modal
-    # formula only locates them, and is inexact near defective pole pairs)
-    finite = [p[0] for p in peaks if np.isfinite(p[0])]
-    if finite:
-        exact = _sigma(_responses(A, B, C, D, np.array(finite)))
-        peaks = [(w, float(v)) for w, v in zip(finite, exact)]
-    if d_gain > 0:
-        peaks.append((np.inf, d_gain))
-    gamma = max(p[1] for p in peaks)
-    # level-set certification (Bruinsma & Steinbuch 1990)
-    for _ in range(max_iter):
-        cross = _hamiltonian_crossings(A, B, C, D, gamma * (1 + rtol))
-        if cross.size == 0:
-            break
-        mids = np.concatenate([cross, 0.5 * (cross[:-1] + cross[1:])]) if cross.size > 1 else cross
-        vals = _sigma(_responses(A, B, C, D, mids))
-        k = int(np.argmax(vals))
-        if vals[k] <= gamma * (1 + rtol):
-            break
-        i = np.searchsorted(grid, mids[k])
-        lo_b = mids[k] * 0.5 if i == 0 else min(grid[i - 1], mids[k] * 0.99)
-        hi_b = mids[k] * 2.0 if i >= grid.size else max(grid[i], mids[k] * 1.01)
-        peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
-        gamma = max(gamma, peaks[-1][1])
-    top_frequency = 10 * hi
-    peaks += _near_peaks(A, B, C, D, resp, gamma * (1 - NEAR_RTOL), d_gain, peaks, top_frequency)
-    peaks.sort(key=lambda p: -p[1])
-    out: list[Peak] = []
-    for omega, value in peaks:
-        if value < (1 - active) * gamma or any(omega == q.omega or (np.isfinite(q.omega) and abs(omega - q.omega)
-                                                                                <= 1e-3 * q.omega) for q in out):
-            continue
-        peak = _peak_at(A, B, C, D, omega)
-        if peak.value >= (1 - active) * gamma:
-            out.append(peak)
-    return out
+
+    def __init__(self, A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
+                 active: float = 0.1, max_iter: int = 30):
+        self.A, self.B, self.C, self.D, self.active = A, B, C, D, active
+        self.d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
+        self._model = None
+        if A.shape[0] == 0:
+            self.candidates, self.value, self.top_frequency, self.resp = [(np.inf, self.d_gain)], self.d_gain, 1.0, None
+            return
+        mags = np.abs(poles)
+        mags = mags[mags > 0]
+        lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
+        self.top_frequency = 10 * hi
+        log_grid = np.exp(np.linspace(np.log(lo / 10), np.log(hi * 10), GRID_POINTS))
+        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(list(warm), dtype=float)])
+        grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
+        self.resp = resp = _Response(A, B, C, D, modal)
+        sig = resp.sigma(grid)
+        top = sig.max()
+        # local maxima of the grid response (ends included), refined
+        peaks: list[tuple[float, float]] = []
+        for i in range(grid.size):
+            left = sig[i - 1] if i > 0 else -np.inf
+            right = sig[i + 1] if i + 1 < grid.size else -np.inf
+            if sig[i] >= left and sig[i] >= right and sig[i] >= (1 - active) * top:
+                if 0 < i < grid.size - 1:
+                    peaks.append(_maximize(resp, grid[i - 1], grid[i], grid[i + 1], sig[i]))
+                else:
+                    peaks.append((grid[i], sig[i]))
+        # the level-set test needs a true lower bound: re-evaluate the candidates by direct solves (the
+        # modal formula only locates them, and is inexact near defective pole pairs)
+        finite = [p[0] for p in peaks if np.isfinite(p[0])]
+        if finite and not resp.exact:
+            exact = _sigma(_responses(A, B, C, D, np.array(finite)))
+            peaks = [(w, float(v)) for w, v in zip(finite, exact)]
+        if self.d_gain > 0:
+            peaks.append((np.inf, self.d_gain))
+        gamma = max(p[1] for p in peaks)
+        # level-set certification (Bruinsma & Steinbuch 1990)
+        for _ in range(max_iter):
+            cross = _hamiltonian_crossings(A, B, C, D, gamma * (1 + rtol))
+            if cross.size == 0:
+                break
+            mids = np.concatenate([cross, 0.5 * (cross[:-1] + cross[1:])]) if cross.size > 1 else cross
+            vals = _sigma(_responses(A, B, C, D, mids))
+            k = int(np.argmax(vals))
+            if vals[k] <= gamma * (1 + rtol):
+                break
+            i = np.searchsorted(grid, mids[k])
+            lo_b = mids[k] * 0.5 if i == 0 else min(grid[i - 1], mids[k] * 0.99)
+            hi_b = mids[k] * 2.0 if i >= grid.size else max(grid[i], mids[k] * 1.01)
+            peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
+            gamma = max(gamma, peaks[-1][1])
+        self.candidates, self.value = peaks, gamma
+
+    @property
+    def warm(self) -> list[float]:
+        """Finite frequencies of the peaks found, for the next iterate's grid."""
+        return [w for w, _ in self.candidates if np.isfinite(w)]
+
+    def model_peaks(self) -> list[Peak]:
+        """The global peak first, then every other peak within ``active`` of it (see ``_near_peaks``)."""
+        if self._model is not None:
+            return self._model
+        A, B, C, D, gamma, active = self.A, self.B, self.C, self.D, self.value, self.active
+        peaks = list(self.candidates)
+        if self.resp is not None:
+            peaks += _near_peaks(A, B, C, D, self.resp, gamma * (1 - NEAR_RTOL), self.d_gain, peaks,
+                                 self.top_frequency)
+        peaks.sort(key=lambda p: -p[1])
+        out: list[Peak] = []
+        for omega, value in peaks:
+            if value < (1 - active) * gamma or any(
+                    omega == q.omega or (np.isfinite(q.omega) and abs(omega - q.omega) <= 1e-3 * q.omega)
+                    for q in out):
+                continue
+            peak = _peak_at(A, B, C, D, omega)
+            if peak.value >= (1 - active) * gamma:
+                out.append(peak)
+        self._model = out
+        return out
+
+
+def channel_peaks(A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, **options) -> list[Peak]:
+    """Peaks of sigma_max(C (j omega - A)^{-1} B + D) for a stable A, the global one first."""
+    return ChannelPeaks(A, B, C, D, poles, warm, modal=modal, **options).model_peaks()

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from indihinf.errors import InputError
-from indihinf.synth.structured.peaks import channel_peaks, modal_basis
+from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
 from indihinf.synth.structured.structure import AugmentedPlant, ControllerStructure
 
 
@@ -45,31 +45,72 @@ class Goal:
 
 @dataclass
 class Evaluation:
-    """Everything the optimiser needs at one parameter point x (see ``TuningProblem.evaluate``)."""
+    """Everything the optimiser needs at one parameter point x (see ``TuningProblem.evaluate``).
+
+    Goal values are certified on construction; the model (every active peak of every goal and the block
+    constraints, each a "piece" with its subgradient) is built on first use: a line search only needs the
+    values of its trial points."""
 
     x: np.ndarray
     theta: np.ndarray
     stable: bool
     abscissa: float                       # closed-loop spectral abscissa, rad/s
     goal_values: np.ndarray               # inf when unstable
-    goal_grads: np.ndarray                # gradient of each goal at its global peak (rows)
+    goal_hard: np.ndarray                 # which goals are hard (<= 1)
+    block_values: np.ndarray              # block constraints (<= 0 wanted): block abscissae, upper bounds
     goal_peaks: list = field(default_factory=list)   # peak frequencies per goal (warm start)
-    piece_values: np.ndarray = None       # every active peak of every goal, and block constraints
-    piece_grads: np.ndarray = None
-    piece_goal: np.ndarray = None         # index of the goal, -1 for a block-pole constraint
-    piece_hard: np.ndarray = None
-    block_abscissa: float = -np.inf       # max over constrained blocks (<= 0 wanted)
+    model_source: object = None           # callable returning the model (see ``_model``)
+    _model_data: tuple | None = None
 
     @property
     def soft_max(self) -> float:
-        vals = self.piece_values[~self.piece_hard]
+        vals = self.goal_values[~self.goal_hard]
         return float(vals.max()) if vals.size else 0.0
 
     @property
     def hard_max(self) -> float:
-        """max over hard pieces of (value - 1) for goals and the block abscissa; <= 0 is feasible."""
-        vals = self.piece_values[self.piece_hard]
+        """max over hard goals of (value - 1) and over block constraints; <= 0 is feasible."""
+        vals = np.concatenate([self.goal_values[self.goal_hard] - 1.0, self.block_values])
         return float(vals.max()) if vals.size else -np.inf
+
+    @property
+    def block_abscissa(self) -> float:
+        return float(self.block_values.max()) if self.block_values.size else -np.inf
+
+    def _model(self) -> tuple:
+        if self._model_data is None:
+            self._model_data = self.model_source()
+        return self._model_data
+
+    def materialize(self) -> Evaluation:
+        """Build the model now and drop the closure (results cross process boundaries)."""
+        self._model()
+        self.model_source = None
+        return self
+
+    @property
+    def piece_values(self) -> np.ndarray:
+        """Value of each piece: a goal's peak (minus 1 for a hard goal) or a block constraint."""
+        return self._model()[0]
+
+    @property
+    def piece_goal(self) -> np.ndarray:
+        """Index of the goal of each piece, -1 for a block constraint."""
+        return self._model()[1]
+
+    @property
+    def piece_hard(self) -> np.ndarray:
+        return self._model()[2]
+
+    @property
+    def piece_grads(self) -> np.ndarray:
+        """Gradient of each piece (rows), in the optimiser's coordinates x."""
+        return self._model()[3]
+
+    @property
+    def goal_grads(self) -> np.ndarray:
+        """Gradient of each goal at its global peak (rows)."""
+        return self._model()[4]
 
 
 class _Reparam:
@@ -237,51 +278,69 @@ class TuningProblem:
         else:
             poles, modal = np.zeros(0, complex), None
         alpha = float(poles.real.max()) if poles.size else -np.inf
-        n_goals = len(self.goals)
-        nxf = x.size
+        n_goals, nxf = len(self.goals), x.size
         b_vals, b_grads = self._block_pieces(theta, dtheta)
+        goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
         margin = STABILITY_RTOL * max(1.0, float(np.abs(poles).max())) if poles.size else 0.0
         if alpha >= -self.min_decay - margin:
+            empty = (np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, nxf)), np.zeros((n_goals, nxf)))
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
-                              goal_grads=np.zeros((n_goals, nxf)), piece_values=np.zeros(0),
-                              piece_grads=np.zeros((0, nxf)), piece_goal=np.zeros(0, int),
-                              piece_hard=np.zeros(0, bool), block_abscissa=max(b_vals, default=-np.inf))
-        values, grads, owner, hard = [], [], [], []
-        goal_values, goal_grads, goal_peaks = np.zeros(n_goals), np.zeros((n_goals, nxf)), []
-        n = A.shape[0]
-        eye = np.eye(n)
+                              goal_hard=goal_hard, block_values=np.array(b_vals), _model_data=empty)
+        channels = []
         for k, goal in enumerate(self.goals):
             zi, wi = list(goal.z), list(goal.w)
             Bg, Cg, Dg = B[:, wi], goal.scale * C[zi], goal.scale * D[np.ix_(zi, wi)]
-            peaks = channel_peaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal)
-            goal_peaks.append([p.omega for p in peaks if np.isfinite(p.omega)])
-            for j, pk in enumerate(peaks):
-                M = 1j * pk.omega * eye - A if np.isfinite(pk.omega) else None
+            channels.append((zi, wi, Bg, Cg, ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (),
+                                                          modal=modal)))
+        goal_values = np.array([c[4].value for c in channels])
+
+        def model():
+            return self._model(theta, dtheta, A, poles, modal, Bv, Dzv, Cy, Dyw, channels, b_vals, b_grads, nxf)
+
+        return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=goal_values, goal_hard=goal_hard,
+                          block_values=np.array(b_vals), goal_peaks=[c[4].warm for c in channels],
+                          model_source=model)
+
+    def _model(self, theta, dtheta, A, poles, modal, Bv, Dzv, Cy, Dyw, channels, b_vals, b_grads, nxf):
+        """Every piece of the max function with its subgradient (formula of the module docstring)."""
+        values, owner, hard, grads = [], [], [], []
+        goal_grads = np.zeros((len(self.goals), nxf))
+        n = A.shape[0]
+        eye = np.eye(n)
+        if modal is not None:  # gradient factors in modal coordinates: no linear solve per piece
+            _, V, Vinv, _ = modal
+            VinvBv, CyV = Vinv @ Bv, Cy @ V
+        for k, (goal, (zi, wi, Bg, Cg, channel)) in enumerate(zip(self.goals, channels)):
+            Dz, Dw = goal.scale * Dzv[zi], Dyw[:, wi]
+            if modal is not None:
+                CgV, VinvBg = Cg @ V, Vinv @ Bg
+            for j, pk in enumerate(channel.model_peaks()):
+                finite = np.isfinite(pk.omega)
+                M = 1j * pk.omega * eye - A if finite and modal is None else None
+                r = 1.0 / (1j * pk.omega - poles) if finite and modal is not None else None
                 for d, (value, u, v) in enumerate(pk.directions):
-                    if M is not None:
-                        row = np.linalg.solve(M.T, (u.conj() @ Cg))
-                        a = row @ Bv + u.conj() @ (goal.scale * Dzv[zi])
-                        b = Cy @ np.linalg.solve(M, Bg @ v) + Dyw[:, wi] @ v
+                    if r is not None:
+                        a = ((u.conj() @ CgV) * r) @ VinvBv + u.conj() @ Dz
+                        b = CyV @ (r * (VinvBg @ v)) + Dw @ v
+                    elif M is not None:
+                        a = np.linalg.solve(M.T, (u.conj() @ Cg)) @ Bv + u.conj() @ Dz
+                        b = Cy @ np.linalg.solve(M, Bg @ v) + Dw @ v
                     else:
-                        a = u.conj() @ (goal.scale * Dzv[zi])
-                        b = Dyw[:, wi] @ v
+                        a, b = u.conj() @ Dz, Dw @ v
                     g = self._chain(np.real(np.outer(a, b)), theta, dtheta)
                     if j == 0 and d == 0:
-                        goal_values[k], goal_grads[k] = pk.value, g
+                        goal_grads[k] = g
                     values.append(value - (1.0 if goal.hard else 0.0))
-                    grads.append(g)
                     owner.append(k)
                     hard.append(goal.hard)
-        for v, g in zip(b_vals, b_grads):
-            values.append(v)
-            grads.append(g)
-            owner.append(-1)
-            hard.append(True)
-        return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=goal_values,
-                          goal_grads=goal_grads, goal_peaks=goal_peaks, piece_values=np.array(values),
-                          piece_grads=np.array(grads).reshape(len(values), nxf), piece_goal=np.array(owner),
-                          piece_hard=np.array(hard, dtype=bool), block_abscissa=max(b_vals, default=-np.inf))
+                    grads.append(g)
+        values += b_vals
+        owner += [-1] * len(b_vals)
+        hard += [True] * len(b_vals)
+        grads += b_grads
+        return (np.array(values), np.array(owner, dtype=int), np.array(hard, dtype=bool),
+                np.array(grads).reshape(len(grads), nxf), goal_grads)
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
         """Real parts of the rightmost closed-loop poles (within ``active`` x scale) and their gradients:
