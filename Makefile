@@ -26,6 +26,7 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out results/bench
+	$(PY) -m benchmarks.structured --out results/bench
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check indihinf cli tests benchmarks

@@ -18,7 +18,7 @@ plant:
   gravity_m_s2: 9.81
   inner_loop:
     config: attitude.yaml # the attitude design closed inside (Fig. 8)
-    controller: pd        # 'reduced' once the structured synthesis has written it (set synth: to its synth.json)
+    controller: pd        # or 'reduced' (designed from attitude.yaml on the fly: G(s) of order 11, as in the paper)
 templates:                # Table II
   We: {Ms: 2.0, omega_b_hz: 0.1, eps: 1.0e-4}
   Md: 10.0

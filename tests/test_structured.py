@@ -241,3 +241,25 @@ def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
     result = tune(plant, output_feedback_structure(plant, plant.nx), [Goal("T_wz", (0, 1), (0, 1))],
                   starts=6, seed=0)
     assert result.gamma <= 1.01 * lmi.gamma
+
+
+def test_parameter_bounds_are_respected(write_config, tmp_path):
+    """controllers.structured.<name>.blocks.<block>.bounds: the tuned K_Omega pole stays in [5, 50] rad/s and
+    the outer high-frequency gain b1 below 8 (the unbounded design has a0 ~ 0 and b1 ~ 10)."""
+    path = write_config("bounded.yaml", "K_mu: {type: first_order, input: e, start: {b1: 10.7, b0: 107.0, a0: 10.0}}",
+                        "K_mu: {type: first_order, input: e, start: {b1: 7.0, b0: 70.0, a0: 10.0}, "
+                        "bounds: {b1: [null, 8.0]}}")
+    text = path.read_text().replace(
+        "K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 28.0, b0: 280.0, a0: 10.0}}",
+        "K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 28.0, b0: 280.0, a0: 10.0}, "
+        "bounds: {a0: [5.0, 50.0]}}")
+    path.write_text(text)
+    config = load_design_config(path)
+    from indihinf.synth.structured import from_config
+
+    plant = build_loop_model(config, path).design
+    structure, goals, _ = from_config(config.controllers.structured["reduced"], plant)
+    result = tune(plant, structure, goals, starts=3, seed=0, workers=1)
+    assert 5.0 - 1e-9 <= result.blocks["K_Omega"]["a0"] <= 50.0 + 1e-9
+    assert result.blocks["K_mu"]["b1"] <= 8.0 + 1e-9
+    assert result.hard_satisfied

@@ -163,8 +163,6 @@ def test_position_design_plant_has_order_11_with_a_second_order_attitude_control
     The 2nd-order attitude controller here is the PD of Table I with a first-order roll-off (1/500 s) on
     each of its two inputs, written in the synth.json format the position config reads.
     """
-    from indihinf.config import load_design_config
-    from indihinf.lti.loops import build_loop_model
 
     tau = 1 / 500
     K_angle, K_rate = 10.7, 28.0  # Table I PD (configs/attitude.yaml)
@@ -174,10 +172,26 @@ def test_position_design_plant_has_order_11_with_a_second_order_attitude_control
     (tmp_path / "attitude").mkdir()
     (tmp_path / "attitude" / "synth.json").write_text(json.dumps({"controllers": {"second": {
         "continuous": second_order}}}))
+    model = _position_model(tmp_path, "controller: second\n    synth: attitude/synth.json")
+    assert model.design_plant_order == 11
+
+
+def _position_model(tmp_path, inner_controller: str):
+    """The loop model of position.yaml with its inner-loop controller line replaced."""
+    from indihinf.config import load_design_config
+    from indihinf.lti.loops import build_loop_model
+
     text = (CONFIGS / "position.yaml").read_text()
     text = text.replace("config: attitude.yaml", f"config: {CONFIGS / 'attitude.yaml'}")
-    text = text.replace("controller: pd", "controller: second\n    synth: attitude/synth.json")
+    text = text.replace("controller: pd ", inner_controller + " ", 1)
     path = tmp_path / "position.yaml"
     path.write_text(text)
-    model = build_loop_model(load_design_config(path), path)
-    assert model.design_plant_order == 11
+    return build_loop_model(load_design_config(path), path)
+
+
+def test_position_config_can_close_the_reduced_attitude_design_inside(tmp_path):
+    """plant.inner_loop.controller: reduced without a synth.json designs the attitude config's structured
+    controller (seeded) on the fly: G(s) of the guidance loop then has order 11 (paper Sec. IV-B: the
+    stabilisation loop of order 5, two integrators, two H(s) filters)."""
+    model = _position_model(tmp_path, "controller: reduced")
+    assert model.design_plant_order == 11 and model.inner_controller == "reduced"

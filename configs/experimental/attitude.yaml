@@ -24,6 +24,16 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+  structured:
+    reduced:
+      # K(s) = K_Omega(s) [K_mu(s), -1] with two first-order blocks, started from the PD above
+      blocks:
+        K_mu: {type: first_order, input: e, start: {b1: 5.2, b0: 52, a0: 10.0}}
+        K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 13.3, b0: 133, a0: 10.0}}
+      output: K_Omega
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      starts: 10
+      seed: 0
 discretization:
   rate_hz: 500.0
 analysis:

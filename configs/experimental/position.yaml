@@ -29,6 +29,16 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+  structured:
+    reduced:
+      # K(s) = K_v(s) [K_xi(s), -1] with two first-order blocks, started from the PD above
+      blocks:
+        K_xi: {type: first_order, input: e, start: {b1: 0.8, b0: 0.8, a0: 1.0}}
+        K_v: {type: first_order, input: K_xi - rate, start: {b1: 1.8, b0: 1.8, a0: 1.0}}
+      output: K_v
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      starts: 10
+      seed: 0
 discretization:
   rate_hz: 500.0
 analysis:

@@ -37,8 +37,10 @@ class InnerLoopConfig(_Strict):
     """The closed attitude loop inside the position design plant (Fig. 8).
 
     ``config`` is the attitude design configuration (relative to this file); ``controller`` names one of
-    its controllers. A PD is built from that configuration directly; any other controller is read from
-    ``synth`` (a ``synth.json`` written by ``indihinf synth`` for that attitude configuration).
+    its controllers. The PD and the structured controllers (``controllers.structured``) are built from that
+    configuration directly (the structured ones tuned with their seed); any controller can instead be read
+    from ``synth`` (a ``synth.json`` written by ``indihinf synth`` for that attitude configuration), which
+    ``full`` needs.
     """
 
     config: str
@@ -118,7 +120,8 @@ class BlockConfig(_Strict):
     * ``gain``: k (static);  ``first_order``: (b1 s + b0) / (s + a0);  ``pid``: Kp + Ki/s + Kd s/(Tf s + 1);
       ``state_space``: an ``order``-th order block (real modal form, see synth/structured/blocks.py).
     * ``input``: a linear combination of measurements (``e``, ``rate``) and other blocks, e.g. ``K_mu - rate``.
-    * ``start``: start values (the given start of the multi-start search); ``fixed``: parameters kept there.
+    * ``start``: start values (the given start of the multi-start search); ``fixed``: parameters kept there;
+      ``bounds``: ``{parameter: [lower, upper]}`` (``null`` for an open side), e.g. ``{a0: [0, 200]}``.
     * ``poles``: ``stable_or_integrating`` (default, for controllers meant to fly), ``stable`` or ``any``.
     """
 
@@ -126,19 +129,25 @@ class BlockConfig(_Strict):
     input: str
     start: dict[str, float] = Field(default_factory=dict)
     fixed: list[str] = Field(default_factory=list)
+    bounds: dict[str, tuple[float | None, float | None]] = Field(default_factory=dict)
     poles: Literal["any", "stable_or_integrating", "stable"] = "stable_or_integrating"
     order: Annotated[int, Field(ge=1, le=20)] | None = None
 
     @model_validator(mode="after")
     def _keys_match_type(self) -> BlockConfig:
         allowed = BLOCK_START_KEYS[self.type]
-        for key in list(self.start) + list(self.fixed):
+        for key in list(self.start) + list(self.fixed) + list(self.bounds):
             if key not in allowed:
                 raise ValueError(f"'{key}' is not a parameter of a {self.type} block "
                                  f"(parameters: {', '.join(allowed) or 'none by name'})")
         for key, value in self.start.items():
             if not math.isfinite(value):
                 raise ValueError(f"start value {key} must be finite")
+        if "b0" in self.bounds:
+            raise ValueError("b0 cannot be bounded (the first-order block is tuned in a0, b1 and b0 - a0 b1)")
+        for key, (lo, hi) in self.bounds.items():
+            if lo is not None and hi is not None and not lo < hi:
+                raise ValueError(f"bounds of {key}: the lower bound {lo} must be below the upper {hi}")
         if (self.type == "state_space") != (self.order is not None):
             raise ValueError("'order' is required for a state_space block and only for it")
         if self.type == "pid" and self.start.get("Tf", 0.01) <= 0:

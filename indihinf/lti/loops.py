@@ -128,10 +128,14 @@ def inner_attitude_loop(config: DesignConfig, config_path: Path | None) -> tuple
     if ref.controller == "pd" and ref.synth is None:
         pd = att.controllers.pd
         controller = cascaded_pd(pd.K_angle, pd.K_rate)
+    elif ref.synth is None and ref.controller in att.controllers.structured:
+        controller = _structured_attitude_controller(att, att_path, ref.controller)
     else:
         if ref.synth is None:
-            raise InputError(f"plant.inner_loop.synth: controller '{ref.controller}' is designed by "
-                             f"'indihinf synth {att_path}': name the synth.json it wrote")
+            raise InputError(f"plant.inner_loop.controller: '{ref.controller}' is neither 'pd' nor a structured "
+                             f"controller of {att_path} (controllers.structured: "
+                             f"{sorted(att.controllers.structured)}); for 'full', name the synth.json that "
+                             f"'indihinf synth {att_path}' wrote in plant.inner_loop.synth")
         synth_path = resolve_relative(config_path, ref.synth)
         if not synth_path.is_file():
             raise InputError(f"plant.inner_loop.synth: {synth_path} does not exist "
@@ -143,6 +147,20 @@ def inner_attitude_loop(config: DesignConfig, config_path: Path | None) -> tuple
                              f"(it has {sorted(data.get('controllers', {}))})")
         controller = Controller.from_dict(entry["continuous"])
     return attitude_closed_loop(att, controller), ref.controller
+
+
+def _structured_attitude_controller(att: DesignConfig, att_path: Path, name: str) -> Controller:
+    """A structured controller of the attitude config, designed here (seeded, so the same every time):
+    a position config can name it without a synth.json."""
+    from indihinf.synth.structured import from_config
+    from indihinf.synth.structured.optimizer import OptimizerOptions
+    from indihinf.synth.structured.tune import tune
+
+    spec = att.controllers.structured[name]
+    plant = build_loop_model(att, att_path).design
+    structure, goals, _ = from_config(spec, plant, att.residualize_above_rad_s)
+    return tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, min_decay=spec.min_decay_rad_s,
+                options=OptimizerOptions(max_iter=spec.max_iterations)).controller
 
 
 def frequency_response(sys: ct.StateSpace, output: str, input: str, omega: np.ndarray) -> np.ndarray:

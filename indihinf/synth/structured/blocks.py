@@ -60,6 +60,23 @@ class TunableBlock:
                              f"its bounds [{self.lower[k]:g}, {self.upper[k]:g}]")
         object.__setattr__(self, "initial", init)
 
+    def set_bounds(self, bounds: dict[str, tuple[float | None, float | None]]) -> TunableBlock:
+        """Tighten parameter bounds, by parameter name (None: keep that side); the start must lie inside."""
+        lower, upper = self.lower.copy(), self.upper.copy()
+        for key, (lo, hi) in bounds.items():
+            if key not in self.parameter_names:
+                raise InputError(f"block {self.name}: cannot bound {key!r}; "
+                                 f"parameters: {', '.join(self.parameter_names)}")
+            k = self.parameter_names.index(key)
+            lower[k] = lower[k] if lo is None else max(lower[k], float(lo))
+            upper[k] = upper[k] if hi is None else min(upper[k], float(hi))
+            if not lower[k] <= self.initial[k] <= upper[k]:
+                raise InputError(f"block {self.name}: start value {key} = {self.initial[k]:g} is outside its bounds "
+                                 f"[{lower[k]:g}, {upper[k]:g}]")
+        object.__setattr__(self, "lower", lower)
+        object.__setattr__(self, "upper", upper)
+        return self
+
     @property
     def n_params(self) -> int:
         return len(self.parameter_names)

@@ -14,6 +14,10 @@ from indihinf.synth.structured.structure import ControllerStructure
 
 
 def _block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
+    return _unbounded_block(name, spec, max_pole_rad_s).set_bounds(dict(spec.bounds))
+
+
+def _unbounded_block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
     start, fixed = spec.start, {k: spec.start.get(k) for k in spec.fixed}
     if any(v is None for v in fixed.values()):
         missing = next(k for k, v in fixed.items() if v is None)

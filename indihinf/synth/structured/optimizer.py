@@ -296,7 +296,7 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
     x = ev.x
     offsets, used, _, _ = _progress_pieces(ev, mu, options.active)
     while radius >= options.gs_min_radius:
-        window = options.certificate_window * max(1.0, abs(f))
+        window = options.certificate_window * max(abs(f), 1e-300)
         grads = [ev.piece_grads[k] for k in np.flatnonzero(used & (offsets >= offsets.max() - window))]
         for _ in range(min(x.size + 1, options.gs_samples)):
             u = rng.normal(size=x.size)
@@ -309,7 +309,7 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
                 grads.append(ev_s.piece_grads[k])
         g = min_norm_element(np.array(grads))
         gnorm = float(np.linalg.norm(g))
-        if gnorm <= options.gs_tol * max(1.0, abs(f)):
+        if gnorm <= options.gs_tol * max(abs(f), 1e-300):
             radius *= 0.1
             continue
         d = -g * (radius / gnorm)
@@ -358,7 +358,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
         d, lam_used, decrease = _step(offsets[used], ev.piece_grads[used], H)
         lam = np.zeros(used.size)
         lam[used] = lam_used
-        scale = max(1.0, abs(f))
+        scale = max(abs(f), 1e-300)
         if decrease < options.tol * scale:
             if failures == 0 and not first:
                 H, failures = _initial_metric(x, ev.piece_grads), 1
@@ -400,7 +400,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
         offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
         history.append(ev.soft_max + mu * max(ev.hard_max, 0))
         if len(history) > options.stall_iter and \
-                history[-options.stall_iter - 1] - history[-1] < options.stall_tol * max(1.0, abs(history[-1])):
+                history[-options.stall_iter - 1] - history[-1] < options.stall_tol * max(abs(history[-1]), 1e-300):
             status = "stalled"
             break
     cert = certificate(ev, options.certificate_window, decrease)

@@ -1,0 +1,149 @@
+"""``make bench``, structured synthesis: wall time and gamma of the configs' ``reduced`` designs, and COMPleib.
+
+* attitude ``reduced`` (10 starts on the machine's cores): median wall time of several runs, and on one core;
+* position ``reduced``: one run;
+* COMPleib static output feedback (10 starts, seed 0) against HIFOO 3.5 (index.json: gamma and time on
+  this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilised and
+  we did not, time per plant beside HIFOO's;
+* full order on the regular COMPleib plants (D12, D21 full rank, so the LMI optimum is attained by a
+  finite controller) against the LMI synthesis of the design core.
+
+Every gamma is the one ``tune`` recomputes from the returned controller. Writes results/bench/structured.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from indihinf.config import load_design_config
+from indihinf.lti.loops import build_loop_model
+from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.plant import load_plant_file
+from indihinf.synth.lmi import lmi_hinf_synthesis
+from indihinf.synth.structured import from_config
+from indihinf.synth.structured.optimizer import OptimizerOptions
+from indihinf.synth.structured.problem import Goal
+from indihinf.synth.structured.structure import output_feedback_structure
+from indihinf.synth.structured.tune import tune
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPLEIB = ROOT / "tests" / "data" / "compleib"
+REGULAR_FULL_ORDER = ("AC4", "AC8", "DIS5")
+# gammas below this are "zero" (exact disturbance decoupling, COMPleib AC1: HIFOO 1e-8, us 1e-19); their
+# ratio is taken at this floor, or one such plant would dominate the geometric mean
+GAMMA_FLOOR = 1e-6
+
+
+def _config_design(name: str, workers: int | None):
+    path = ROOT / "configs" / name
+    cfg = load_design_config(path)
+    plant = build_loop_model(cfg, path).design
+    spec = cfg.controllers.structured["reduced"]
+    structure, goals, _ = from_config(spec, plant, cfg.residualize_above_rad_s)
+    t0 = time.perf_counter()
+    result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
+                  options=OptimizerOptions(max_iter=spec.max_iterations))
+    return time.perf_counter() - t0, result
+
+
+def _goal(plant) -> list[Goal]:
+    return [Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)))]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--compleib", nargs="*", help="COMPleib plants (default: all in index.json)")
+    parser.add_argument("--starts", type=int, default=10)
+    args = parser.parse_args()
+    warnings.simplefilter("ignore")
+    report = {"machine": {"python": platform.python_version(), "processor": platform.machine(),
+                          "cores": os.cpu_count()}, "repeats": args.repeats}
+
+    runs = [_config_design("attitude.yaml", None) for _ in range(args.repeats)]
+    serial = [_config_design("attitude.yaml", 1) for _ in range(max(1, args.repeats // 2))]
+    best = runs[0][1]
+    report["attitude_reduced"] = {
+        "starts": len(best.starts), "workers": best.workers,
+        "wall_s_median": statistics.median(t for t, _ in runs), "wall_s_runs": [t for t, _ in runs],
+        "wall_s_one_core_median": statistics.median(t for t, _ in serial),
+        "gamma": best.gamma, "goals": {k: g.value for k, g in best.goals.items()},
+        "blocks": best.blocks, "iterations": best.iterations,
+        "certificate": best.certificate.to_dict(),
+        "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (REFERENCE.md)",
+    }
+    print(f"attitude reduced: gamma {best.gamma:.6g}, {len(best.starts)} starts, median "
+          f"{report['attitude_reduced']['wall_s_median']:.2f} s on {best.workers} cores, "
+          f"{report['attitude_reduced']['wall_s_one_core_median']:.2f} s on one")
+    t_pos, pos = _config_design("position.yaml", None)
+    report["position_reduced"] = {"wall_s": t_pos, "gamma": pos.gamma,
+                                  "goals": {k: g.value for k, g in pos.goals.items()}, "blocks": pos.blocks}
+    print(f"position reduced: gamma {pos.gamma:.6g} in {t_pos:.2f} s")
+
+    index = json.loads((COMPLEIB / "index.json").read_text())["plants"]
+    sof, ratios = {}, []
+    for name in args.compleib or index:
+        plant = load_plant_file(COMPLEIB / f"{name}.npz")
+        ref = index[name]
+        entry = {"hifoo_gamma": ref.get("hifoo_static_gamma"), "hifoo_time_s": ref.get("hifoo_time_s")}
+        t0 = time.perf_counter()
+        try:
+            r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=args.starts, seed=0)
+            entry.update(gamma=r.gamma, stabilising=True)
+        except Exception as exc:  # a benchmark reports failures, it does not stop on them
+            entry.update(gamma=None, stabilising=False, error=str(exc))
+        entry["time_s"] = time.perf_counter() - t0
+        if entry["gamma"] is not None and entry["hifoo_gamma"]:
+            entry["ratio"] = max(entry["gamma"], GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)
+            ratios.append(entry["ratio"])
+        if entry["hifoo_time_s"]:
+            entry["time_ratio"] = entry["time_s"] / entry["hifoo_time_s"]
+        sof[name] = entry
+        print(f"SOF {name:6s} gamma {entry['gamma']} HIFOO {entry['hifoo_gamma']} ratio {entry.get('ratio')} "
+              f"time {entry['time_s']:.2f} s (HIFOO {entry['hifoo_time_s']} s)")
+    missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilising"]]
+    time_ratios = [e["time_ratio"] for e in sof.values() if "time_ratio" in e]
+    report["compleib_static"] = {
+        "starts": args.starts, "seed": 0, "gamma_floor": GAMMA_FLOOR, "plants": sof,
+        "geomean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None,
+        "worst_ratio": max(ratios) if ratios else None,
+        "worse_than_1.05": [n for n, e in sof.items() if e.get("ratio", 0) > 1.05],
+        "hifoo_stabilised_we_did_not": missed,
+        "median_time_ratio_over_hifoo": statistics.median(time_ratios) if time_ratios else None,
+        "total_time_s": sum(e["time_s"] for e in sof.values()),
+        "hifoo_total_time_s": sum(e["hifoo_time_s"] or 0 for e in sof.values()),
+    }
+    print(f"SOF geomean ratio {report['compleib_static']['geomean_ratio']}, worst "
+          f"{report['compleib_static']['worst_ratio']}, missed {missed}")
+
+    full = {}
+    for name in REGULAR_FULL_ORDER:
+        plant = load_plant_file(COMPLEIB / f"{name}.npz")
+        t0 = time.perf_counter()
+        lmi = lmi_hinf_synthesis(*plant.matrices())
+        t_lmi = time.perf_counter() - t0
+        cl = closed_loop(*plant.matrices(), lmi.AK, lmi.BK, lmi.CK, lmi.DK)
+        g_lmi = hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+        t0 = time.perf_counter()
+        r = tune(plant, output_feedback_structure(plant, plant.nx), _goal(plant), starts=6, seed=0)
+        full[name] = {"nx": plant.nx, "gamma_structured": r.gamma, "time_s": time.perf_counter() - t0,
+                      "gamma_lmi": g_lmi, "lmi_s": t_lmi, "ratio": r.gamma / g_lmi}
+        print(f"full order {name}: structured {r.gamma:.6g} vs LMI {g_lmi:.6g} (ratio {r.gamma / g_lmi:.4f})")
+    report["compleib_full_order_regular"] = full
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "structured.json").write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {args.out / 'structured.json'}")
+
+
+if __name__ == "__main__":
+    main()
