@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -48,8 +49,11 @@ def synth(
     from indihinf.synth.output import summary_markdown, write_synth_outputs
 
     try:
-        if order != "full" and not (order.isdigit()):
+        if order != "full" and not re.fullmatch(r"[0-9]+", order):
             raise InputError(f"--order {order!r}: give 'full' or a non-negative integer")
+        if source.suffix not in (".npz", ".mat") and (order != "full" or starts != 10 or seed != 0):
+            raise InputError("--order, --starts and --seed are for plant files; a config sets them in "
+                             "controllers.structured.<name> (starts, seed)")
         if source.suffix in (".npz", ".mat"):
             result = synthesize_plant(load_plant_file(source), str(source),
                                       order=order if order == "full" else int(order), starts=starts, seed=seed)

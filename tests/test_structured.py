@@ -20,7 +20,7 @@ from indihinf.lti.loops import build_loop_model
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
-from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock
+from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain
 from indihinf.synth.structured.problem import Goal, TuningProblem
 from indihinf.synth.structured.structure import ControllerStructure, output_feedback_structure
 from indihinf.synth.structured.tune import start_points, tune
@@ -103,9 +103,9 @@ def test_mimo_state_space_subgradient_matches_finite_differences():
     problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", tuple(range(plant.nz)),
                                                                       tuple(range(plant.nw)))])
     result = tune(plant, structure, list(problem.goals), starts=2, seed=0, workers=1)
-    x = problem.x_from_theta(result.theta) + 1e-3 * np.random.default_rng(0).normal(size=problem.n_free)
+    x = problem.x_from_theta(result.theta) + 1e-2 * np.random.default_rng(0).normal(size=problem.n_free)
     ev = problem.evaluate(x)
-    assert ev.stable
+    assert ev.stable and _away_from_kinks(problem, x)
     fd = _central_differences(problem, x, 0)
     assert np.allclose(ev.goal_grads[0], fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
 
@@ -127,22 +127,89 @@ def test_abscissa_subgradient_matches_finite_differences(attitude_plant):
 
 
 def test_gamma_does_not_depend_on_the_blocks_realisation(attitude_plant):
-    """The tuned 2nd-order attitude controller, entered as a state-space block from three different
-    realisations (similarity transforms), gives the same goal values to 1e-9."""
+    """The tuned 2nd-order attitude controller entered as one state-space block, from similarity-transformed
+    realisations in the full parameterisation (A as given) and in the modal one (brought to 2x2 real modal
+    form): every goal value equals the tuned ones to 1e-9."""
     structure = _cascade(attitude_plant)
     result = tune(attitude_plant, structure, _eq5_goals(attitude_plant), starts=1, seed=0, workers=1)
     K = result.controller
-    ss = ControllerStructure((StateSpaceBlock("K", 2, 2, 1),), {"K": "y"}, {"nu": "K"}, attitude_plant.y)
-    problem = TuningProblem(ss.augment(attitude_plant), ss, _eq5_goals(attitude_plant))
+    expected = [g.value for g in result.goals.values()]
     rng = np.random.default_rng(7)
-    values = []
-    for _ in range(3):
-        T = rng.normal(size=(2, 2)) + 2 * np.eye(2)
-        A, B, C = np.linalg.solve(T, K.A @ T), np.linalg.solve(T, K.B), K.C @ T
-        block = StateSpaceBlock.from_matrices("K", A, B, C, K.D)
-        values.append(problem.evaluate(problem.x_from_theta(block.initial)).goal_values)
-    for v in values:
-        assert np.allclose(v, [g.value for g in result.goals.values()], rtol=1e-9)
+    for form in ("full", "modal"):
+        ss = ControllerStructure((StateSpaceBlock("K", 2, 2, 1, form=form),), {"K": "y"}, {"nu": "K"},
+                                 attitude_plant.y)
+        problem = TuningProblem(ss.augment(attitude_plant), ss, _eq5_goals(attitude_plant))
+        for _ in range(3):
+            T = rng.normal(size=(2, 2)) + 2 * np.eye(2)
+            A, B, C = np.linalg.solve(T, K.A @ T), np.linalg.solve(T, K.B), K.C @ T
+            if form == "full":
+                theta = np.concatenate([A.ravel(), B.ravel(), C.ravel(), K.D.ravel()])
+            else:
+                theta = StateSpaceBlock.from_matrices("K", A, B, C, K.D).initial
+            values = problem.evaluate(problem.x_from_theta(theta)).goal_values
+            assert np.allclose(values, expected, rtol=1e-9), (form, values, expected)
+
+
+def test_min_decay_is_met_by_every_pole_the_controller_moves(attitude_plant):
+    """min_decay = 2 rad/s: the weight's pole at -1.1e-3 rad/s cannot move and is exempt; all others meet it."""
+    structure = _cascade(attitude_plant)
+    result = tune(attitude_plant, structure, _eq5_goals(attitude_plant), starts=2, seed=0, workers=1, min_decay=2.0)
+    K = result.controller
+    poles = np.linalg.eigvals(closed_loop(*attitude_plant.matrices(), K.A, K.B, K.C, K.D).A)
+    weight_pole = -2 * np.pi * 1.8 * 1e-4
+    others = poles[np.abs(poles - weight_pole) > 1e-6]
+    assert np.any(np.abs(poles - weight_pole) < 1e-6)
+    assert others.real.max() <= -2.0 + 1e-6
+
+
+def _random_plant(seed, nx=3, nw=2, nz=2, nu=1, ny=2, d22=True):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(nx, nx))
+    A -= (np.linalg.eigvals(A).real.max() + 0.5) * np.eye(nx)
+    return GeneralizedPlant(A=A, B1=rng.normal(size=(nx, nw)), B2=rng.normal(size=(nx, nu)),
+                            C1=rng.normal(size=(nz, nx)), C2=rng.normal(size=(ny, nx)),
+                            D11=0.1 * rng.normal(size=(nz, nw)), D12=rng.normal(size=(nz, nu)),
+                            D21=rng.normal(size=(ny, nw)), D22=0.3 * rng.normal(size=(ny, nu)) if d22 else
+                            np.zeros((ny, nu)))
+
+
+def test_plant_feedthrough_d22_is_handled_in_gradients_and_verification():
+    plant = _random_plant(3)
+    structure = output_feedback_structure(plant, 1)
+    goal = [Goal("T_wz", (0, 1), (0, 1))]
+    problem = TuningProblem(structure.augment(plant), structure, goal)
+    x = problem.x_from_theta(np.array([-2.0, 0.3, -0.2, 0.5, 0.1, -0.3]))
+    ev = problem.evaluate(x)
+    assert ev.stable and _away_from_kinks(problem, x)
+    assert np.allclose(ev.goal_grads[0], _central_differences(problem, x, 0), rtol=1e-4, atol=1e-8)
+    result = tune(plant, structure, goal, starts=3, seed=0, workers=1)
+    assert not result.notes  # the optimiser's values agree with the independent recomputation
+
+
+def test_upper_bound_only_mapping_has_the_right_derivative():
+    """A gain bounded above only (theta = hi - x^2): gradient through the mapping vs finite differences."""
+    plant = _random_plant(5, ny=1, nw=1, nz=1, d22=False)
+    gain = StaticGain("K", 1, 1, [-1.0]).set_bounds({"k": (None, -0.2)})
+    structure = ControllerStructure((gain,), {"K": "y"}, {"u1": "K"}, plant.y)
+    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", (0,), (0,))])
+    x = problem.x_from_theta(np.array([-1.0]))
+    if not problem.evaluate(x).stable:
+        pytest.skip("random plant not stabilised by k = -1")
+    assert problem.evaluate(x).goal_grads[0] == pytest.approx(_central_differences(problem, x, 0)[0], rel=1e-5)
+    assert problem.reparam.to_theta(x)[0][0] == pytest.approx(-1.0)
+
+
+def test_a_channel_that_is_identically_zero_has_norm_zero():
+    """K S of a zero static gain on a stable plant is 0: no singular Hamiltonian, the start proceeds."""
+    plant = _random_plant(4, d22=False)
+    structure = output_feedback_structure(plant, 0)
+    # z2 = D12 u only (C1 row and D11 row set to zero): the control-sensitivity channel
+    P = GeneralizedPlant(A=plant.A, B1=plant.B1, B2=plant.B2, C1=np.vstack([plant.C1[:1], 0 * plant.C1[1:]]),
+                         C2=plant.C2, D11=np.vstack([plant.D11[:1], 0 * plant.D11[1:]]), D12=plant.D12,
+                         D21=plant.D21, D22=plant.D22)
+    problem = TuningProblem(structure.augment(P), structure, [Goal("KS", (1,), (0, 1))])
+    ev = problem.evaluate(problem.x_from_theta(np.zeros(2)))
+    assert ev.stable and ev.goal_values[0] == 0.0
 
 
 def test_same_seed_same_controller_on_one_or_two_cores():

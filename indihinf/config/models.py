@@ -122,7 +122,7 @@ class BlockConfig(_Strict):
     * ``input``: a linear combination of measurements (``e``, ``rate``) and other blocks, e.g. ``K_mu - rate``.
     * ``start``: start values (the given start of the multi-start search); ``fixed``: parameters kept there;
       ``bounds``: ``{parameter: [lower, upper]}`` (``null`` for an open side), e.g. ``{a0: [0, 200]}``.
-    * ``poles``: ``stable_or_integrating`` (default, for controllers meant to fly), ``stable`` or ``any``.
+    * ``poles``: ``stable_or_integrating`` (default, for controllers meant to fly) or ``any``.
     """
 
     type: Literal["gain", "first_order", "state_space", "pid"]
@@ -130,7 +130,7 @@ class BlockConfig(_Strict):
     start: dict[str, float] = Field(default_factory=dict)
     fixed: list[str] = Field(default_factory=list)
     bounds: dict[str, tuple[float | None, float | None]] = Field(default_factory=dict)
-    poles: Literal["any", "stable_or_integrating", "stable"] = "stable_or_integrating"
+    poles: Literal["stable_or_integrating", "any"] = "stable_or_integrating"
     order: Annotated[int, Field(ge=1, le=20)] | None = None
 
     @model_validator(mode="after")

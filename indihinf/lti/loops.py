@@ -22,7 +22,7 @@ import control as ct
 import numpy as np
 
 from indihinf.config.models import DesignConfig, ScalarTemplate, resolve_relative
-from indihinf.errors import InputError
+from indihinf.errors import DesignError, InputError
 from indihinf.lti import blocks
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.controller import Controller, cascaded_pd
@@ -56,32 +56,31 @@ def _scalar_gain(template: ScalarTemplate, inputs: str, outputs: str, name: str)
     return blocks.gain(k, inputs, outputs, name)
 
 
-def _open_loop(config: DesignConfig, config_path: Path | None, with_filters: bool) -> tuple[ct.StateSpace, str | None]:
-    """Plant nu, d_i, d_o -> angle, rate, with the INDI loop inside."""
+def _open_loop(config: DesignConfig, with_filters: bool, attitude: ct.StateSpace | None = None) -> ct.StateSpace:
+    """Plant nu, d_i, d_o -> angle, rate, with the INDI loop inside (``attitude``: the closed attitude loop
+    of a position design)."""
     plant = config.plant
     if config.loop == "attitude":
         accel = blocks.indi_rotational_loop(plant.tau_m_s, plant.filter.omega_n_rad_s, plant.filter.zeta,
                                             with_filters=with_filters)
-        inner = None
         label = "omega_dot"
     else:
-        attitude, inner = inner_attitude_loop(config, config_path)
         accel = blocks.indi_translational_loop(attitude, plant.filter.omega_n_rad_s, plant.filter.zeta,
                                                plant.gravity_m_s2)
         label = "a"
     rate = blocks.integrator(label, "rate", "int_rate")
     angle = blocks.integrator("rate", "angle", "int_angle")
-    sys = blocks.connect([accel, rate, angle], inputs=["nu", "d_i", "d_o"], outputs=["angle", "rate"],
-                          name="G")
-    return sys, inner
+    return blocks.connect([accel, rate, angle], inputs=["nu", "d_i", "d_o"], outputs=["angle", "rate"], name="G")
 
 
 def build_loop_model(config: DesignConfig, config_path: Path | None = None) -> LoopModel:
     """Design and analysis plants of ``config`` (``config_path`` resolves the inner-loop reference)."""
     templates = config.templates
     we = templates.We
-    design_G, inner = _open_loop(config, config_path, with_filters=config.loop == "position")
-    analysis_G, _ = _open_loop(config, config_path, with_filters=True)
+    # resolved once: a structured inner controller is tuned on the way
+    attitude, inner = inner_attitude_loop(config, config_path) if config.loop == "position" else (None, None)
+    design_G = _open_loop(config, with_filters=config.loop == "position", attitude=attitude)
+    analysis_G = _open_loop(config, with_filters=True, attitude=attitude)
 
     meas = ct.summing_junction(inputs=["angle", "n"], output="y", name="sensor")
     err = ct.summing_junction(inputs=["r", "-y"], output="e", name="error")
@@ -107,7 +106,7 @@ def close_loop(analysis: ct.StateSpace, controller: Controller) -> ct.StateSpace
 
 def attitude_closed_loop(config: DesignConfig, controller: Controller) -> ct.StateSpace:
     """theta_c -> theta of the nominal attitude loop (design model, no noise), the inner loop of Fig. 8."""
-    G, _ = _open_loop(config, None, with_filters=False)
+    G = _open_loop(config, with_filters=False)
     err = ct.summing_junction(inputs=["r", "-angle"], output="e", name="error")
     cl = blocks.connect([G, err, controller.to_ss()], inputs=["r"], outputs=["angle"],
                          ignore_inputs=["d_i", "d_o"], name="attitude_loop")
@@ -158,9 +157,17 @@ def _structured_attitude_controller(att: DesignConfig, att_path: Path, name: str
 
     spec = att.controllers.structured[name]
     plant = build_loop_model(att, att_path).design
-    structure, goals, _ = from_config(spec, plant, att.residualize_above_rad_s)
-    return tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, min_decay=spec.min_decay_rad_s,
-                options=OptimizerOptions(max_iter=spec.max_iterations)).controller
+    where = f"plant.inner_loop: attitude controller '{name}' of {att_path}"
+    try:
+        structure, goals, _ = from_config(spec, plant, att.residualize_above_rad_s, where=f"{att_path}: "
+                                          f"controllers.structured.{name}")
+        result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, min_decay=spec.min_decay_rad_s,
+                      options=OptimizerOptions(max_iter=spec.max_iterations))
+    except DesignError as exc:
+        raise DesignError(f"{where}: {exc}") from None
+    if not result.hard_satisfied:
+        raise DesignError(f"{where}: its hard goals are not met ({'; '.join(result.notes)})")
+    return result.controller
 
 
 def frequency_response(sys: ct.StateSpace, output: str, input: str, omega: np.ndarray) -> np.ndarray:

@@ -1,9 +1,9 @@
 """``indihinf synth``: from a design configuration (or a plant file) to verified, discretised controllers.
 
 For each controller of the configuration the pipeline is the same: obtain the continuous controller
-(PD from its gains, full order by LMIs), re-verify it on the design plant with an independent norm
-routine (eq. 5 goals and the stacked gamma), residualise poles that no 500 Hz loop can run, discretise by
-Tustin and check the sampled loop.
+(PD from its gains, full order by LMIs, structured ones by nonsmooth optimisation), re-verify it on the
+design plant with an independent norm routine (eq. 5 goals and the stacked gamma), residualise poles that
+no 500 Hz loop can run, discretise by Tustin and check the sampled loop.
 """
 
 from __future__ import annotations
@@ -166,21 +166,34 @@ def _structured_info(result: StructuredResult, structure_text: str) -> dict:
     return info
 
 
-def _structured_controller(model: LoopModel, config: DesignConfig, name: str, cfg) -> DesignedController:
+def _structures(model: LoopModel, config: DesignConfig) -> dict:
+    """Every enabled structured controller's structure and goals, built before any synthesis runs, so a
+    mistyped signal fails at once."""
+    return {name: structured_from_config(cfg, model.design, config.residualize_above_rad_s,
+                                         where=f"controllers.structured.{name}")
+            for name, cfg in config.controllers.structured.items() if cfg.enabled}
+
+
+def _structured_controller(model: LoopModel, config: DesignConfig, name: str, built) -> DesignedController:
     """A structured controller of the config: tuned, recomputed, discretised like the others."""
-    structure, goals, text = structured_from_config(cfg, model.design, config.residualize_above_rad_s)
-    result = tune(model.design, structure, goals, starts=cfg.starts, seed=cfg.seed, min_decay=cfg.min_decay_rad_s,
-                  options=OptimizerOptions(max_iter=cfg.max_iterations))
+    cfg = config.controllers.structured[name]
+    structure, goals, text = built
+    try:
+        result = tune(model.design, structure, goals, starts=cfg.starts, seed=cfg.seed,
+                      min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations))
+    except DesignError as exc:
+        raise DesignError(f"controllers.structured.{name}: {exc}") from None
     K = result.controller
     analysis = analyse(model, K)
-    warnings = tuple(result.notes) if not result.hard_satisfied else ()
-    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, text), warnings)
+    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, text),
+                       tuple(result.notes))
 
 
 def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> DesignResult:
     """All controllers of a design configuration, verified and discretised."""
     start = time.perf_counter()
     model = build_loop_model(config, config_path)
+    structures = _structures(model, config)
     designed: dict[str, DesignedController] = {}
 
     pd_cfg = config.controllers.pd
@@ -193,9 +206,8 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> 
     if config.controllers.full.enabled:
         designed["full"] = _full_order_for_sampling(model, config)
 
-    for name, cfg in config.controllers.structured.items():
-        if cfg.enabled:
-            designed[name] = _structured_controller(model, config, name, cfg)
+    for name, built in structures.items():
+        designed[name] = _structured_controller(model, config, name, built)
 
     return DesignResult(source=str(config_path) if config_path else config.name, plant=model.design,
                         controllers=designed, config=config, model=model,

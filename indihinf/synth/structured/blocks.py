@@ -8,12 +8,12 @@ The parameterisations are chosen so that Omega_b is affine in theta wherever pos
 order, state space), so the Jacobian is a constant; only the PID's derivative filter is not.
 
 Pole constraints (``poles``):
-* ``any``: no constraint;
 * ``stable_or_integrating`` (default for controllers meant to fly): block poles in the closed left
   half-plane (an integrator is allowed, an unstable controller pole is not);
-* ``stable``: as above; the closed-loop decay option then keeps the poles off the axis.
+* ``any``: no constraint.
 For the first-order block the constraint is the bound a0 >= 0; for state-space blocks it is a hard
-constraint on the spectral abscissa of A_b, handled by the optimiser like a hard goal.
+constraint on the spectral abscissa of A_b, handled by the optimiser like a hard goal. A gain has no
+poles, and the PID's (0 and -1/Tf, Tf > 0) always satisfy the constraint.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 
 from indihinf.errors import InputError
 
-POLE_CONSTRAINTS = ("any", "stable_or_integrating", "stable")
+POLE_CONSTRAINTS = ("stable_or_integrating", "any")
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,9 @@ class TunableBlock:
         object.__setattr__(self, "upper", upper)
         return self
 
+    # Omega_b affine in theta: the Jacobian is a constant and is computed once
+    affine = True
+
     @property
     def n_params(self) -> int:
         return len(self.parameter_names)
@@ -106,7 +109,15 @@ class TunableBlock:
         """A start for multi-start: the initial values perturbed by factors of about e^(+-1)."""
         theta = self.initial * np.exp(rng.normal(0.0, 1.0, self.n_params)) + 0.1 * rng.normal(size=self.n_params) \
             * (self.initial == 0)
-        theta = np.clip(theta, self.lower, self.upper)
+        return self._admissible(theta)
+
+    def _admissible(self, theta: np.ndarray) -> np.ndarray:
+        """``theta`` moved strictly inside the bounds (on a bound the optimiser's mapping has a zero
+        derivative), fixed parameters restored."""
+        width = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, np.inf)
+        margin = 1e-2 * np.minimum(width, 1.0 + np.abs(theta))
+        inside = np.clip(theta, self.lower + margin, self.upper - margin)
+        theta = np.where(np.isfinite(inside), inside, theta)
         for key, value in self.fixed.items():
             theta[self.parameter_names.index(key)] = float(value)
         return theta
@@ -149,10 +160,7 @@ class StaticGain(TunableBlock):
     def random_start(self, rng):
         if np.any(self.initial):
             return super().random_start(rng)
-        theta = rng.normal(size=self.n_params)
-        for key, value in self.fixed.items():
-            theta[self.parameter_names.index(key)] = float(value)
-        return theta
+        return self._admissible(rng.normal(size=self.n_params))
 
 
 class FirstOrder(TunableBlock):
@@ -202,9 +210,7 @@ class FirstOrder(TunableBlock):
         b1 = b1_init * np.exp(rng.normal(0.0, 0.7))
         b0 = b0_init * np.exp(rng.normal(0.0, 1.0)) if b0_init else rng.normal(0.0, 1.0) * abs(b1) * a0
         theta[:] = a0, b0 - a0 * b1, b1
-        for key, value in self.fixed.items():
-            theta[self.parameter_names.index(key)] = float(value)
-        return np.clip(theta, self.lower, self.upper)
+        return self._admissible(theta)
 
     def describe(self, theta):
         a0, c, b1 = (float(v) for v in theta)
@@ -294,9 +300,7 @@ class StateSpaceBlock(TunableBlock):
         theta[: self._n_a] = [-scale[p[0]] if p[0] == p[1] else rng.normal(0.0, 0.5) * scale[p[0]]
                               for p in self._positions[: self._n_a]]
         theta[self._n_a:] = rng.normal(size=self.n_params - self._n_a)
-        for key, value in self.fixed.items():
-            theta[self.parameter_names.index(key)] = float(value)
-        return theta
+        return self._admissible(theta)
 
     @classmethod
     def from_matrices(cls, name: str, A, B, C, D, *, poles: str = "stable_or_integrating") -> StateSpaceBlock:
@@ -322,6 +326,8 @@ class PID(TunableBlock):
 
         A = diag(0, -1/Tf), B = [1, 1]^T, C = [Ki, -Kd/Tf^2], D = Kp + Kd/Tf.
     """
+
+    affine = False  # Kd / Tf and 1 / Tf
 
     def __init__(self, name: str, Kp: float = 1.0, Ki: float = 0.0, Kd: float = 0.0, Tf: float = 0.01, *,
                  Tf_min: float = 1e-4, fixed: dict | None = None):

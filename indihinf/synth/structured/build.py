@@ -33,21 +33,27 @@ def _unbounded_block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
     return StateSpaceBlock(name, spec.order, 1, 1, poles=spec.poles)
 
 
-def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf
-                ) -> tuple[ControllerStructure, list[Goal], str]:
+def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf,
+                where: str = "controllers.structured") -> tuple[ControllerStructure, list[Goal], str]:
     """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
 
-    ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit).
+    ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit);
+    ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message.
     """
-    blocks = tuple(_block(name, spec, max_pole_rad_s) for name, spec in cfg.blocks.items())
+    try:
+        blocks = tuple(_block(name, spec, max_pole_rad_s) for name, spec in cfg.blocks.items())
+    except InputError as exc:
+        raise InputError(f"{where}: {exc}") from None
     if len(plant.u) != 1:
-        raise DesignError(f"structured controllers of a config drive one plant input; the plant has {list(plant.u)}")
+        raise DesignError(f"{where}: structured controllers of a config drive one plant input; the plant has "
+                          f"{list(plant.u)}")
     try:
         structure = ControllerStructure(blocks, {n: s.input for n, s in cfg.blocks.items()},
                                         {plant.u[0]: cfg.output}, tuple(plant.y))
         structure.augment(plant)  # resolves every signal name now, so a mismatch fails before tuning
-    except InputError as exc:  # a structure that does not fit the plant's signals is a design error (exit 3)
-        raise DesignError(str(exc)) from None
+    except (InputError, DesignError) as exc:
+        # a structure that does not fit the plant's signals cannot be designed: exit code 3, as specified
+        raise DesignError(f"{where}: {exc}") from None
     goals = []
     for name, kind in cfg.goals.items():
         if kind == "off":

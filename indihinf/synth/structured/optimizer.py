@@ -43,7 +43,7 @@ class OptimizerOptions:
     stall_iter: int = 20               # stop when f improved by less than stall_tol (relative) in this many
     stall_tol: float = 1e-6
     penalty: float = 10.0              # mu of the progress function
-    active: float = 0.1                # relative window for active pieces in the certificate
+    active: float = 0.1                # hard pieces within this of their limit take part in the step's model
     max_backtracks: int = 12           # step halvings before the metric is reset (then the run stops)
     certificate_window: float = 1e-3   # pieces within this (relative) of the maximum count as active
     gs_radius: float = 1e-4            # gradient sampling: first radius, relative to |x|
@@ -383,7 +383,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
                 status = "stationary (gradient sampling)" if radius < options.gs_min_radius else "line search failed"
                 break
             H = _initial_metric(accepted.x, accepted.piece_grads)
-            first = True
+            first, decrease = True, np.nan  # no model decrease measured by a gradient-sampling step
             x, ev = accepted.x, accepted
             warm = ev.goal_peaks
             offsets, used, f, hp = _progress_pieces(ev, mu, options.active)

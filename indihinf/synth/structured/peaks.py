@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 GRID_POINTS = 24
+ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would be singular)
 IMAG_RTOL = 1e-4
 NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located by a second level set
 SUBGRID_POINTS = 17  # samples per interval above that level
@@ -266,6 +267,8 @@ def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known:
     soon as the D term is lowered; a few of the highest samples are returned as fixed-frequency pieces,
     the enlarged set of active frequencies of Apkarian & Noll.
     """
+    if level <= ZERO_GAIN:
+        return []
     cross = _hamiltonian_crossings(A, B, C, D, level) if level > d_gain else np.zeros(0)
     edges = np.concatenate([[0.0], cross, [np.inf]])
     found = []
@@ -345,8 +348,9 @@ class ChannelPeaks:
         if self.d_gain > 0:
             peaks.append((np.inf, self.d_gain))
         gamma = max(p[1] for p in peaks)
-        # level-set certification (Bruinsma & Steinbuch 1990)
-        for _ in range(max_iter):
+        # level-set certification (Bruinsma & Steinbuch 1990); a channel that is identically zero (e.g.
+        # K S of a zero controller) has no level set to test
+        for _ in range(max_iter if gamma > ZERO_GAIN else 0):
             cross = _hamiltonian_crossings(A, B, C, D, gamma * (1 + rtol))
             if cross.size == 0:
                 break

@@ -143,8 +143,9 @@ class _Reparam:
         x = th.copy()
         only_lo = np.isfinite(lo)
         only_hi = ~np.isfinite(lo) & np.isfinite(hi)
-        x[only_lo] = np.sqrt(np.maximum(th[only_lo] - lo[only_lo], 0.0))
-        x[only_hi] = np.sqrt(np.maximum(hi[only_hi] - th[only_hi], 0.0))
+        # a start on a bound would sit where d theta / d x = 0 and never move: start just inside instead
+        x[only_lo] = np.sqrt(np.maximum(th[only_lo] - lo[only_lo], 1e-8 * (1 + np.abs(lo[only_lo]))))
+        x[only_hi] = np.sqrt(np.maximum(hi[only_hi] - th[only_hi], 1e-8 * (1 + np.abs(hi[only_hi]))))
         return x
 
     def upper_constraints(self) -> np.ndarray:
@@ -166,6 +167,8 @@ class TuningProblem:
                 raise InputError(f"goal {g.name}: channel indices outside the plant's w/z")
         self.plant, self.structure, self.goals = plant, structure, list(goals)
         self.min_decay = float(min_decay)
+        # plant modes no block sees or moves stay closed-loop poles: exempt from the decay requirement
+        self.fixed_modes = fixed_modes(plant)
         nx, nk = plant.A.shape[0], structure.order
         nv, nb = plant.B2.shape[1], plant.C2.shape[0]
         self.nx, self.nk = nx, nk
@@ -193,7 +196,7 @@ class TuningProblem:
         free = np.concatenate([b.free for b in structure.blocks])
         self.reparam = _Reparam(lower, upper, free, structure.initial())
         # affine blocks have a constant Jacobian; keep it flattened against their slot in Omega
-        self._affine_jac = [None if type(b).__name__ == "PID" else b.jacobian(b.initial).reshape(b.n_params, -1)
+        self._affine_jac = [b.jacobian(b.initial).reshape(b.n_params, -1) if b.affine else None
                             for b in structure.blocks]
         self._flat_slots = [(rows[:, None] * self.omega_shape[1] + cols[None, :]).ravel() for rows, cols in self._slots]
 
@@ -237,29 +240,49 @@ class TuningProblem:
         g = np.concatenate(grads) if grads else np.zeros(0)
         return g[self.reparam.free] * dtheta
 
+    def _fixed_mask(self, lam: np.ndarray) -> np.ndarray:
+        """Which of the closed-loop eigenvalues ``lam`` are the plant's fixed modes (one match per mode)."""
+        fixed = np.zeros(lam.size, dtype=bool)
+        for mode in self.fixed_modes:
+            dist = np.where(fixed, np.inf, np.abs(lam - mode))
+            k = int(np.argmin(dist)) if lam.size else -1
+            if k >= 0 and dist[k] <= 1e-6 * (1 + abs(mode)):
+                fixed[k] = True
+        return fixed
+
+    def _decay_violated(self, poles: np.ndarray, margin: float) -> bool:
+        movable = poles[~self._fixed_mask(poles)]
+        return bool(movable.size and movable.real.max() >= -self.min_decay - margin)
+
+    def _movable(self, lam, L, R):
+        keep = ~self._fixed_mask(lam)
+        return lam[keep], L[:, keep], R[:, keep]
+
     def _block_pieces(self, theta, dtheta):
         """Hard constraint pieces of the blocks: spectral abscissa of each constrained block (<= 0) and the
         upper bounds the parameter mapping leaves out ((theta - hi) / |hi| <= 0), with their gradients."""
         values, grads = [], []
         free_theta = theta[self.reparam.free]
+        lower, upper = self.reparam.lower[self.reparam.free], self.reparam.upper[self.reparam.free]
         for i in self.reparam.upper_constraints():
-            hi = self.reparam.upper[self.reparam.free][i]
+            scale = max(upper[i] - lower[i], abs(upper[i]), 1.0)
             g = np.zeros(dtheta.size)
-            g[i] = dtheta[i] / max(abs(hi), 1e-300)
-            values.append(float((free_theta[i] - hi) / max(abs(hi), 1e-300)))
+            g[i] = dtheta[i] / scale
+            values.append(float((free_theta[i] - upper[i]) / scale))
             grads.append(g)
         for k, (blk, th) in enumerate(zip(self.structure.blocks, self.structure.split(theta))):
             if not blk.needs_abscissa_constraint:
                 continue
             A_b = blk.split(th)[0]
             lam, L, R = _eig_left_right(A_b)
-            i = int(np.argmax(lam.real))
-            G_A = _abscissa_gradient(L[:, i], R[:, i])
-            G_omega = np.zeros(self.omega_shape)
             rows, cols = self._slots[k]
-            G_omega[np.ix_(rows[: blk.order], cols[: blk.order])] = G_A
-            values.append(float(lam[i].real))
-            grads.append(self._chain(G_omega, theta, dtheta))
+            top = lam.real.max()
+            # every pole near the block's abscissa is a piece: when two tie, the max switches between them
+            for i in np.flatnonzero((lam.real >= top - 0.1 * max(1.0, abs(top))) & (lam.imag >= 0)):
+                G_omega = np.zeros(self.omega_shape)
+                G_omega[np.ix_(rows[: blk.order], cols[: blk.order])] = _abscissa_gradient(L[:, i], R[:, i])
+                values.append(float(lam[i].real))
+                grads.append(self._chain(G_omega, theta, dtheta))
         return values, grads
 
     def evaluate(self, x: np.ndarray, warm: list | None = None) -> Evaluation:
@@ -283,7 +306,7 @@ class TuningProblem:
         goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
         margin = STABILITY_RTOL * max(1.0, float(np.abs(poles).max())) if poles.size else 0.0
-        if alpha >= -self.min_decay - margin:
+        if alpha >= -margin or (self.min_decay > 0 and self._decay_violated(poles, margin)):
             empty = (np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, nxf)), np.zeros((n_goals, nxf)))
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
                               goal_hard=goal_hard, block_values=np.array(b_vals), _model_data=empty)
@@ -348,7 +371,12 @@ class TuningProblem:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         Om = self.omega(theta)
         A, _, _, _, Bv, _, Cy, _ = self.closed_loop(Om)
+        if not np.all(np.isfinite(A)):
+            return np.array([np.inf]), np.zeros((1, x.size)), -self.min_decay
         lam, L, R = _eig_left_right(A)
+        lam, L, R = self._movable(lam, L, R)
+        if lam.size == 0:
+            return np.array([-np.inf]), np.zeros((1, x.size)), -self.min_decay
         alpha = lam.real.max()
         tol = active * max(1.0, abs(alpha))
         vals, grads = [], []
@@ -361,8 +389,33 @@ class TuningProblem:
             G_omega = np.real(np.outer((l.conj() @ Bv), (Cy @ r)) / scale)
             vals.append(float(lam[i].real))
             grads.append(self._chain(G_omega, theta, dtheta))
-        needed = -self.min_decay - 10 * STABILITY_RTOL * max(1.0, float(np.abs(lam).max()))
+        needed = -self.min_decay - 10 * STABILITY_RTOL * max(1.0, float(np.abs(lam).max()) if lam.size else 1.0)
         return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
+
+
+def fixed_modes(plant: AugmentedPlant) -> np.ndarray:
+    """Eigenvalues of the plant that no tuned block can reach (uncontrollable from the block outputs) or
+    see (unobservable from the block inputs): PBH test on the balanced plant, so that badly scaled plants
+    (COMPleib PAS: entries 1 to 3e5) are not misjudged."""
+    from scipy.linalg import matrix_balance
+
+    n = plant.A.shape[0]
+    if n == 0:
+        return np.zeros(0, complex)
+    _, (t, _) = matrix_balance(plant.A, permute=False, separate=True)
+    A = plant.A * (1 / t)[:, None] * t[None, :]
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    B, C = plant.B2 / t[:, None], plant.C2 * t[None, :]
+    B = B * (scale / max(np.linalg.norm(B, 2), 1e-300)) if B.size else B
+    C = C * (scale / max(np.linalg.norm(C, 2), 1e-300)) if C.size else C
+    out = []
+    for lam in np.linalg.eigvals(A):
+        M = lam * np.eye(n) - A
+        ctrb = np.linalg.svd(np.hstack([M, B]), compute_uv=False)[-1]
+        obsv = np.linalg.svd(np.vstack([M, C]), compute_uv=False)[-1]
+        if min(ctrb, obsv) < 1e-9 * scale:
+            out.append(lam)
+    return np.array(out, dtype=complex)
 
 
 def _eig_left_right(A: np.ndarray):

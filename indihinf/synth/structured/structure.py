@@ -145,12 +145,12 @@ class ControllerStructure:
                     Uy[k, self.measurements.index(sig)] += coef
                 else:
                     start, size = v_index[sig]
-                    if size != 1 and len(u_names) != size:
-                        raise InputError(f"{where}: block {sig!r} has {size} outputs")
                     if size == 1:
                         Uv[k, start] += coef
+                    elif size == len(u_names):  # a block driving every plant input: u_k is its k-th output
+                        Uv[k, start + k] += coef
                     else:
-                        Uv[:, start:start + size] = coef * np.eye(size)
+                        raise InputError(f"{where}: block {sig!r} has {size} outputs for {len(u_names)} plant inputs")
         return Wy, Wv, Uy, Uv
 
     def augment(self, plant: GeneralizedPlant) -> AugmentedPlant:

@@ -87,12 +87,20 @@ _WORKER: dict = {}
 
 
 def _init_worker(problem: TuningProblem, options: OptimizerOptions) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     _WORKER["problem"], _WORKER["options"] = problem, options
 
 
 def _run_start(x0: np.ndarray) -> LocalResult:
-    return minimize(_WORKER["problem"], x0, _WORKER["options"])
+    return _guarded(_WORKER["problem"], x0, _WORKER["options"])
+
+
+def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+    """One start; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
+    try:
+        return minimize(problem, x0, options)
+    except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
+        return LocalResult(np.asarray(x0), None, False, np.inf, np.inf, np.inf, 0, 0, 0,
+                           f"error: {type(exc).__name__}: {exc}", None, 0.0)
 
 
 def start_points(structure: ControllerStructure, problem: TuningProblem, starts: int, seed: int,
@@ -125,25 +133,27 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     all_hard = all(g.hard for g in goals)
     tuned_goals = [replace(g, hard=False) for g in goals] if all_hard else goals
     problem = TuningProblem(structure.augment(plant), structure, tuned_goals, min_decay=min_decay)
-    _check_fixed_modes(problem, plant, min_decay)
+    _check_fixed_modes(problem)
     points, kinds = start_points(structure, problem, starts, seed, initial)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), len(points)))
     if n_workers > 1:
-        ctx = multiprocessing.get_context("fork")
+        # fork where the platform has it (no re-import of the package per worker)
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
         with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(problem, options)) as pool:
             results = list(pool.map(_run_start, points))
     else:
-        results = [minimize(problem, x, options) for x in points]
+        results = [_guarded(problem, x, options) for x in points]
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
                                    r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
     best = results[best_index]
     if not best.stable:
-        worst = min(results, key=lambda r: r.abscissa)
+        closest = min(results, key=lambda r: r.abscissa)
         raise DesignError(
             f"no start of the structured synthesis stabilised the loop ({len(results)} starts, seed {seed}): the "
-            f"best closed-loop spectral abscissa reached was {worst.abscissa:+.4g} rad/s"
+            f"best closed-loop spectral abscissa reached was {closest.abscissa:+.4g} rad/s"
             + (f" (a decay of {min_decay:g} rad/s was required)" if min_decay else "")
             + "; the structure may be too restrictive for this plant (raise the order, free fixed parameters, "
               "allow block poles with 'poles: any') or more starts are needed")
@@ -152,10 +162,13 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     soft = [g.value for g, goal in zip(goal_results.values(), goals) if not goal.hard]
     hard = [g.value for g, goal in zip(goal_results.values(), goals) if goal.hard]
     gamma = max(soft) if soft else max(hard)
-    hard_ok = all(v <= 1 + 1e-6 for v in hard) and (all_hard or best.evaluation.hard_max <= 1e-6)
+    blocks_ok = best.evaluation.block_abscissa <= 1e-6
+    hard_ok = all(v <= 1 + 1e-6 for v in hard) and blocks_ok
     if not hard_ok:
         failing = [f"{g.name} = {r.value:.4g}" for g, r in zip(goals, goal_results.values()) if g.hard and r.value > 1]
-        notes.append("hard goals not met at the best point: " + ", ".join(failing or ["a block pole constraint"]))
+        if not blocks_ok:
+            failing.append(f"a block constraint (pole or parameter bound) by {best.evaluation.block_abscissa:.3g}")
+        notes.append("hard goals not met at the best point: " + ", ".join(failing))
     blocks = {b.name: b.describe(th) for b, th in zip(structure.blocks, structure.split(best.evaluation.theta))}
     return StructuredResult(
         controller=controller, theta=best.evaluation.theta, blocks=blocks, goals=goal_results, gamma=gamma,
@@ -184,32 +197,12 @@ def _verify(plant: GeneralizedPlant, K: Controller, goals: list[Goal], best: Loc
     return out, notes
 
 
-def _check_fixed_modes(problem: TuningProblem, plant: GeneralizedPlant, min_decay: float) -> None:
-    """A plant mode no block can see or move (uncontrollable from v or unobservable from the block inputs)
-    stays a closed-loop pole: if it is not stable enough, no parameter value helps; say which one."""
-    from scipy.linalg import matrix_balance
-
-    aug = problem.plant
-    n = aug.A.shape[0]
-    if n == 0:
-        return
-    # PBH on the balanced plant: badly scaled plants (COMPleib PAS: entries 1 to 3e5) look uncontrollable otherwise
-    _, (t, _) = matrix_balance(aug.A, permute=False, separate=True)
-    A = aug.A * (1 / t)[:, None] * t[None, :]
-    scale = max(1.0, float(np.linalg.norm(A, 2)))
-    B, C = aug.B2 / t[:, None], aug.C2 * t[None, :]
-    B = B * (scale / max(np.linalg.norm(B, 2), 1e-300))
-    C = C * (scale / max(np.linalg.norm(C, 2), 1e-300))
-    for lam in np.linalg.eigvals(A):
-        if lam.real < -min_decay:
-            continue
-        M = lam * np.eye(n) - A
-        ctrb = np.linalg.svd(np.hstack([M, B]), compute_uv=False)[-1]
-        obsv = np.linalg.svd(np.vstack([M, C]), compute_uv=False)[-1]
-        if min(ctrb, obsv) < 1e-9 * scale:
-            what = "not reachable from the tuned blocks' outputs" if ctrb < 1e-9 * scale else \
-                "not seen by any tuned block's input"
-            need = f"decay of {min_decay:g} rad/s" if min_decay else "stable closed loop"
-            raise DesignError(f"plant pole {lam.real:+.4g}{lam.imag:+.4g}j is {what}, so it stays in the closed loop "
-                              f"and no controller of this structure gives a {need}; if it is a weight's pole, "
-                              "move it, else change the structure's wiring")
+def _check_fixed_modes(problem: TuningProblem) -> None:
+    """A plant mode no block can see or move stays a closed-loop pole: if it is unstable, no parameter
+    value helps; say which one. (Stable fixed modes, e.g. a weight's pole, are exempt from min_decay.)"""
+    for lam in problem.fixed_modes:
+        if lam.real >= -1e-9 * max(1.0, abs(lam)):
+            raise DesignError(f"plant pole {lam.real:+.4g}{lam.imag:+.4g}j is not reachable from the tuned blocks' "
+                              "outputs or not seen by their inputs, so it stays in the closed loop and no "
+                              "controller of this structure stabilises it; if it is a weight's pole, move it into "
+                              "the left half-plane, else change the structure's wiring")
