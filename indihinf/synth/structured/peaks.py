@@ -103,6 +103,11 @@ class _Response:
         G = np.einsum("in,kn,nj->kij", CV, inv, VB, optimize=False) + self.D
         return _sigma(G)
 
+    def response(self, omega: float) -> np.ndarray:
+        """G(j omega) from the modal form."""
+        poles, CV, VB = self.modal
+        return (CV * (1.0 / (1j * omega - poles))) @ VB + self.D
+
     def newton_step(self, omega: float) -> tuple[float, float] | None:
         """sigma and the Newton step -sigma'/sigma'' for a SISO channel in modal form (None otherwise)."""
         if self.modal is None or self.D.shape != (1, 1):
@@ -245,8 +250,14 @@ def _hamiltonian_crossings(A, B, C, D, gamma: float) -> np.ndarray:
     return np.sort(imag.imag)
 
 
-def _peak_at(A, B, C, D, omega: float) -> Peak:
-    G = D.astype(complex) if not np.isfinite(omega) else _responses(A, B, C, D, np.array([omega]))[0]
+def _peak_at(A, B, C, D, omega: float, resp: _Response | None = None) -> Peak:
+    """The peak at ``omega`` with its singular vectors (in modal form where that is exact to rounding)."""
+    if not np.isfinite(omega):
+        G = D.astype(complex)
+    elif resp is not None and resp.exact:
+        G = resp.response(omega)
+    else:
+        G = _responses(A, B, C, D, np.array([omega]))[0]
     if G.shape == (1, 1):
         g = complex(G[0, 0])
         u = np.array([g / abs(g) if g != 0 else 1.0 + 0j])
@@ -387,7 +398,7 @@ class ChannelPeaks:
                     omega == q.omega or (np.isfinite(q.omega) and abs(omega - q.omega) <= 1e-3 * q.omega)
                     for q in out):
                 continue
-            peak = _peak_at(A, B, C, D, omega)
+            peak = _peak_at(A, B, C, D, omega, self.resp)
             if peak.value >= (1 - active) * gamma:
                 out.append(peak)
         self._model = out
