@@ -38,6 +38,7 @@ from indihinf.synth.structured.tune import tune
 ROOT = Path(__file__).resolve().parents[1]
 COMPLEIB = ROOT / "tests" / "data" / "compleib"
 REGULAR_FULL_ORDER = ("AC4", "AC8", "DIS5")
+FULL_ORDER_ITERATIONS = 1000
 # gammas below this are "zero" (exact disturbance decoupling, COMPleib AC1: HIFOO 1e-8, us 1e-19); their
 # ratio is taken at this floor, or one such plant would dominate the geometric mean
 GAMMA_FLOOR = 1e-6
@@ -53,6 +54,10 @@ def _config_design(name: str, workers: int | None):
     result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
                   options=OptimizerOptions(max_iter=spec.max_iterations))
     return time.perf_counter() - t0, result
+
+
+def structure_params(plant) -> int:
+    return output_feedback_structure(plant, plant.nx).n_params
 
 
 def _goal(plant) -> list[Goal]:
@@ -135,8 +140,11 @@ def main() -> None:
         cl = closed_loop(*plant.matrices(), lmi.AK, lmi.BK, lmi.CK, lmi.DK)
         g_lmi = hinf_norm(cl.A, cl.B, cl.C, cl.D).value
         t0 = time.perf_counter()
-        r = tune(plant, output_feedback_structure(plant, plant.nx), _goal(plant), starts=6, seed=0)
-        full[name] = {"nx": plant.nx, "gamma_structured": r.gamma, "time_s": time.perf_counter() - t0,
+        # full order has many parameters (26 for DIS5, 80 for AC8): BFGS needs more iterations to build its metric
+        r = tune(plant, output_feedback_structure(plant, plant.nx), _goal(plant), starts=6, seed=0,
+                 options=OptimizerOptions(max_iter=FULL_ORDER_ITERATIONS))
+        full[name] = {"nx": plant.nx, "params": structure_params(plant), "max_iter": FULL_ORDER_ITERATIONS,
+                      "gamma_structured": r.gamma, "time_s": time.perf_counter() - t0,
                       "gamma_lmi": g_lmi, "lmi_s": t_lmi, "ratio": r.gamma / g_lmi}
         print(f"full order {name}: structured {r.gamma:.6g} vs LMI {g_lmi:.6g} (ratio {r.gamma / g_lmi:.4f})")
     report["compleib_full_order_regular"] = full

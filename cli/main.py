@@ -37,6 +37,8 @@ def synth(
     starts: int = typer.Option(10, min=1, help="plant files, structured synthesis: number of starts (the first "
                                                "is K = 0, the others random)"),
     seed: int = typer.Option(0, min=0, help="plant files, structured synthesis: seed of the random starts"),
+    max_iterations: int = typer.Option(300, min=1, help="plant files, structured synthesis: iterations per start "
+                                                        "(full-order controllers with many parameters need more)"),
 ) -> None:
     """Synthesise and verify the controllers of a design config, or an H-infinity controller for a plant file.
 
@@ -51,12 +53,14 @@ def synth(
     try:
         if order != "full" and not re.fullmatch(r"[0-9]+", order):
             raise InputError(f"--order {order!r}: give 'full' or a non-negative integer")
-        if source.suffix not in (".npz", ".mat") and (order != "full" or starts != 10 or seed != 0):
-            raise InputError("--order, --starts and --seed are for plant files; a config sets them in "
-                             "controllers.structured.<name> (starts, seed)")
+        if source.suffix not in (".npz", ".mat") and (order != "full" or starts != 10 or seed != 0
+                                                      or max_iterations != 300):
+            raise InputError("--order, --starts, --seed and --max-iterations are for plant files; a config sets "
+                             "them in controllers.structured.<name> (starts, seed, max_iterations)")
         if source.suffix in (".npz", ".mat"):
             result = synthesize_plant(load_plant_file(source), str(source),
-                                      order=order if order == "full" else int(order), starts=starts, seed=seed)
+                                      order=order if order == "full" else int(order), starts=starts, seed=seed,
+                                      max_iterations=max_iterations)
         else:
             result = synthesize_config(load_design_config(source), source)
         write_synth_outputs(result, out)

@@ -215,7 +215,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> 
 
 
 def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int = "full", backoff: float = 2e-3,
-                     starts: int = 10, seed: int = 0) -> DesignResult:
+                     starts: int = 10, seed: int = 0, max_iterations: int = 300) -> DesignResult:
     """``indihinf synth PLANT.npz``: u = K y against ||T_wz||_inf (COMPleib convention).
 
     ``order="full"`` is the LMI synthesis; an integer order (0 = static output feedback) the structured one.
@@ -228,7 +228,8 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
         structure = "full"
     else:
         goal = Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)), channel="w->z")
-        result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed)
+        result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed,
+                      options=OptimizerOptions(max_iter=max_iterations))
         K = result.controller
         gamma = _stacked_gamma(plant, K)
         info = _structured_info(result, f"u = K(s) y, K of order {int(order)}")
