@@ -1,7 +1,7 @@
 """The tuning problem: goals on channels of the closed loop, evaluated with their Clarke subgradients.
 
 Closed loop in "Omega form" (Apkarian & Noll 2006, Sec. II): with the structure's static wiring absorbed
-(structure.AugmentedPlant), the tunable part is Omega = [[AK, BK], [CK, DK]] = blockdiag of the blocks'
+(``ControllerStructure.augment``), the tunable part is Omega = [[AK, BK], [CK, DK]] = blockdiag of the blocks'
 data, and with x~ = [x; xK], v~ = [xK'; v], y~ = [xK; b]
 
     x~' = A0 x~ + B1~ w + B0 v~,   z = C1~ x~ + D11 w + D12~ v~,   y~ = C0 x~ + D21~ w + D0 v~,   v~ = Omega y~.
@@ -24,7 +24,8 @@ import numpy as np
 
 from indihinf.errors import InputError
 from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
-from indihinf.synth.structured.structure import AugmentedPlant, ControllerStructure
+from indihinf.lti.plant import GeneralizedPlant
+from indihinf.synth.structured.structure import ControllerStructure
 
 
 # closed-loop poles with real part above -STABILITY_RTOL * max|pole| count as unstable
@@ -157,7 +158,7 @@ class _Reparam:
 class TuningProblem:
     """Goals of a structure on an augmented plant; ``evaluate(x)`` gives values and subgradients."""
 
-    def __init__(self, plant: AugmentedPlant, structure: ControllerStructure, goals: list[Goal], *,
+    def __init__(self, plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Goal], *,
                  min_decay: float = 0.0):
         if not goals:
             raise InputError("structured synthesis needs at least one goal")
@@ -393,7 +394,7 @@ class TuningProblem:
         return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
 
 
-def fixed_modes(plant: AugmentedPlant) -> np.ndarray:
+def fixed_modes(plant: GeneralizedPlant) -> np.ndarray:
     """Eigenvalues of the plant that no tuned block can reach (uncontrollable from the block outputs) or
     see (unobservable from the block inputs): PBH test on the balanced plant, so that badly scaled plants
     (COMPleib PAS: entries 1 to 3e5) are not misjudged."""

@@ -50,22 +50,6 @@ def parse_combination(text: str, known: tuple[str, ...], where: str) -> dict[str
 
 
 @dataclass(frozen=True)
-class AugmentedPlant:
-    """The plant with the static wiring absorbed: inputs [w; v] (v = block outputs), outputs [z; b]
-    (b = block inputs). D22 (b from v) is the block-to-block wiring."""
-
-    A: np.ndarray
-    B1: np.ndarray
-    B2: np.ndarray
-    C1: np.ndarray
-    C2: np.ndarray
-    D11: np.ndarray
-    D12: np.ndarray
-    D21: np.ndarray
-    D22: np.ndarray
-
-
-@dataclass(frozen=True)
 class ControllerStructure:
     blocks: tuple[TunableBlock, ...]
     block_inputs: dict[str, str]   # block name -> expression
@@ -153,8 +137,10 @@ class ControllerStructure:
                         raise InputError(f"{where}: block {sig!r} has {size} outputs for {len(u_names)} plant inputs")
         return Wy, Wv, Uy, Uv
 
-    def augment(self, plant: GeneralizedPlant) -> AugmentedPlant:
-        """Absorb the static wiring into the plant (see the module docstring)."""
+    def augment(self, plant: GeneralizedPlant) -> GeneralizedPlant:
+        """Absorb the static wiring into the plant (see the module docstring): the result has inputs
+        [w; v] (v: the block outputs) and outputs [z; b] (b: the block inputs); its D22 is the wiring from
+        block outputs to block inputs."""
         if tuple(plant.y) != tuple(self.measurements):
             raise InputError(f"controller structure reads measurements {list(self.measurements)} but the plant "
                              f"measures {list(plant.y)}")
@@ -166,10 +152,14 @@ class ControllerStructure:
                               "with the plant's D22 (I - D22 Uy is singular)")
         Minv = np.linalg.inv(M)
         u_x, u_w, u_v = Uy @ Minv @ C2, Uy @ Minv @ D21, Uy @ Minv @ D22 @ Uv + Uv
-        return AugmentedPlant(
+        outputs = tuple(b.name if b.n_out == 1 else f"{b.name}[{i}]" for b in self.blocks for i in range(b.n_out))
+        inputs = tuple(f"in:{b.name}" if b.n_in == 1 else f"in:{b.name}[{i}]" for b in self.blocks
+                       for i in range(b.n_in))
+        return GeneralizedPlant(
             A=A + B2 @ u_x, B1=B1 + B2 @ u_w, B2=B2 @ u_v,
             C1=C1 + D12 @ u_x, C2=Wy @ Minv @ C2,
-            D11=D11 + D12 @ u_w, D12=D12 @ u_v, D21=Wy @ Minv @ D21, D22=Wy @ Minv @ D22 @ Uv + Wv)
+            D11=D11 + D12 @ u_w, D12=D12 @ u_v, D21=Wy @ Minv @ D21, D22=Wy @ Minv @ D22 @ Uv + Wv,
+            w=plant.w, u=outputs, z=plant.z, y=inputs)
 
     def split(self, theta: np.ndarray) -> list[np.ndarray]:
         out, k = [], 0
