@@ -2,15 +2,17 @@
 iterate of the optimiser.
 
 Method: a lower bound from the frequency response on a grid built from the closed-loop poles (every
-resonance is near |Im p| or |p|) plus the previous iterate's peaks, local maxima refined by safeguarded
-parabolic steps in log-frequency, then the level-set test of Boyd-Balakrishnan / Bruinsma-Steinbuch:
+resonance is near |Im p| or |p|) plus the previous iterate's peaks, local maxima located to machine
+precision (Newton, or bracketed secant, on d sigma / d omega), then the level-set test of
+Boyd-Balakrishnan / Bruinsma-Steinbuch:
 the Hamiltonian M(gamma) at gamma = (1 + rtol) * lower bound has no imaginary eigenvalue exactly when
 the lower bound is within rtol of the norm. If it has some, their midpoints are evaluated and the
 iteration continues, so the value returned is certified to ``rtol`` and never a grid artefact.
 
-Besides the global peak, the local peaks within ``active`` of it are returned: the optimiser needs
-them (Apkarian & Noll's enlarged set of active frequencies) so that its model of the max function
-does not step onto a neighbouring peak.
+Besides the global peak, ``ChannelPeaks.model_peaks`` returns the local peaks within ``active`` of it
+and every peak within 0.1 % (found by a second level set): the optimiser needs them (Apkarian & Noll's
+enlarged set of active frequencies) so that its model of the max function does not step onto a
+neighbouring peak.
 """
 
 from __future__ import annotations
@@ -41,14 +43,6 @@ class Peak:
     value: float           # sigma_max(G(j omega))
     omega: float           # rad/s; inf for a peak at infinite frequency (the D term)
     directions: tuple      # ((value along y, u, v), ...), the principal pair first
-
-    @property
-    def u(self) -> np.ndarray:
-        return self.directions[0][1]
-
-    @property
-    def v(self) -> np.ndarray:
-        return self.directions[0][2]
 
 
 def _directions(U: np.ndarray, s: np.ndarray, V: np.ndarray) -> tuple:
@@ -82,7 +76,7 @@ def _sigma(G: np.ndarray) -> np.ndarray:
 class _Response:
     """sigma_max(G(j omega)) on many frequencies: in modal coordinates (G = sum_i c_i b_i' / (s - p_i) + D)
     when the eigenvector basis is well conditioned, by linear solves otherwise. Only used to locate the
-    peaks; the value returned by ``channel_peaks`` is certified by the Hamiltonian test."""
+    peaks; the value of ``ChannelPeaks`` is certified by the Hamiltonian test."""
 
     def __init__(self, A, B, C, D, modal):
         self.A, self.B, self.C, self.D = A, B, C, D
@@ -403,8 +397,3 @@ class ChannelPeaks:
                 out.append(peak)
         self._model = out
         return out
-
-
-def channel_peaks(A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, **options) -> list[Peak]:
-    """Peaks of sigma_max(C (j omega - A)^{-1} B + D) for a stable A, the global one first."""
-    return ChannelPeaks(A, B, C, D, poles, warm, modal=modal, **options).model_peaks()
