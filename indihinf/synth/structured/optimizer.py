@@ -224,7 +224,7 @@ def _progress_pieces(ev: Evaluation, mu: float, window: float) -> tuple[np.ndarr
 def _progress(ev_new: Evaluation, f: float, hp: float, mu: float) -> float:
     """Phi(x+) = max(f(x+) - f - mu h+, h(x+) - h+) with h+ = max(h, 0), where the hard term only counts
     while x+ violates a hard piece: lower f while feasible, reduce the violation otherwise."""
-    if not ev_new.stable:
+    if not ev_new.stable or ev_new.rejected:
         return np.inf
     soft_term = ev_new.soft_max - f - mu * hp
     return soft_term if ev_new.hard_max <= 0 else max(soft_term, ev_new.hard_max - hp)
@@ -269,12 +269,16 @@ def certificate(ev: Evaluation, active: float, decrease: float) -> Certificate:
     return Certificate(float(np.linalg.norm(g)), float(np.linalg.norm(g) / ref), decrease, int(G.shape[0]))
 
 
-def _line_search(problem, x, d, decrease, f, hp, mu, warm, options):
+def _line_search(problem, current, d, decrease, f, hp, mu, warm, options):
     """Backtracking on the progress function. Unstable trials are cheap (no norm is computed), so they
     get a larger halving budget than stable ones that do not decrease enough."""
+    x = current.x
     t, n, rejected, unstable = 1.0, 0, 0, 0
+    order = np.argsort(-np.where(np.isfinite(current.goal_values), current.goal_values, 0.0), kind="stable")
     while rejected < options.max_backtracks and unstable < 3 * options.max_backtracks:
-        ev_new = problem.evaluate(x + t * d, warm)
+        # a trial whose soft maximum exceeds this is rejected whatever else it does (Phi >= its soft term)
+        threshold = f + mu * hp - 1e-4 * t * decrease
+        ev_new = problem.evaluate(x + t * d, warm, reject_above=threshold, goal_order=order)
         n += 1
         if _progress(ev_new, f, hp, mu) <= -1e-4 * t * decrease:
             return ev_new, n
@@ -365,7 +369,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
                 continue
             status = "stationary"
             break
-        accepted, n = _line_search(problem, x, d, decrease, f, hp, mu, warm, options)
+        accepted, n = _line_search(problem, ev, d, decrease, f, hp, mu, warm, options)
         evals += n
         if accepted is None:
             failures += 1

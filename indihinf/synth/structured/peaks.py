@@ -301,10 +301,14 @@ def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known:
 def modal_basis(A: np.ndarray, max_condition: float = 1e8):
     """(poles, V, V^-1, cond(V)) of A, or None where the eigenvector basis is too ill-conditioned to use."""
     poles, V = np.linalg.eig(A)
-    cond = np.linalg.cond(V)
-    if cond > max_condition:
+    try:
+        Vinv = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
         return poles, None
-    return poles, (poles, V, np.linalg.inv(V), cond)
+    cond = np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1)  # 1-norm condition number, no SVD needed
+    if not cond <= max_condition:
+        return poles, None
+    return poles, (poles, V, Vinv, cond)
 
 
 class ChannelPeaks:
@@ -317,10 +321,13 @@ class ChannelPeaks:
     """
 
     def __init__(self, A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
-                 active: float = 0.1, max_iter: int = 30):
+                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf):
+        """``stop_above``: once a lower bound of the norm exceeds it, stop (``exceeded`` is set and
+        ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large."""
         self.A, self.B, self.C, self.D, self.active = A, B, C, D, active
         self.d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
         self._model = None
+        self.exceeded = False
         if A.shape[0] == 0:
             self.candidates, self.value, self.top_frequency, self.resp = [(np.inf, self.d_gain)], self.d_gain, 1.0, None
             return
@@ -334,6 +341,9 @@ class ChannelPeaks:
         self.resp = resp = _Response(A, B, C, D, modal)
         sig = resp.sigma(grid)
         top = sig.max()
+        if top > stop_above and (resp.exact or resp.modal is None):  # grid values are exact: a lower bound
+            self.candidates, self.value, self.exceeded = [(float(grid[np.argmax(sig)]), float(top))], top, True
+            return
         # local maxima of the grid response (ends included), refined
         peaks: list[tuple[float, float]] = []
         for i in range(grid.size):
@@ -353,6 +363,9 @@ class ChannelPeaks:
         if self.d_gain > 0:
             peaks.append((np.inf, self.d_gain))
         gamma = max(p[1] for p in peaks)
+        if gamma > stop_above:  # a true lower bound (exact values) already too large: no certification needed
+            self.candidates, self.value, self.exceeded = peaks, gamma, True
+            return
         # level-set certification (Bruinsma & Steinbuch 1990); a channel that is identically zero (e.g.
         # K S of a zero controller) has no level set to test
         for _ in range(max_iter if gamma > ZERO_GAIN else 0):

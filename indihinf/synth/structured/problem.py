@@ -61,6 +61,7 @@ class Evaluation:
     block_values: np.ndarray              # block constraints (<= 0 wanted): block abscissae, upper bounds
     goal_peaks: list = field(default_factory=list)   # peak frequencies per goal (warm start)
     model_source: object = None           # callable returning the model (see ``_model``)
+    rejected: bool = False                # evaluation stopped early: a soft goal exceeds ``reject_above``
     _model_data: tuple | None = None
 
     @property
@@ -286,12 +287,17 @@ class TuningProblem:
                 grads.append(self._chain(G_omega, theta, dtheta))
         return values, grads
 
-    def evaluate(self, x: np.ndarray, warm: list | None = None) -> Evaluation:
+    def evaluate(self, x: np.ndarray, warm: list | None = None, reject_above: float = np.inf,
+                 goal_order=None) -> Evaluation:
+        """Goal values at x (certified), the model on demand. With ``reject_above``, stop as soon as a soft
+        goal is known to exceed it (``rejected``; a line search needs no more); ``goal_order`` says which
+        goals to try first (the largest at the current point)."""
         # trial points of a line search can be wild: overflow there just makes the point unacceptable
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return self._evaluate(x, warm)
+            return self._evaluate(x, warm, reject_above, goal_order)
 
-    def _evaluate(self, x: np.ndarray, warm: list | None) -> Evaluation:
+    def _evaluate(self, x: np.ndarray, warm: list | None, reject_above: float = np.inf,
+                  goal_order=None) -> Evaluation:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         Om = self.omega(theta)
         A, B, C, D, Bv, Dzv, Cy, Dyw = self.closed_loop(Om)
@@ -311,12 +317,19 @@ class TuningProblem:
             empty = (np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, nxf)), np.zeros((n_goals, nxf)))
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
                               goal_hard=goal_hard, block_values=np.array(b_vals), _model_data=empty)
-        channels = []
-        for k, goal in enumerate(self.goals):
+        channels = [None] * n_goals
+        for k in (goal_order if goal_order is not None else range(n_goals)):
+            goal = self.goals[k]
             zi, wi = list(goal.z), list(goal.w)
             Bg, Cg, Dg = B[:, wi], goal.scale * C[zi], goal.scale * D[np.ix_(zi, wi)]
-            channels.append((zi, wi, Bg, Cg, ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (),
-                                                          modal=modal)))
+            peaks = ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal,
+                                 stop_above=np.inf if goal.hard else reject_above)
+            if peaks.exceeded:
+                values = np.full(n_goals, np.inf)
+                values[k] = peaks.value
+                return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=values,
+                                  goal_hard=goal_hard, block_values=np.array(b_vals), rejected=True)
+            channels[k] = (zi, wi, Bg, Cg, peaks)
         goal_values = np.array([c[4].value for c in channels])
 
         def model():
