@@ -26,7 +26,7 @@ ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would 
 IMAG_RTOL = 1e-4
 NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located by a second level set
 SUBGRID_POINTS = 17  # samples per interval above that level
-EXACT_MODAL_CONDITION = 1e3  # below it, modal-form values need no re-evaluation by linear solves
+EXACT_MODAL_CONDITION = 1e6  # below it, modal-form values (error ~ cond x rounding) need no linear solves
 SHOULDER_POINTS = 3  # fixed-frequency pieces per interval where sigma rises without a local maximum
 
 
