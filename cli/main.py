@@ -70,5 +70,46 @@ def synth(
     typer.echo(f"wrote {out}/synth.json")
 
 
+@app.command()
+def simulate(
+    scenario: Path = typer.Argument(..., help="scenario config (.yaml), e.g. configs/scenarios/attitude-step.yaml"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder: <controller>.csv, metrics.json, figure.png"),
+    log: Path = typer.Option(None, "--log", help="also write an onboard-style log (t, gyro p q r, accelerometer az, "
+                                                 "motor commands u1..u4) that 'indihinf identify' reads"),
+    log_controller: str = typer.Option(None, help="the flight --log writes (default: the first controller)"),
+    g12_scale: float = typer.Option(None, min=0.01, help="override indi.model.G12_scale: the controller's G12 is "
+                                                         "the truth times this (robustness to modelling error)"),
+    tau_m_scale: float = typer.Option(None, min=0.01, help="override indi.model.tau_m_scale"),
+) -> None:
+    """Fly every controller of a scenario through the nonlinear 6-DoF quadrotor with INDI at 500 Hz.
+
+    Exit codes: 0 success, 2 bad input, 4 the simulation diverged or broke an invariant (nothing written).
+    """
+    from indihinf.config import load_scenario_config
+    from indihinf.sim.output import write_simulation_outputs
+    from indihinf.sim.scenario import run_scenario
+
+    try:
+        cfg = load_scenario_config(scenario)
+        if g12_scale is not None or tau_m_scale is not None:
+            model = cfg.indi.model.model_copy(update={k: v for k, v in (("G12_scale", g12_scale),
+                                                                         ("tau_m_scale", tau_m_scale)) if v})
+            cfg = cfg.model_copy(update={"indi": cfg.indi.model_copy(update={"model": model})})
+        result = run_scenario(cfg, scenario)
+        write_simulation_outputs(result, out, log=log, log_controller=log_controller)
+    except IndihinfError as exc:
+        _fail(exc)
+    metrics = result.metrics()
+    unit = metrics["unit"]
+    typer.echo(f"{cfg.name} ({cfg.figure or cfg.mode}): peak / rms deviation of {metrics['axis']} in the "
+               f"disturbance windows")
+    for name, m in metrics["controllers"].items():
+        gain = metrics.get("improvement_percent", {}).get(name)
+        typer.echo(f"  {name:10s} peak {m['peak_deviation']:.4g} {unit}  rms {m['rms_deviation']:.4g} {unit}  "
+                   f"max tilt {m['max_tilt_rad']:.3f} rad  max pitch cmd {m['max_pitch_cmd_rad']:.3f} rad  "
+                   f"saturated {m['saturation_s']:.2f} s" + (f"  {gain:+.1f} % vs pd" if gain is not None else ""))
+    typer.echo(f"wrote {out}/metrics.json" + (f" and {log}" if log else ""))
+
+
 def run() -> None:  # pragma: no cover - console entry point
     sys.exit(app())

@@ -8,18 +8,21 @@ import json
 from pathlib import Path
 
 import yaml
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 from indihinf.config.models import DesignConfig
+from indihinf.config.simulation import ScenarioConfig, VehicleConfig
 from indihinf.errors import InputError
 
-__all__ = ["DesignConfig", "canonical_dump", "config_hash", "load_design_config"]
+__all__ = ["DesignConfig", "ScenarioConfig", "VehicleConfig", "canonical_dump", "config_hash",
+           "load_design_config", "load_scenario_config", "load_vehicle_config"]
 
 
-def _known_keys(loc: tuple) -> list[str]:
+def _known_keys(loc: tuple, model: type[BaseModel]) -> list[str]:
     """Field names of the model that holds the key at ``loc`` (for a did-you-mean hint)."""
-    model = DesignConfig
     for part in loc[:-1]:
+        if isinstance(part, int):
+            continue
         field = model.model_fields.get(str(part))
         annotation = getattr(field, "annotation", None)
         candidates = [a for a in getattr(annotation, "__args__", (annotation,)) if hasattr(a, "model_fields")]
@@ -29,19 +32,21 @@ def _known_keys(loc: tuple) -> list[str]:
     return list(model.model_fields)
 
 
-def _first_error(exc: ValidationError, source: Path) -> str:
+def _first_error(exc: ValidationError, source: Path, model: type[BaseModel] = DesignConfig) -> str:
     # an unknown key explains a "missing" sibling (a typo), so it is reported first
     errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
     err = errors[0]
     where = ".".join(str(p) for p in err["loc"]) or "(top level)"
     if err["type"] == "extra_forbidden":
-        close = difflib.get_close_matches(str(err["loc"][-1]), _known_keys(err["loc"]), n=1)
-        hint = f"did you mean '{close[0]}'?" if close else "check its spelling against configs/attitude.yaml"
+        close = difflib.get_close_matches(str(err["loc"][-1]), _known_keys(err["loc"], model), n=1)
+        hint = f"did you mean '{close[0]}'?" if close else "check its spelling against the shipped configs"
         return f"{source}: unknown key '{where}' ({hint})"
     if err["type"] == "missing":
         return f"{source}: missing key '{where}'"
     msg = err["msg"].removeprefix("Value error, ")
-    return f"{source}: {where}: {msg} (got {err.get('input')!r})"
+    # a model-level check has no single input to quote
+    got = f" (got {err.get('input')!r})" if err["loc"] and not isinstance(err.get("input"), dict) else ""
+    return f"{source}: {where}: {msg}{got}"
 
 
 def load_yaml(path: Path) -> dict:
@@ -59,21 +64,33 @@ def load_yaml(path: Path) -> dict:
     return data
 
 
-def load_design_config(path: Path) -> DesignConfig:
-    """Read and validate a design configuration; errors name the offending key."""
+def _load(path: Path, model: type[BaseModel]):
     path = Path(path)
     data = load_yaml(path)
     try:
-        return DesignConfig.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
-        raise InputError(_first_error(exc, path)) from None
+        raise InputError(_first_error(exc, path, model)) from None
 
 
-def canonical_dump(config: DesignConfig) -> dict:
+def load_design_config(path: Path) -> DesignConfig:
+    """Read and validate a design configuration; errors name the offending key."""
+    return _load(path, DesignConfig)
+
+
+def load_scenario_config(path: Path) -> ScenarioConfig:
+    return _load(path, ScenarioConfig)
+
+
+def load_vehicle_config(path: Path) -> VehicleConfig:
+    return _load(path, VehicleConfig)
+
+
+def canonical_dump(config: BaseModel) -> dict:
     """The resolved configuration, defaults filled in, as written next to every result."""
     return config.model_dump(mode="json")
 
 
-def config_hash(config: DesignConfig) -> str:
+def config_hash(config: BaseModel) -> str:
     text = json.dumps(canonical_dump(config), sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]

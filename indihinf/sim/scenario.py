@@ -1,0 +1,399 @@
+"""A scenario: every listed controller flown through the same references, disturbances, wind and noise.
+
+The controllers come from ``synth.json`` files in their discrete form; each one flies as one vehicle of a
+batch with the same noise seed, so that the flights differ by their controller only.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from indihinf.config import canonical_dump, config_hash, load_vehicle_config
+from indihinf.config.models import resolve_relative
+from indihinf.config.simulation import ScenarioConfig, VehicleConfig
+from indihinf.errors import InputError, SimulationError
+from indihinf.sim import kernel as K
+from indihinf.sim.vehicle import filter_zoh, hover_command, hover_effectiveness, truth_parameters
+from indihinf.synth.controller import Controller, cascaded_pd
+
+AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
+             "z": K.AXIS_Z, "cross_track": K.AXIS_CROSS_TRACK}
+AXIS_UNIT = {"roll": "rad", "pitch": "rad", "yaw": "rad", "x": "m", "y": "m", "z": "m", "cross_track": "m"}
+DISTURBANCE_CODE = {"force": K.D_FORCE, "torque": K.D_TORQUE, "attitude_input": K.D_ATT_INPUT,
+                    "position_input": K.D_POS_INPUT}
+DIVERGENCE = {K.DIVERGED_NONFINITE: "a state became NaN or inf",
+              K.DIVERGED_RATE: f"a body rate exceeded {K.MAX_RATE_RAD_S:g} rad/s (tumbling)",
+              K.DIVERGED_FLIPPED: "the tilt passed 90 deg (upside down)",
+              K.DIVERGED_POSITION: f"the position error passed {K.MAX_POSITION_ERROR_M:g} m"}
+
+
+@dataclass(frozen=True)
+class FlownController:
+    """The discrete linear controllers one flight uses, by loop."""
+
+    name: str
+    attitude: Controller
+    yaw: Controller
+    position: Controller | None
+    vertical: Controller
+
+
+@dataclass(frozen=True)
+class Batch:
+    """Everything the kernel needs: one row per vehicle, schedules shared."""
+
+    names: tuple[str, ...]
+    par: np.ndarray
+    G12inv: np.ndarray
+    G2: np.ndarray
+    K_A: np.ndarray
+    K_B: np.ndarray
+    K_C: np.ndarray
+    K_D: np.ndarray
+    K_n: np.ndarray
+    seeds: np.ndarray
+    ref: np.ndarray
+    iopt: np.ndarray
+    fopt: np.ndarray
+    disturbances: tuple[np.ndarray, ...]
+    wind: tuple[np.ndarray, ...]
+    window: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        return float(self.fopt[K.F_DT])
+
+    @property
+    def n_steps(self) -> int:
+        return int(self.iopt[K.I_STEPS])
+
+    def with_options(self, **changes) -> Batch:
+        """A copy with some kernel options changed (e.g. ``I_REC_EVERY=0`` for a metrics-only sweep)."""
+        iopt = self.iopt.copy()
+        for key, value in changes.items():
+            iopt[getattr(K, key)] = value
+        return Batch(**{**self.__dict__, "iopt": iopt})
+
+    def repeated(self, n: int) -> Batch:
+        """The same vehicles n times over (a sweep of n x len(names) vehicles; benchmarks, Monte Carlo)."""
+        rep = {k: np.concatenate([getattr(self, k)] * n) for k in
+               ("par", "G12inv", "G2", "K_A", "K_B", "K_C", "K_D", "K_n", "seeds")}
+        return Batch(**{**self.__dict__, **rep, "names": self.names * n})
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One controller's flight: recorded channels (``kernel.CHANNELS``) and its metrics."""
+
+    name: str
+    record: np.ndarray
+    metrics: dict
+
+    def channel(self, name: str) -> np.ndarray:
+        return self.record[:, [c for c, _ in K.CHANNELS].index(name)]
+
+
+@dataclass(frozen=True)
+class ScenarioResult:
+    config: ScenarioConfig
+    config_hash: str
+    vehicle: VehicleConfig
+    flights: dict[str, Flight]
+    windows: list[tuple[float, float]]
+    controller_model: dict
+    wall_time_s: float
+    notes: list[str] = field(default_factory=list)
+
+    def metrics(self) -> dict:
+        cfg = self.config
+        out = {
+            "format_version": 1, "kind": "indihinf.simulate", "scenario": cfg.name, "figure": cfg.figure,
+            "seed": cfg.seed, "config_hash": self.config_hash, "vehicle": self.vehicle.name,
+            "axis": cfg.metrics.axis, "unit": AXIS_UNIT[cfg.metrics.axis],
+            "windows_s": [list(w) for w in self.windows], "controller_model": self.controller_model,
+            "controllers": {n: f.metrics for n, f in self.flights.items()},
+        }
+        if "pd" in self.flights and self.flights["pd"].metrics["peak_deviation"] > 0:
+            pd_peak = self.flights["pd"].metrics["peak_deviation"]
+            out["improvement_percent"] = {n: 100.0 * (1 - f.metrics["peak_deviation"] / pd_peak)
+                                          for n, f in self.flights.items() if n != "pd"}
+        out["wall_time_s"] = self.wall_time_s
+        out["config"] = canonical_dump(cfg)
+        return out
+
+
+# ---- building the batch ---------------------------------------------------------------------------------
+
+def _read_synth(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise InputError(f"synth.{what}: {path} does not exist (run 'indihinf synth' on the {what} config with "
+                         f"--out {path.parent} first)")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"synth.{what}: {path} is not valid JSON ({exc})") from None
+
+
+def _discrete(doc: dict, name: str, what: str, path: Path, dt: float) -> Controller:
+    entry = doc.get("controllers", {}).get(name)
+    if entry is None:
+        raise InputError(f"controllers: '{name}' is not a controller of {path} (it has "
+                         f"{sorted(doc.get('controllers', {}))})")
+    ctrl = Controller.from_dict(entry["discrete"])
+    if abs(ctrl.dt - dt) > 1e-12 * max(1.0, dt):
+        raise InputError(f"controllers: '{name}' of {path} is discretised at {1 / ctrl.dt:g} Hz but indi.rate_hz "
+                         f"is {1 / dt:g} Hz")
+    if ctrl.inputs != ("e", "rate") or ctrl.outputs != ("nu",):
+        raise InputError(f"controllers: '{name}' of {path} maps {list(ctrl.inputs)} -> {list(ctrl.outputs)}, "
+                         f"expected ['e', 'rate'] -> ['nu'] ({what} loop)")
+    return ctrl
+
+
+def _static_pd(K_angle: float, K_rate: float, dt: float) -> Controller:
+    c = cascaded_pd(K_angle, K_rate)
+    return Controller(c.A, c.B, c.C, c.D, c.inputs, c.outputs, dt=dt)
+
+
+def _schedule(rows: list, n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Piecewise-constant value per control step, and the value before the last change (previous waypoint)."""
+    t = np.arange(n_steps) * dt
+    times = np.array([r[0] for r in rows])
+    values = np.array([r[1] for r in rows])
+    idx = np.searchsorted(times, t + 1e-12, side="right") - 1
+    return values[idx], values[np.maximum(idx - 1, 0)]
+
+
+def _windows(cfg: ScenarioConfig) -> list[tuple[float, float]]:
+    if cfg.metrics.windows is not None:
+        return [(float(a), float(b)) for a, b in cfg.metrics.windows]
+    events = [(d.start_s, d.end_s) for d in cfg.disturbances] + [(w.start_s, w.end_s) for w in cfg.wind]
+    return [(a, min(cfg.duration_s, (b if b is not None else cfg.duration_s) + cfg.metrics.settle_s))
+            for a, b in events]
+
+
+def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tuple[Batch, VehicleConfig, dict]:
+    """The kernel arrays for ``cfg`` (``path`` resolves its relative files)."""
+    vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
+    dt = 1.0 / cfg.indi.rate_hz
+    n_steps = int(round(cfg.duration_s / dt))
+    att_path = resolve_relative(path, cfg.synth.attitude)
+    att_doc = _read_synth(att_path, "attitude")
+    pos_path = resolve_relative(path, cfg.synth.position) if cfg.synth.position else None
+    pos_doc = _read_synth(pos_path, "position") if pos_path else None
+
+    flown = []
+    for name, pair in cfg.pairs().items():
+        att = _discrete(att_doc, pair.attitude, "attitude", att_path, dt)
+        yaw = att if cfg.yaw == "same" else _discrete(att_doc, "pd", "attitude", att_path, dt)
+        pos = None
+        if cfg.mode == "position":
+            pos = _discrete(pos_doc, pair.position or name, "position", pos_path, dt)
+        if cfg.vertical == "same" and pos is not None:
+            vert = pos
+        else:
+            vert = _static_pd(cfg.vertical_pd.K_angle, cfg.vertical_pd.K_rate, dt)
+        flown.append(FlownController(name, att, yaw, pos, vert))
+
+    # INDI's model of the vehicle: the truth at hover with the configured errors (Sec. V-A)
+    model = cfg.indi.model
+    truth = hover_effectiveness(vehicle, dt)
+    believed = truth.scaled(model.G12_scale)
+    filt = cfg.indi.filter
+    if filt is None:
+        f = att_doc.get("config", {}).get("plant", {}).get("filter", {"omega_n_rad_s": 50.0, "zeta": 0.55})
+        omega_n, zeta = float(f["omega_n_rad_s"]), float(f["zeta"])
+    else:
+        omega_n, zeta = filt.omega_n_rad_s, filt.zeta
+    tau_ctrl = vehicle.motors.tau_m_s * model.tau_m_scale
+    p = truth_parameters(vehicle)
+    p[K.P_CTRL_MASS] = vehicle.body.mass_kg * model.mass_scale
+    p[K.P_ALPHA_ACT] = 1.0 - math.exp(-dt / tau_ctrl)
+    p[K.P_FILT:K.P_FILT + 6] = filter_zoh(omega_n, zeta, dt)
+    p[K.P_MAX_TILT] = cfg.indi.max_tilt_rad
+    controller_model = {"G12": believed.G12.tolist(), "G2": believed.G2.tolist(), "G12_truth": truth.G12.tolist(),
+                        "G12_scale": model.G12_scale, "tau_m_s": tau_ctrl, "tau_m_truth_s": vehicle.motors.tau_m_s,
+                        "mass_kg": p[K.P_CTRL_MASS], "filter": {"omega_n_rad_s": omega_n, "zeta": zeta},
+                        "actuator_feedback": cfg.indi.actuator_feedback, "use_G2": cfg.indi.use_G2,
+                        "hover_command": hover_command(vehicle)}
+    G12inv = np.linalg.inv(believed.G12)
+
+    n_max = max(1, max(max(c.order for c in (f.attitude, f.yaw, f.vertical) + ((f.position,) if f.position else ()))
+                       for f in flown))
+    V = len(flown)
+    K_A, K_B = np.zeros((V, 6, n_max, n_max)), np.zeros((V, 6, n_max, 2))
+    K_C, K_D, K_n = np.zeros((V, 6, n_max)), np.zeros((V, 6, 2)), np.zeros((V, 6), dtype=np.int64)
+    for v, f in enumerate(flown):
+        loops = [f.attitude, f.attitude, f.yaw, f.position or f.vertical, f.position or f.vertical, f.vertical]
+        for i, c in enumerate(loops):
+            n = c.order
+            K_A[v, i, :n, :n], K_B[v, i, :n], K_C[v, i, :n], K_D[v, i] = c.A, c.B, c.C[0], c.D[0]
+            K_n[v, i] = n
+
+    ref = np.zeros((n_steps, K.N_REF))
+    rc = cfg.reference
+    for col, rows in ((K.R_ROLL, rc.roll_rad), (K.R_PITCH, rc.pitch_rad), (K.R_YAW, rc.yaw_rad)):
+        ref[:, col], _ = _schedule(rows, n_steps, dt)
+    for a, rows in enumerate((rc.x_m, rc.y_m, rc.z_m)):
+        ref[:, K.R_X + a], ref[:, K.R_PREV + a] = _schedule(rows, n_steps, dt)
+
+    dist = cfg.disturbances
+    disturbances = (np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
+                    np.array([d.start_s for d in dist], dtype=float),
+                    np.array([d.end_s if d.end_s is not None else np.inf for d in dist], dtype=float),
+                    np.array([d.value for d in dist], dtype=float).reshape(len(dist), 3))
+    box = np.tile([-np.inf, np.inf], (len(cfg.wind), 3))
+    for j, w in enumerate(cfg.wind):
+        if w.region is not None:
+            for a, lim in enumerate((w.region.x_m, w.region.y_m, w.region.z_m)):
+                if lim is not None:
+                    box[j, 2 * a:2 * a + 2] = sorted(lim)
+    wind = (np.array([w.start_s for w in cfg.wind], dtype=float),
+            np.array([w.end_s if w.end_s is not None else np.inf for w in cfg.wind], dtype=float),
+            np.array([w.velocity_m_s for w in cfg.wind], dtype=float).reshape(len(cfg.wind), 3),
+            np.array([1 if w.shape == "gust" else 0 for w in cfg.wind], dtype=np.int64),
+            box.reshape(len(cfg.wind), 6),
+            np.array([w.region.edge_m if w.region else 0.0 for w in cfg.wind], dtype=float))
+
+    t = np.arange(n_steps) * dt
+    window = np.zeros(n_steps, dtype=np.bool_)
+    for a, b in _windows(cfg):
+        window |= (t >= a) & (t < b)
+
+    rec_every = max(1, int(round(cfg.indi.rate_hz / cfg.record_rate_hz))) if record else 0
+    iopt = np.zeros(8, dtype=np.int64)
+    iopt[K.I_MODE] = K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE
+    iopt[K.I_STEPS] = n_steps
+    iopt[K.I_SUBSTEPS] = cfg.substeps
+    iopt[K.I_POS_EVERY] = max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz)))
+    iopt[K.I_RPM_FEEDBACK] = int(cfg.indi.actuator_feedback == "rpm")
+    iopt[K.I_USE_G2] = int(cfg.indi.use_G2)
+    iopt[K.I_REC_EVERY] = rec_every
+    iopt[K.I_AXIS] = AXIS_CODE[cfg.metrics.axis]
+    fopt = np.array([dt])
+
+    # identical conditions: every flight draws the same noise sequence
+    seed = np.random.default_rng(cfg.seed).integers(0, 2 ** 63, dtype=np.uint64)
+    G2 = believed.G2 if cfg.indi.use_G2 else np.zeros((4, 4))
+    batch = Batch(names=tuple(f.name for f in flown), par=np.tile(p, (V, 1)), G12inv=np.tile(G12inv, (V, 1, 1)),
+                  G2=np.tile(G2, (V, 1, 1)), K_A=K_A, K_B=K_B, K_C=K_C, K_D=K_D, K_n=K_n,
+                  seeds=np.full(V, seed, dtype=np.uint64), ref=ref, iopt=iopt, fopt=fopt,
+                  disturbances=disturbances, wind=wind, window=window)
+    return batch, vehicle, controller_model
+
+
+# ---- flying ---------------------------------------------------------------------------------------------
+
+def fly(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
+    """Run the kernel; returns the online metrics (V x N_MET) and the record (V x samples x N_CH)."""
+    rec_every = int(batch.iopt[K.I_REC_EVERY])
+    n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
+    met = np.zeros((len(batch.names), K.N_MET))
+    rec = np.full((len(batch.names), n_rec, K.N_CH), np.nan)
+    K.simulate_batch(batch.par, batch.G12inv, batch.G2, batch.K_A, batch.K_B, batch.K_C, batch.K_D, batch.K_n,
+                     batch.seeds, batch.ref, batch.iopt, batch.fopt, *batch.disturbances, *batch.wind, batch.window,
+                     met, rec)
+    return met, rec
+
+
+def divergence_message(batch: Batch, met: np.ndarray, v: int) -> str | None:
+    step = int(met[v, K.M_DIVERGED_STEP])
+    if step < 0:
+        return None
+    code = int(met[v, K.M_DIVERGED_CODE])
+    what = DIVERGENCE[code]
+    if code == K.DIVERGED_NONFINITE:
+        what += f" (first: {K.STATE_NAMES[int(met[v, K.M_DIVERGED_STATE])]})"
+    return f"controller '{batch.names[v]}' diverged at t = {step * batch.dt:.3f} s: {what}"
+
+
+def flight_metrics(batch: Batch, met_row: np.ndarray) -> dict:
+    n = met_row[K.M_N]
+    return {
+        "peak_deviation": float(met_row[K.M_PEAK]),
+        "rms_deviation": float(math.sqrt(met_row[K.M_SUMSQ] / n)) if n else 0.0,
+        "max_tilt_rad": float(met_row[K.M_MAX_TILT]),
+        "max_pitch_cmd_rad": float(met_row[K.M_MAX_PITCH_CMD]),
+        "max_roll_cmd_rad": float(met_row[K.M_MAX_ROLL_CMD]),
+        "saturation_s": float(met_row[K.M_SAT_STEPS] * batch.dt),
+        "tilt_limit_s": float(met_row[K.M_TILT_LIMIT_STEPS] * batch.dt),
+        "rotor_speed_min_rad_s": float(met_row[K.M_MIN_ROTOR]),
+        "rotor_speed_max_rad_s": float(met_row[K.M_MAX_ROTOR]),
+    }
+
+
+def step_response(flight: Flight, axis: str) -> dict | None:
+    """Rise time (10-90 %) and overshoot of the first reference step of ``axis`` (Fig. 7a: about 0.2 s)."""
+    if axis not in ("roll", "pitch", "yaw", "x", "y", "z"):
+        return None
+    from indihinf.report.sim_figures import AXIS_CHANNEL
+
+    value, reference, _ = AXIS_CHANNEL[axis]
+    t, y, r = flight.channel("t"), flight.channel(value), flight.channel(reference)
+    changes = np.flatnonzero(np.diff(r) != 0)
+    if changes.size == 0:
+        return None
+    i0 = changes[0] + 1
+    i1 = changes[1] + 1 if changes.size > 1 else t.size
+    y0, step = r[i0 - 1], r[i0] - r[i0 - 1]
+    x = (y[i0:i1] - y0) / step
+    above10, above90 = np.flatnonzero(x >= 0.1), np.flatnonzero(x >= 0.9)
+    rise = float(t[i0 + above90[0]] - t[i0 + above10[0]]) if above90.size and above10.size else None
+    return {"start_s": float(t[i0]), "amplitude": float(step), "rise_time_s": rise,
+            "overshoot_percent": float(100 * max(0.0, x.max() - 1))}
+
+
+def check_hover_trim(batch: Batch, vehicle: VehicleConfig, duration_s: float = 1.0) -> None:
+    """Self-check: with no input (no noise, disturbance, wind or reference change) every flight holds hover."""
+    n = int(round(duration_s / batch.dt))
+    par = batch.par.copy()
+    par[:, K.P_SIG_GYRO:K.P_SIG_RPM + 1] = 0.0
+    par[:, K.P_BIAS_GYRO:K.P_BIAS_ACC + 3] = 0.0
+    ref = np.repeat(batch.ref[:1], n, axis=0)
+    ref[:, K.R_PREV:] = ref[:, K.R_X:K.R_X + 3]
+    empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+    quiet = Batch(**{**batch.__dict__, "par": par, "ref": ref, "disturbances": empty,
+                     "wind": (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64),
+                              np.zeros((0, 6)), np.zeros(0)),
+                     "window": np.ones(n, dtype=np.bool_)})
+    iopt = quiet.iopt.copy()
+    iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 0
+    iopt[K.I_AXIS] = K.AXIS_Z
+    quiet = Batch(**{**quiet.__dict__, "iopt": iopt})
+    met, _ = fly(quiet)
+    for v, name in enumerate(batch.names):
+        drift = met[v, K.M_PEAK]
+        if divergence_message(quiet, met, v) or drift > 1e-6 or met[v, K.M_MAX_TILT] > 1e-6:
+            raise SimulationError(f"hover trim check failed for controller '{name}': with zero input the vehicle "
+                                  f"moved {drift:.3g} m and tilted {met[v, K.M_MAX_TILT]:.3g} rad in {duration_s} s "
+                                  f"(the trim of the vehicle model and the INDI initial state disagree)")
+
+
+def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
+    """Fly every controller of ``cfg``; raises SimulationError if any diverges or breaks an invariant."""
+    start = time.perf_counter()
+    batch, vehicle, controller_model = build_batch(cfg, path)
+    check_hover_trim(batch, vehicle)
+    met, rec = fly(batch)
+    for v in range(len(batch.names)):
+        msg = divergence_message(batch, met, v)
+        if msg:
+            raise SimulationError(f"{cfg.name}: {msg}")
+    m = vehicle.motors
+    lo, hi = met[:, K.M_MIN_ROTOR].min(), met[:, K.M_MAX_ROTOR].max()
+    if lo < m.speed_min_rad_s - 1e-6 * m.speed_max_rad_s or hi > m.speed_max_rad_s * (1 + 1e-6):
+        raise SimulationError(f"{cfg.name}: rotor speeds {lo:.1f}..{hi:.1f} rad/s left the motor limits "
+                              f"{m.speed_min_rad_s}..{m.speed_max_rad_s} rad/s (integration error)")
+    flights = {name: Flight(name, rec[v], flight_metrics(batch, met[v])) for v, name in enumerate(batch.names)}
+    for f in flights.values():
+        step = step_response(f, cfg.metrics.axis)
+        if step is not None:
+            f.metrics["step_response"] = step
+    return ScenarioResult(config=cfg, config_hash=config_hash(cfg), vehicle=vehicle, flights=flights,
+                          windows=_windows(cfg), controller_model=controller_model,
+                          wall_time_s=time.perf_counter() - start)
