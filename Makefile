@@ -23,13 +23,17 @@ demo: $(STAMP)
 	$(VENV)/bin/indihinf synth configs/position.yaml --out results/position
 	$(VENV)/bin/indihinf synth configs/experimental/attitude.yaml --out results/experimental/attitude
 	$(VENV)/bin/indihinf synth configs/experimental/position.yaml --out results/experimental/position
+	for s in attitude-step attitude-disturbance attitude-input-disturbance position-disturbance \
+	         position-input-disturbance wind-hover wind-waypoints; do \
+	    $(VENV)/bin/indihinf simulate configs/scenarios/$$s.yaml --out results/sim/$$s || exit 1; done
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out results/bench
 	$(PY) -m benchmarks.structured --out results/bench
+	$(PY) -m benchmarks.sim --out results/bench
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check indihinf cli tests benchmarks
 
 clean:
-	rm -rf $(VENV) results/attitude results/position results/experimental results/bench
+	rm -rf $(VENV) results/attitude results/position results/experimental results/bench results/sim

@@ -26,3 +26,30 @@ def write_config(tmp_path):
         return path
 
     return _write
+
+
+def _synth(tmp_path_factory, config: str, name: str) -> Path:
+    from indihinf_cli.main import app
+    from typer.testing import CliRunner
+
+    out = tmp_path_factory.mktemp(name)
+    result = CliRunner().invoke(app, ["synth", str(CONFIGS / config), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="session")
+def attitude_synth_dir(tmp_path_factory) -> Path:
+    """``indihinf synth configs/attitude.yaml`` once per test session (synth.json, summary, figure)."""
+    return _synth(tmp_path_factory, "attitude.yaml", "attitude")
+
+
+@pytest.fixture(scope="session")
+def position_synth_dir(tmp_path_factory) -> Path:
+    return _synth(tmp_path_factory, "position.yaml", "position")
+
+
+@pytest.fixture(scope="session")
+def experimental_synth_dirs(tmp_path_factory) -> tuple[Path, Path]:
+    return (_synth(tmp_path_factory, "experimental/attitude.yaml", "exp_attitude"),
+            _synth(tmp_path_factory, "experimental/position.yaml", "exp_position"))

@@ -44,6 +44,17 @@ def test_missing_file(tmp_path):
 def test_shipped_configs_load():
     from conftest import CONFIGS
 
-    for path in CONFIGS.rglob("*.yaml"):
+    from indihinf.config import load_scenario_config, load_vehicle_config
+
+    designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles")]
+    assert len(designs) == 4
+    for path in designs:
         cfg = load_design_config(path)
         assert cfg.discretization.rate_hz == 500.0
+    for path in (CONFIGS / "vehicles").glob("*.yaml"):
+        assert load_vehicle_config(path).body.mass_kg == 0.381          # JSBSim bebop.xml
+    scenarios = sorted(p.stem for p in (CONFIGS / "scenarios").glob("*.yaml"))
+    assert len(scenarios) == 7
+    for name in scenarios:
+        cfg = load_scenario_config(CONFIGS / "scenarios" / f"{name}.yaml")
+        assert cfg.name == name and cfg.indi.rate_hz == 500.0

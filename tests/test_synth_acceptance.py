@@ -10,18 +10,12 @@ import json
 import numpy as np
 import pytest
 from conftest import CONFIGS
-from indihinf_cli.main import app
-from typer.testing import CliRunner
 
-runner = CliRunner()
 
 
 @pytest.fixture(scope="module")
-def attitude(tmp_path_factory):
-    out = tmp_path_factory.mktemp("attitude")
-    result = runner.invoke(app, ["synth", str(CONFIGS / "attitude.yaml"), "--out", str(out)])
-    assert result.exit_code == 0, result.output
-    return json.loads((out / "synth.json").read_text()), out
+def attitude(attitude_synth_dir):
+    return json.loads((attitude_synth_dir / "synth.json").read_text()), attitude_synth_dir
 
 
 def test_attitude_pd_reference_numbers(attitude):
@@ -56,11 +50,8 @@ def test_attitude_full_order_flies_at_500_hz(attitude):
 
 
 @pytest.fixture(scope="module")
-def position(tmp_path_factory):
-    out = tmp_path_factory.mktemp("position")
-    result = runner.invoke(app, ["synth", str(CONFIGS / "position.yaml"), "--out", str(out)])
-    assert result.exit_code == 0, result.output
-    return json.loads((out / "synth.json").read_text())
+def position(position_synth_dir):
+    return json.loads((position_synth_dir / "synth.json").read_text())
 
 
 def _controller(doc, name):

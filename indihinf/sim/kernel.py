@@ -544,8 +544,10 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, f
                     code = DIVERGED_RATE
                 elif cos_tilt < 0.0:
                     code = DIVERGED_FLIPPED
-                elif math.sqrt((s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2) > MAX_POSITION_ERROR_M:
-                    code = DIVERGED_POSITION
+                else:
+                    err2 = (s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2
+                    if err2 > MAX_POSITION_ERROR_M ** 2:
+                        code = DIVERGED_POSITION
             if code != 0:
                 met[v, M_DIVERGED_STEP] = k
                 met[v, M_DIVERGED_CODE] = code

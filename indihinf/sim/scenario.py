@@ -369,21 +369,23 @@ def check_hover_trim(batch: Batch, vehicle: VehicleConfig, duration_s: float = 1
     for v, name in enumerate(batch.names):
         drift = met[v, K.M_PEAK]
         if divergence_message(quiet, met, v) or drift > 1e-6 or met[v, K.M_MAX_TILT] > 1e-6:
-            raise SimulationError(f"hover trim check failed for controller '{name}': with zero input the vehicle "
-                                  f"moved {drift:.3g} m and tilted {met[v, K.M_MAX_TILT]:.3g} rad in {duration_s} s "
-                                  f"(the trim of the vehicle model and the INDI initial state disagree)")
+            tilt = met[v, K.M_MAX_TILT]
+            raise SimulationError(f"hover trim check failed for controller '{name}': with zero input the "
+                                  f"vehicle moved {drift:.3g} m and tilted {tilt:.3g} rad in {duration_s} s: either "
+                                  f"the loop is unstable at hover (rounding errors grow) or the vehicle's trim and "
+                                  f"the INDI initial state disagree")
 
 
 def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
     """Fly every controller of ``cfg``; raises SimulationError if any diverges or breaks an invariant."""
     start = time.perf_counter()
     batch, vehicle, controller_model = build_batch(cfg, path)
-    check_hover_trim(batch, vehicle)
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
         if msg:
             raise SimulationError(f"{cfg.name}: {msg}")
+    check_hover_trim(batch, vehicle)
     m = vehicle.motors
     lo, hi = met[:, K.M_MIN_ROTOR].min(), met[:, K.M_MAX_ROTOR].max()
     if lo < m.speed_min_rad_s - 1e-6 * m.speed_max_rad_s or hi > m.speed_max_rad_s * (1 + 1e-6):

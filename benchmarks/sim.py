@@ -1,0 +1,264 @@
+"""``make bench``, simulator: wall time of the nonlinear quadrotor kernel (one vehicle, batches) and plain Python.
+
+* one vehicle (scenario position-disturbance, ``pd`` only: all loops, guidance and stabilisation INDI, noise
+  on), a 60 s flight at 500 Hz with recording on, as ``indihinf simulate`` flies it: the first call (numba
+  compile or cache load) and the median of several calls after it, and the real-time factor;
+* batches of 1, 10, 100 and 1000 copies of that vehicle, a 10 s flight, recording off (metrics only):
+  vehicle-steps per second;
+* the baseline: the very same kernel source run uncompiled (a subprocess with ``NUMBA_DISABLE_JIT=1``, where
+  every ``@njit`` function is plain Python and ``prange`` is ``range``) on a short flight, extrapolated per
+  step to 60 s; its metrics are checked against the compiled kernel's on the same flight;
+* the peers' figures as the issue reports them (not measured here).
+
+Only ``fly`` is timed (the batch is built before). Writes results/bench/sim.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "configs" / "scenarios" / "position-disturbance.yaml"
+SINGLE_S, BATCH_S = 60.0, 10.0
+BATCH_SIZES = (1, 10, 100, 1000)
+PEERS = {
+    "note": "reported in the issue, simpler 12-state quadrotor with PD; not measured here",
+    "rotorpy_real_time_factor": [0.5, 0.8],
+    "python_control_input_output_response_real_time_factor": 14.0,
+    "crazyflow_jax_cpu_1000_vehicles_vehicle_steps_per_s": {"euler": 1.8e6, "rk4": 8.8e5},
+}
+OUR_MODEL = "17 states + motors + 14 filters + INDI + six linear controllers, RK4"
+
+
+def _ensure_synth(cfg) -> list[str]:
+    """Run ``indihinf synth`` for every synth.json the scenario reads and that is missing; returns what ran."""
+    from indihinf.config.models import resolve_relative
+
+    ran = []
+    for rel in (cfg.synth.attitude, cfg.synth.position):
+        if rel is None or resolve_relative(SCENARIO, rel).is_file():
+            continue
+        out = resolve_relative(SCENARIO, rel).parent  # results/<name>/synth.json <- configs/<name>.yaml
+        config = ROOT / "configs" / f"{out.relative_to(ROOT / 'results')}.yaml"
+        cmd = [str(Path(sys.executable).parent / "indihinf"), "synth", str(config), "--out", str(out)]
+        print("missing", resolve_relative(SCENARIO, rel), "->", " ".join(cmd))
+        subprocess.run(cmd, check=True, cwd=ROOT)
+        ran.append(" ".join(cmd))
+    return ran
+
+
+def _batch(duration_s: float):
+    from indihinf.config import load_scenario_config
+    from indihinf.sim.scenario import build_batch
+
+    cfg = load_scenario_config(SCENARIO).model_copy(update={"controllers": ["pd"], "duration_s": duration_s})
+    return build_batch(cfg, SCENARIO)[0]
+
+
+def _times(fn, repeats: int) -> tuple[list[float], list[float]]:
+    """Wall and CPU (all threads of the process) seconds of each call."""
+    wall, cpu = [], []
+    for _ in range(repeats):
+        c0, t0 = time.process_time(), time.perf_counter()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
+
+
+def _with_threads(n: int, fn):
+    """``fn()`` with numba's parallel loops on ``n`` threads."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        return fn()
+    finally:
+        numba.set_num_threads(before)
+
+
+def _baseline_child(duration_s: float, repeats: int) -> None:
+    """Subprocess body (NUMBA_DISABLE_JIT=1): time the uncompiled kernel, print times and metrics as JSON."""
+    import numba
+
+    from indihinf.sim.scenario import fly
+
+    assert numba.config.DISABLE_JIT, "the baseline must run with NUMBA_DISABLE_JIT=1"
+    warnings.simplefilter("ignore")  # the counter-based RNG wraps uint64 on purpose (overflow warnings in Python)
+    batch = _batch(duration_s)
+    met = None
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        met, _ = fly(batch)
+        times.append(time.perf_counter() - t0)
+    print(json.dumps({"n_steps": batch.n_steps, "times_s": times, "met": met.tolist()}))
+
+
+def _loadavg() -> list[float] | None:
+    try:
+        return list(os.getloadavg())
+    except OSError:
+        return None
+
+
+def _machine() -> dict:
+    import numba
+    import numpy as np
+
+    cpu = platform.processor()
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"python": platform.python_version(), "processor": platform.machine(), "cpu": cpu,
+            "cores": os.cpu_count(), "numba": numba.__version__, "numpy": np.__version__,
+            "NUMBA_NUM_THREADS": numba.config.NUMBA_NUM_THREADS, "numba_get_num_threads": numba.get_num_threads()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    parser.add_argument("--repeats", type=int, default=7, help="timed runs of the single vehicle")
+    parser.add_argument("--batch-repeats", type=int, default=3)
+    parser.add_argument("--baseline-s", type=float, default=2.0, help="flight of the plain-Python baseline")
+    parser.add_argument("--baseline-repeats", type=int, default=3)
+    parser.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.baseline_child:
+        _baseline_child(args.baseline_s, args.baseline_repeats)
+        return
+
+    import numba
+    import numpy as np
+
+    from indihinf.config import load_scenario_config
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import fly
+
+    synth_ran = _ensure_synth(load_scenario_config(SCENARIO))
+    machine = {**_machine(), "loadavg_start": _loadavg()}  # other processes on the cores skew every figure
+    report = {"machine": machine, "scenario": str(SCENARIO.relative_to(ROOT)), "controller": "pd",
+              "mode": "position (all loops, guidance + stabilisation INDI, noise on)", "model": OUR_MODEL,
+              "synth_created": synth_ran}
+    if machine["loadavg_start"] and machine["loadavg_start"][0] > 0.5:
+        print(f"note: load average {machine['loadavg_start'][0]:.2f} at start (other processes share the cores)")
+
+    # 1. one vehicle, 60 s, recording on
+    single = _batch(SINGLE_S)
+    t0 = time.perf_counter()
+    fly(single)
+    first = time.perf_counter() - t0
+    stats = K.simulate_batch.stats
+    first_source = "cache load" if sum(stats.cache_hits.values()) else "compile"
+    runs, _ = _times(lambda: fly(single), args.repeats)
+    t_single = statistics.median(runs)
+    # one vehicle keeps one thread busy: without the others' wake-up (ms on some VMs) the time per step shows
+    runs_1, _ = _with_threads(1, lambda: _times(lambda: fly(single), args.repeats))
+    t_single_1 = statistics.median(runs_1)
+    report["single"] = {
+        "flight_s": SINGLE_S, "n_steps": single.n_steps, "dt_s": single.dt, "recording": True,
+        "record_every": int(single.iopt[K.I_REC_EVERY]), "first_call_s": first, "first_call": first_source,
+        "threads": numba.get_num_threads(), "wall_s_median": t_single, "wall_s_runs": runs, "repeats": args.repeats,
+        "real_time_factor": SINGLE_S / t_single, "target_s": 1.0, "meets_target": t_single < 1.0,
+        "us_per_step": 1e6 * t_single / single.n_steps,
+        "one_thread": {"wall_s_median": t_single_1, "wall_s_runs": runs_1, "real_time_factor": SINGLE_S / t_single_1,
+                       "us_per_step": 1e6 * t_single_1 / single.n_steps},
+    }
+    report["machine"]["numba_threading_layer"] = numba.threading_layer()
+    print(f"one vehicle, {SINGLE_S:g} s ({single.n_steps} steps, recording on): first call {first:.3f} s "
+          f"({first_source}); median of {args.repeats}: {t_single:.4f} s on {numba.get_num_threads()} threads "
+          f"-> {SINGLE_S / t_single:.0f}x real time (target < 1 s); {t_single_1:.4f} s on one thread "
+          f"({SINGLE_S / t_single_1:.0f}x)")
+
+    # 2. batches, 10 s, recording off
+    base = _batch(BATCH_S).with_options(I_REC_EVERY=0)
+    report["batch"] = {"flight_s": BATCH_S, "n_steps": base.n_steps, "recording": False,
+                       "repeats": args.batch_repeats, "target_vehicle_steps_per_s_at_1000": 2e6, "sizes": {}}
+    print(f"\nbatch, {BATCH_S:g} s ({base.n_steps} steps), recording off, {numba.get_num_threads()} threads "
+          f"(and one thread)")
+    print(f"{'vehicles':>9s} {'median s':>10s} {'vehicle-steps/s':>16s} {'real time x':>12s} {'cores busy':>11s} "
+          f"{'1 thread v-steps/s':>19s} {'threads speed-up':>17s}")
+    for n in BATCH_SIZES:
+        batch = base.repeated(n)
+        runs, cpu = _times(lambda: fly(batch), args.batch_repeats)
+        runs_1, _ = _with_threads(1, lambda: _times(lambda: fly(batch), args.batch_repeats))
+        t, t_1 = statistics.median(runs), statistics.median(runs_1)
+        rate = n * base.n_steps / t
+        # cpu / wall: the cores the batch actually kept busy (below the thread count on a loaded machine)
+        entry = {"wall_s_median": t, "wall_s_runs": runs, "cpu_s_runs": cpu,
+                 "cores_busy": statistics.median(c / w for c, w in zip(cpu, runs)),
+                 "vehicle_steps_per_s": rate, "vehicle_real_time_factor": rate * base.dt,
+                 "one_thread": {"wall_s_median": t_1, "wall_s_runs": runs_1,
+                                "vehicle_steps_per_s": n * base.n_steps / t_1},
+                 "thread_speedup": t_1 / t}
+        report["batch"]["sizes"][str(n)] = entry
+        print(f"{n:9d} {t:10.4f} {rate:16.3e} {rate * base.dt:12.0f} {entry['cores_busy']:11.2f} "
+              f"{entry['one_thread']['vehicle_steps_per_s']:19.3e} {t_1 / t:17.2f}")
+    rate_1000 = report["batch"]["sizes"][str(BATCH_SIZES[-1])]["vehicle_steps_per_s"]
+    report["batch"]["meets_target"] = rate_1000 > 2e6
+
+    # 3. plain-Python baseline: the same source, uncompiled, in a subprocess
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    cmd = [sys.executable, "-m", "benchmarks.sim", "--baseline-child", "--baseline-s", str(args.baseline_s),
+           "--baseline-repeats", str(args.baseline_repeats)]
+    t0 = time.perf_counter()
+    child = json.loads(subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True,
+                                      text=True).stdout.strip().splitlines()[-1])
+    t_child = time.perf_counter() - t0
+    short = _batch(args.baseline_s)
+    met_compiled, _ = fly(short)
+    met_python = np.array(child["met"])
+    t_py = statistics.median(child["times_s"])
+    per_step_py = t_py / child["n_steps"]
+    per_step_jit, per_step_jit_1 = t_single / single.n_steps, t_single_1 / single.n_steps
+    per_step_batch = 1.0 / rate_1000
+    report["baseline_python"] = {
+        "how": "the same kernel source uncompiled (subprocess, NUMBA_DISABLE_JIT=1: @njit functions run as Python, "
+               "prange as range), one vehicle, recording on",
+        "extrapolated": f"the 60 s figure is extrapolated from {child['n_steps']} steps ({args.baseline_s:g} s of "
+                        f"flight) at the median time per step",
+        "flight_s": args.baseline_s, "n_steps": child["n_steps"], "repeats": args.baseline_repeats,
+        "wall_s_median": t_py, "wall_s_runs": child["times_s"], "subprocess_wall_s": t_child,
+        "us_per_step": 1e6 * per_step_py, "extrapolated_60s_wall_s": per_step_py * SINGLE_S / short.dt,
+        "real_time_factor": short.dt / per_step_py,
+        "speedup_compiled_single_per_vehicle_step": per_step_py / per_step_jit,
+        "speedup_compiled_single_one_thread_per_vehicle_step": per_step_py / per_step_jit_1,
+        "speedup_compiled_batch_1000_per_vehicle_step": per_step_py / per_step_batch,
+        "metrics_max_abs_diff_vs_compiled": float(np.max(np.abs(met_python - met_compiled))),
+    }
+    b = report["baseline_python"]
+    print(f"\nplain Python (same source, NUMBA_DISABLE_JIT=1): {child['n_steps']} steps in {t_py:.3f} s "
+          f"({b['us_per_step']:.1f} us/step) -> {b['extrapolated_60s_wall_s']:.1f} s for 60 s (extrapolated), "
+          f"{b['real_time_factor']:.2f}x real time; metrics differ from compiled by "
+          f"{b['metrics_max_abs_diff_vs_compiled']:.2g}")
+    print(f"speed-up compiled / plain Python per vehicle-step: {b['speedup_compiled_single_per_vehicle_step']:.0f}x "
+          f"(one vehicle; {b['speedup_compiled_single_one_thread_per_vehicle_step']:.0f}x on one thread), "
+          f"{b['speedup_compiled_batch_1000_per_vehicle_step']:.0f}x (batch of 1000)")
+
+    # 4. peers, as reported in the issue
+    report["peers"] = PEERS
+    print(f"\npeers ({PEERS['note']}): rotorpy 0.5-0.8x real time; python-control input_output_response ~14x; "
+          f"crazyflow (JAX CPU) 1.8e6 (Euler) / 8.8e5 (RK4) vehicle-steps/s for 1000 vehicles")
+    print(f"ours ({OUR_MODEL}): {SINGLE_S / t_single:.0f}x real time for one vehicle, {rate_1000:.3g} "
+          f"vehicle-steps/s for 1000")
+
+    report["machine"]["loadavg_end"] = _loadavg()
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sim.json").write_text(json.dumps(report, indent=1) + "\n")
+    print(f"wrote {args.out / 'sim.json'}")
+
+
+if __name__ == "__main__":
+    main()
