@@ -45,12 +45,13 @@ def _ensure_synth(cfg) -> list[str]:
 
     ran = []
     for rel in (cfg.synth.attitude, cfg.synth.position):
-        if rel is None or resolve_relative(SCENARIO, rel).is_file():
+        synth = resolve_relative(SCENARIO, rel).resolve() if rel is not None else None
+        if synth is None or synth.is_file():
             continue
-        out = resolve_relative(SCENARIO, rel).parent  # results/<name>/synth.json <- configs/<name>.yaml
+        out = synth.parent  # results/<name>/synth.json <- configs/<name>.yaml
         config = ROOT / "configs" / f"{out.relative_to(ROOT / 'results')}.yaml"
         cmd = [str(Path(sys.executable).parent / "indihinf"), "synth", str(config), "--out", str(out)]
-        print("missing", resolve_relative(SCENARIO, rel), "->", " ".join(cmd))
+        print(f"missing {synth}: {' '.join(cmd)}")
         subprocess.run(cmd, check=True, cwd=ROOT)
         ran.append(" ".join(cmd))
     return ran
@@ -152,8 +153,6 @@ def main() -> None:
     report = {"machine": machine, "scenario": str(SCENARIO.relative_to(ROOT)), "controller": "pd",
               "mode": "position (all loops, guidance + stabilisation INDI, noise on)", "model": OUR_MODEL,
               "synth_created": synth_ran}
-    if machine["loadavg_start"] and machine["loadavg_start"][0] > 0.5:
-        print(f"note: load average {machine['loadavg_start'][0]:.2f} at start (other processes share the cores)")
 
     # 1. one vehicle, 60 s, recording on
     single = _batch(SINGLE_S)
@@ -208,6 +207,10 @@ def main() -> None:
               f"{entry['one_thread']['vehicle_steps_per_s']:19.3e} {t_1 / t:17.2f}")
     rate_1000 = report["batch"]["sizes"][str(BATCH_SIZES[-1])]["vehicle_steps_per_s"]
     report["batch"]["meets_target"] = rate_1000 > 2e6
+    speedup = report["batch"]["sizes"][str(BATCH_SIZES[-1])]["thread_speedup"]
+    if numba.get_num_threads() > 1 and speedup < 0.75 * numba.get_num_threads():
+        print(f"note: {numba.get_num_threads()} threads ran the batch only {speedup:.2f}x faster than one: the cores "
+              f"are shared with other work (load average {_loadavg()}), the batch figures understate the machine")
 
     # 3. plain-Python baseline: the same source, uncompiled, in a subprocess
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}

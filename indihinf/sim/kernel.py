@@ -102,15 +102,21 @@ def _uniform(state):
 
 @njit(cache=True, inline="always")
 def _normal(state, spare):
-    """A standard normal; Box-Muller gives two, the second waits in spare (value, flag) for the next call."""
+    """A standard normal by Marsaglia's polar method (no trigonometry); the pair's second value waits in
+    spare (value, flag) for the next call."""
     if spare[1] == 1.0:
         spare[1] = 0.0
         return spare[0]
-    r = math.sqrt(-2.0 * math.log(_uniform(state)))
-    a = 2.0 * math.pi * _uniform(state)
-    spare[0] = r * math.sin(a)
+    while True:
+        a = 2.0 * _uniform(state) - 1.0
+        b = 2.0 * _uniform(state) - 1.0
+        r2 = a * a + b * b
+        if 0.0 < r2 < 1.0:
+            break
+    f = math.sqrt(-2.0 * math.log(r2) / r2)
+    spare[0] = b * f
     spare[1] = 1.0
-    return r * math.cos(a)
+    return a * f
 
 
 # ---- rotations ----------------------------------------------------------------------------------------------
@@ -253,29 +259,40 @@ def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, R, acc):
 
 @njit(cache=True)
 def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, work):
-    """One RK4 step of length h; ``work`` holds scratch rows."""
+    """One RK4 step of length h; ``work`` holds scratch rows. Force and torque disturbances are taken at the
+    middle of the step (they are steps: exact unless an edge falls inside it); the wind at every stage."""
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     f_d, tau_d, wind, acc = work[5, :3], work[5, 3:6], work[5, 6:9], work[5, 9:12]
+    wind[:] = 0.0
     R = work[6:9, :3]
+    _disturbance(t + h / 2, D_FORCE, d_kind, d_t0, d_t1, d_val, f_d)
+    _disturbance(t + h / 2, D_TORQUE, d_kind, d_t0, d_t1, d_val, tau_d)
     for stage in range(4):
+        # stage state without temporaries (an allocation per stage would cost more than the derivative)
         if stage == 0:
             ts = t
-            tmp[:] = s
+            for i in range(17):
+                tmp[i] = s[i]
+            kk = k1
         elif stage == 1:
             ts = t + h / 2
-            tmp[:] = s + (h / 2) * k1
+            for i in range(17):
+                tmp[i] = s[i] + (h / 2) * k1[i]
+            kk = k2
         elif stage == 2:
             ts = t + h / 2
-            tmp[:] = s + (h / 2) * k2
+            for i in range(17):
+                tmp[i] = s[i] + (h / 2) * k2[i]
+            kk = k3
         else:
             ts = t + h
-            tmp[:] = s + h * k3
-        _disturbance(ts, D_FORCE, d_kind, d_t0, d_t1, d_val, f_d)
-        _disturbance(ts, D_TORQUE, d_kind, d_t0, d_t1, d_val, tau_d)
-        _wind(ts, tmp[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
-        kk = k1 if stage == 0 else (k2 if stage == 1 else (k3 if stage == 2 else k4))
+            for i in range(17):
+                tmp[i] = s[i] + h * k3[i]
+            kk = k4
+        if w_t0.size:
+            _wind(ts, tmp[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
         _derivative(tmp, w_cmd, f_d, tau_d, wind, p, kk, R, acc)
-    for i in range(s.size):
+    for i in range(17):
         s[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
     n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
     for i in range(6, 10):
@@ -490,7 +507,8 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, f
                 if rpm_feedback == 0:
                     u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
             # ---- metrics at t_k ----------------------------------------------------------------------
-            _euler(s[6:10], eul)
+            if axis <= AXIS_YAW or rec_every > 0:
+                _euler(s[6:10], eul)
             if axis == AXIS_CROSS_TRACK:
                 ax, ay = r[R_PREV], r[R_PREV + 1]
                 lx, ly = r[R_X] - ax, r[R_Y] - ay
