@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from scipy.special import ndtri
 
 # ---- per-vehicle parameters: columns of ``par`` ---------------------------------------------------------
 P_MASS, P_IXX, P_IYY, P_IZZ, P_LX, P_LY, P_KT, P_KQ, P_IR, P_TAU = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
@@ -81,42 +82,32 @@ CHANNELS = (
 N_CH = len(CHANNELS)
 
 # motor geometry of eq. (9): sign of x, sign of y, yaw reaction sign (+1: counter-clockwise from above)
-MOTOR_SX = np.array([1.0, 1.0, -1.0, -1.0])
-MOTOR_SY = np.array([1.0, -1.0, -1.0, 1.0])
-MOTOR_YAW = np.array([1.0, -1.0, 1.0, -1.0])
+SIGN_X = (1.0, 1.0, -1.0, -1.0)
+SIGN_Y = (1.0, -1.0, -1.0, 1.0)
+SIGN_YAW = (1.0, -1.0, 1.0, -1.0)
+MOTOR_SX, MOTOR_SY, MOTOR_YAW = np.array(SIGN_X), np.array(SIGN_Y), np.array(SIGN_YAW)
 
 
-# ---- random numbers: splitmix64 + Box-Muller, one stream per vehicle --------------------------------------
+# ---- random numbers: splitmix64 + a quantile table, one stream per vehicle ----------------------------------
 # numpy's Generator cannot be stepped per vehicle inside compiled parallel code; this counter-based stream
-# is, and its seed comes from numpy.random.default_rng(config seed).
+# is, and its seed comes from numpy.random.default_rng(config seed). A standard normal is the quantile of 16
+# random bits: 65536 equiprobable values (tails cut at 4.3 sigma, variance 0.99997), ten times cheaper than
+# Box-Muller, which was a third of the simulator's time.
+NORMAL_TABLE = ndtri((np.arange(65536) + 0.5) / 65536)
+
 
 @njit(cache=True, inline="always")
-def _uniform(state):
+def _bits(state):
     state[0] += np.uint64(0x9E3779B97F4A7C15)
     z = state[0]
     z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
     z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-    z = z ^ (z >> np.uint64(31))
-    return (np.float64(z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
+    return z ^ (z >> np.uint64(31))
 
 
 @njit(cache=True, inline="always")
-def _normal(state, spare):
-    """A standard normal by Marsaglia's polar method (no trigonometry); the pair's second value waits in
-    spare (value, flag) for the next call."""
-    if spare[1] == 1.0:
-        spare[1] = 0.0
-        return spare[0]
-    while True:
-        a = 2.0 * _uniform(state) - 1.0
-        b = 2.0 * _uniform(state) - 1.0
-        r2 = a * a + b * b
-        if 0.0 < r2 < 1.0:
-            break
-    f = math.sqrt(-2.0 * math.log(r2) / r2)
-    spare[0] = b * f
-    spare[1] = 1.0
-    return a * f
+def _normal(state, table):
+    return table[_bits(state) >> np.uint64(48)]
 
 
 # ---- rotations ----------------------------------------------------------------------------------------------
@@ -212,40 +203,42 @@ def _disturbance(t, kind, d_kind, d_t0, d_t1, d_val, out):
 
 # ---- rigid body, rotors and motors: eqs. (6)-(9) -----------------------------------------------------------
 
-@njit(cache=True)
-def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, R, acc):
-    """ds = f(s) for the 17-state; also returns the world acceleration in ``acc`` (for the accelerometer)."""
-    m, g = p[P_MASS], p[P_G]
+@njit(cache=True, inline="always")
+def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, acc):
+    """ds = f(s) for the 17-state; also returns the world acceleration in ``acc`` (for the accelerometer).
+
+    Written out by hand (tuples for the motor signs, only the third column of the rotation, reciprocals):
+    this function is evaluated four times per step and is most of the simulator's time."""
+    inv_m, g = 1.0 / p[P_MASS], p[P_G]
     ixx, iyy, izz = p[P_IXX], p[P_IYY], p[P_IZZ]
-    kT, kQ, ir, tau = p[P_KT], p[P_KQ], p[P_IR], p[P_TAU]
-    q = s[6:10]
-    _rotation(q, R)
-    thrust = 0.0
-    tx = ty = tz = 0.0
+    kT, kQ, ir, inv_tau = p[P_KT], p[P_KQ], p[P_IR], 1.0 / p[P_TAU]
+    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+    # third column of the body-to-world rotation: the thrust direction is -b_z
+    r02, r12, r22 = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    thrust = tx = ty = tz = 0.0
     h_rotor = 0.0  # rotor angular momentum along body z
     for i in range(4):
         w = s[13 + i]
-        w_dot = (w_cmd[i] - w) / tau
+        w_dot = (w_cmd[i] - w) * inv_tau
         ds[13 + i] = w_dot
         T = kT * w * w
         thrust += T
-        tx += -MOTOR_SY[i] * p[P_LY] * T          # a thrust at +y rolls the body negatively
-        ty += MOTOR_SX[i] * p[P_LX] * T
-        # drag reaction and spin-up reaction (the G2 term of eq. 8-9) of rotor i
-        tz += MOTOR_YAW[i] * (kQ * w * w + ir * w_dot)
-        h_rotor -= MOTOR_YAW[i] * ir * w
+        tx -= SIGN_Y[i] * T              # a thrust at +y rolls the body negatively
+        ty += SIGN_X[i] * T
+        # drag reaction and spin-up reaction (the G2 term of eqs. 8-9) of rotor i
+        tz += SIGN_YAW[i] * (kQ * w * w + ir * w_dot)
+        h_rotor -= SIGN_YAW[i] * ir * w
+    tx *= p[P_LY]
+    ty *= p[P_LX]
     # aerodynamic drag on the air-relative velocity: quadratic (body) + linear (rotor drag)
     vr0, vr1, vr2 = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
-    speed = math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2)
-    c = p[P_DRAG] * speed + p[P_DRAG_LIN]
-    fx = -thrust * R[0, 2] - c * vr0 + f_d[0]
-    fy = -thrust * R[1, 2] - c * vr1 + f_d[1]
-    fz = -thrust * R[2, 2] - c * vr2 + f_d[2]
-    acc[0], acc[1], acc[2] = fx / m, fy / m, g + fz / m            # eq. (6)
+    c = p[P_DRAG] * math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2) + p[P_DRAG_LIN]
+    acc[0] = (-thrust * r02 - c * vr0 + f_d[0]) * inv_m                 # eq. (6)
+    acc[1] = (-thrust * r12 - c * vr1 + f_d[1]) * inv_m
+    acc[2] = g + (-thrust * r22 - c * vr2 + f_d[2]) * inv_m
     ds[0], ds[1], ds[2] = s[3], s[4], s[5]
     ds[3], ds[4], ds[5] = acc[0], acc[1], acc[2]
     wx, wy, wz = s[10], s[11], s[12]
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     ds[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
     ds[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
     ds[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
@@ -264,7 +257,6 @@ def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shap
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     f_d, tau_d, wind, acc = work[5, :3], work[5, 3:6], work[5, 6:9], work[5, 9:12]
     wind[:] = 0.0
-    R = work[6:9, :3]
     _disturbance(t + h / 2, D_FORCE, d_kind, d_t0, d_t1, d_val, f_d)
     _disturbance(t + h / 2, D_TORQUE, d_kind, d_t0, d_t1, d_val, tau_d)
     for stage in range(4):
@@ -291,7 +283,7 @@ def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shap
             kk = k4
         if w_t0.size:
             _wind(ts, tmp[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
-        _derivative(tmp, w_cmd, f_d, tau_d, wind, p, kk, R, acc)
+        _derivative(tmp, w_cmd, f_d, tau_d, wind, p, kk, acc)
     for i in range(17):
         s[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
     n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
@@ -325,13 +317,13 @@ def _linear_controller(A, B, C, D, n, x, e, rate, xn):
 
 
 @njit(parallel=True, cache=True)
-def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, fopt,
+def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref, iopt, fopt,
                    d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, window, met, rec):
     """Fly every vehicle of the batch through the same schedules; fills ``met`` and ``rec`` in place.
 
     The controller's model: G12inv (V x 4 x 4) = (G1 + G2)^-1 of eq. (14) and G2 (V x 4 x 4; rows p_dot,
     q_dot, r_dot, a_z; columns motors; per command increment per sample).
-    K_* hold the discrete linear controllers of the six loops (roll, pitch, yaw, x, y, z). ``window`` marks
+    ``normals`` is NORMAL_TABLE. K_* hold the discrete linear controllers of the six loops (roll, pitch, yaw, x, y, z). ``window`` marks
     the control steps inside a disturbance window (metrics).
     """
     n_veh = par.shape[0]
@@ -346,7 +338,6 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, f
         wmin, wmax = p[P_WMIN], p[P_WMAX]
         rng = np.zeros(1, dtype=np.uint64)
         rng[0] = seeds[v]
-        spare = np.zeros(2)
         work = np.zeros((9, 17))
         s = np.zeros(17)
         # hover trim: level, at the first reference position, rotors at the speed that carries the weight
@@ -406,19 +397,19 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, f
             w_cmd = work[5, 12:16]
             for i in range(4):
                 w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
-            _derivative(s, w_cmd, work[5, :3], work[5, 3:6], wind, p, work[4], R, acc_w)
+            _derivative(s, w_cmd, work[5, :3], work[5, 3:6], wind, p, work[4], acc_w)
             _rotation(s[6:10], R)
             for a in range(3):
-                gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _normal(rng, spare)
+                gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _normal(rng, normals)
                 sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
-                acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _normal(rng, spare)
+                acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _normal(rng, normals)
             if k % pos_every == 0:
                 for a in range(3):
-                    pos_m[a] = s[a] + p[P_SIG_POS] * _normal(rng, spare)
-                    vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _normal(rng, spare)
+                    pos_m[a] = s[a] + p[P_SIG_POS] * _normal(rng, normals)
+                    vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _normal(rng, normals)
             # attitude estimate: the truth rotated by a small random error (an ideal AHRS with noise)
-            _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, spare), p[P_SIG_ATT] * _normal(rng, spare),
-                     p[P_SIG_ATT] * _normal(rng, spare), q_est)
+            _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, normals), p[P_SIG_ATT] * _normal(rng, normals),
+                     p[P_SIG_ATT] * _normal(rng, normals), q_est)
             _euler(q_est, eul)
             _rotation(q_est, Rt)
             # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment -----
@@ -430,7 +421,7 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, ref, iopt, f
             _filter_step(p, f_fz, acc_b[2])
             for i in range(4):
                 if rpm_feedback == 1:
-                    w_meas = s[13 + i] + p[P_SIG_RPM] * _normal(rng, spare)
+                    w_meas = s[13 + i] + p[P_SIG_RPM] * _normal(rng, normals)
                     u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
                 _filter_step(p, f_act[i], u_act[i])
             # ---- guidance: virtual accelerations and INDI, eqs. (16)-(20) ---------------------------
