@@ -323,8 +323,8 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
 
     The controller's model: G12inv (V x 4 x 4) = (G1 + G2)^-1 of eq. (14) and G2 (V x 4 x 4; rows p_dot,
     q_dot, r_dot, a_z; columns motors; per command increment per sample).
-    ``normals`` is NORMAL_TABLE. K_* hold the discrete linear controllers of the six loops (roll, pitch, yaw, x, y, z). ``window`` marks
-    the control steps inside a disturbance window (metrics).
+    ``normals`` is NORMAL_TABLE. K_* hold the discrete linear controllers of the six loops (roll, pitch,
+    yaw, x, y, z). ``window`` marks the control steps inside a disturbance window (metrics).
     """
     n_veh = par.shape[0]
     mode, n_steps, substeps = iopt[I_MODE], iopt[I_STEPS], iopt[I_SUBSTEPS]

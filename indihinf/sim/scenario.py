@@ -296,8 +296,8 @@ def fly(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
     met = np.zeros((len(batch.names), K.N_MET))
     rec = np.full((len(batch.names), n_rec, K.N_CH), np.nan)
     K.simulate_batch(batch.par, batch.G12inv, batch.G2, batch.K_A, batch.K_B, batch.K_C, batch.K_D, batch.K_n,
-                     batch.seeds, K.NORMAL_TABLE, batch.ref, batch.iopt, batch.fopt, *batch.disturbances, *batch.wind, batch.window,
-                     met, rec)
+                     batch.seeds, K.NORMAL_TABLE, batch.ref, batch.iopt, batch.fopt, *batch.disturbances, *batch.wind,
+                     batch.window, met, rec)
     return met, rec
 
 
