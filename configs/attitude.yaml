@@ -18,6 +18,10 @@ templates:                # Table I
   Md: 400.0                                      # Wd = 400 We, weight on S_di
   Wu: {value: 800.0, reading: bound}             # |KS| <= 800 gamma (peak |KS| of the PD is 464)
   Wn: {value: 0.1, reading: weight}              # |0.1 S_n| <= gamma
+  # not in the paper: a noise on the rate measurement (gyro), weighted like Wn. Without it the rate is measured
+  # perfectly in the design model (D21 rank deficient), and the full-order optimum puts a gain of ~1e4 on the
+  # gyro above 100 rad/s: in simulation, gyro noise of 0.003 rad/s then saturates the motors half of the time.
+  Wn_rate: 0.1
 controllers:
   pd:                     # Smeur et al. [13] / Paparazzi bebop_indi.xml: REF_RATE 28, K_mu = 600 * 0.5 / 28
     K_angle: 10.7         # 1/s (K_mu)

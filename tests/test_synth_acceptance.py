@@ -1,7 +1,9 @@
 """``indihinf synth`` on the shipped configs: the design-core acceptance numbers, read back from synth.json.
 
-Sources: REFERENCE.md section 1 (PD: ||We S|| = 1.057, peak |KS| = 464, +/- 1 %; full order: Riccati
-value 1.4155 with 1e-4 rate noise, the noise-free infimum being no larger, so we must be within 0.5 %);
+Sources: REFERENCE.md section 1 (PD: ||We S|| = 1.057, peak |KS| = 464, +/- 1 %); full order: the Riccati
+solution (python-control hinfsyn, SLICOT SB10AD) of the same plant, regular since the config's Wn_rate puts a
+noise on the rate measurement; the LMI must be within the 0.5 % backoff it may spend on the sampled loop
+(REFERENCE.md's 1.4155 is the paper's plant with 1e-4 rate noise; Wn_rate = 0.1 raises it to 1.4240);
 paper Sec. IV-B (design plant order 9 with the PD inner loop).
 """
 
@@ -25,14 +27,20 @@ def test_attitude_pd_reference_numbers(attitude):
 
 
 def test_attitude_full_order_gamma_recomputed_within_half_a_percent(attitude):
+    import control as ct
+
     full = attitude[0]["controllers"]["full"]
     assert full["order"] == 4
-    assert 1.4150 <= full["gamma"] <= 1.4155 * 1.005
+    plant = attitude[0]["plant"]
+    P = [np.array(plant[k], dtype=float) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")]
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = P
+    riccati = ct.hinfsyn(ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]])),
+                         C2.shape[0], B2.shape[1])[2]
+    assert riccati == pytest.approx(1.4240, abs=1e-4)
+    assert riccati * (1 - 1e-4) <= full["gamma"] <= riccati * 1.005
     # the reported gamma is the closed loop rebuilt from the written matrices, recomputed here once more
     from indihinf.lti.norms import closed_loop, hinf_norm
 
-    plant = attitude[0]["plant"]
-    P = [np.array(plant[k], dtype=float) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")]
     K = [np.array(full["continuous"][k], dtype=float) for k in ("A", "B", "C", "D")]
     assert hinf_norm(*closed_loop(*P, *K)).value == pytest.approx(full["gamma"], rel=1e-6)
 

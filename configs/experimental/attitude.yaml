@@ -14,6 +14,10 @@ templates:
   Md: 10.0
   Wu: {value: 400.0, reading: bound}
   Wn: {value: 0.1, reading: weight}
+  # not in the paper: a noise on the rate measurement (gyro), weighted like Wn. Without it the rate is measured
+  # perfectly in the design model (D21 rank deficient), and the full-order optimum puts a gain of ~1e4 on the
+  # gyro above 100 rad/s: in simulation, gyro noise of 0.003 rad/s then saturates the motors half of the time.
+  Wn_rate: 0.1
 controllers:
   pd:                     # modal placement: damping 0.6, 14 rad/s (Sec. V-A)
     K_angle: 5.2

@@ -84,6 +84,11 @@ class TemplatesConfig(_Strict):
     Md: Positive = Field(description="W_d = Md W_e: weight on the input-disturbance sensitivity S_di")
     Wu: ScalarTemplate = Field(description="on KS, the control sensitivity r -> nu")
     Wn: ScalarTemplate = Field(description="on S_n, the output-noise sensitivity n -> y")
+    Wn_rate: Positive | None = Field(
+        None, description="weight of a noise on the rate measurement (gyro, velocity), an extra exogenous input "
+                          "n_rate; not in the paper. The problem becomes regular (D21 full rank) and the "
+                          "controller's rate gain is bounded where it meets the KS channel: |K_rate| <= Wu gamma "
+                          "/ Wn_rate for a Wu bound")
 
 
 class PDConfig(_Strict):

@@ -91,10 +91,22 @@ def build_loop_model(config: DesignConfig, config_path: Path | None = None) -> L
     design_sys = blocks.connect([design_G, meas, err, We, Md, Wu, Wn], inputs=list(W + U),
                                  outputs=list(Z + Y), ignore_inputs=["d_o"], name="P")
     design = GeneralizedPlant.from_statespace(design_sys, W, U, Z, Y)
+    if templates.Wn_rate is not None:
+        design = _with_rate_noise(design, templates.Wn_rate)
 
     analysis = blocks.connect([analysis_G, meas, err], inputs=list(ANALYSIS_INPUTS),
                                outputs=list(ANALYSIS_OUTPUTS), name="P_analysis")
     return LoopModel(loop=config.loop, design=design, analysis=analysis, inner_controller=inner)
+
+
+def _with_rate_noise(plant: GeneralizedPlant, weight: float) -> GeneralizedPlant:
+    """Add the exogenous input n_rate: a noise of size ``weight`` on the rate measurement only."""
+    column = np.zeros((plant.ny, 1))
+    column[plant.y.index("rate")] = weight
+    return GeneralizedPlant(A=plant.A, B1=np.hstack([plant.B1, np.zeros((plant.nx, 1))]), B2=plant.B2,
+                            C1=plant.C1, C2=plant.C2, D11=np.hstack([plant.D11, np.zeros((plant.nz, 1))]),
+                            D12=plant.D12, D21=np.hstack([plant.D21, column]), D22=plant.D22,
+                            w=plant.w + ("n_rate",), u=plant.u, z=plant.z, y=plant.y)
 
 
 def close_loop(analysis: ct.StateSpace, controller: Controller) -> ct.StateSpace:
