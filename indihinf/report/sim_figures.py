@@ -20,6 +20,10 @@ AXIS_CHANNEL = {"roll": ("phi", "phi_ref", "roll $\\phi$ (rad)"), "pitch": ("the
                 "z": ("z", "z_ref", "z (m, down)"), "cross_track": ("x", "x_ref", "x (m)")}
 
 
+# the full-order controller is drawn underneath: where it misbehaves it would hide the others
+ZORDER = {"full": 1.5}
+
+
 def _shade(ax, windows) -> None:
     for a, b in windows:
         ax.axvspan(a, b, color="0.92", zorder=0)
@@ -39,21 +43,26 @@ def plot_scenario(result, path: Path) -> Path:
     _shade(ax, result.windows)
     ax.plot(t, first.channel(reference), "k--", lw=1, label="reference")
     for name, f in result.flights.items():
-        ax.plot(t, f.channel(value), color=COLORS.get(name), lw=1.2, label=LABELS.get(name, name))
+        ax.plot(t, f.channel(value), color=COLORS.get(name), lw=1.2, label=LABELS.get(name, name),
+                zorder=ZORDER.get(name, 2))
     ax.set_ylabel(label)
     ax.set_title(f"{cfg.name}: {cfg.figure}" if cfg.figure else cfg.name)
     ax.legend(fontsize=8, loc="best")
 
     ax = axes[1]
-    cmd = "theta_c" if cfg.mode == "position" else "phi_c"
+    # position: the commanded pitch of Fig. 10b against the tilt limit; attitude: a motor command (saturation)
+    cmd = "theta_c" if cfg.mode == "position" else "u1"
     for name, f in result.flights.items():
-        ax.plot(t, f.channel(cmd), color=COLORS.get(name), lw=1)
+        ax.plot(t, f.channel(cmd), color=COLORS.get(name), lw=1, zorder=ZORDER.get(name, 2),
+                alpha=0.5 if name == "full" else 1.0)
     if cfg.mode == "position":
         for s in (1, -1):
             ax.axhline(s * cfg.indi.max_tilt_rad, color="k", ls=":", lw=1)
         ax.set_ylabel("commanded pitch $\\theta_c$ (rad)")
     else:
-        ax.set_ylabel("commanded roll $\\phi_c$ (rad)")
+        for limit in (0.0, result.vehicle.motors.command_max):
+            ax.axhline(limit, color="k", ls=":", lw=1)
+        ax.set_ylabel("motor 1 command")
 
     ax = axes[2]
     _shade(ax, result.windows)
@@ -63,21 +72,21 @@ def plot_scenario(result, path: Path) -> Path:
         signals += [("fd_x", "force x (N)"), ("fd_y", "force y (N)")]
     if "torque" in kinds:
         signals += [("taud_x", "torque x (N m)")]
-    if "attitude_input" in kinds:
-        signals += [("nu_p", "$\\nu_{\\dot p}$ (rad/s$^2$)")]
-    if "position_input" in kinds:
-        signals += [("nu_ax", "$\\nu_{a_x}$ (m/s$^2$)")]
     if cfg.wind:
         signals += [("wind_x", "wind x (m/s)"), ("wind_y", "wind y (m/s)")]
     for ch, lab in signals:
-        if ch.startswith("nu_"):
-            for name, f in result.flights.items():
-                ax.plot(t, f.channel(ch), color=COLORS.get(name), lw=0.8)
-            ax.set_ylabel(lab)
-        else:
-            ax.plot(t, first.channel(ch), lw=1.2, label=lab)
-    if signals and not signals[0][0].startswith("nu_"):
+        ax.plot(t, first.channel(ch), lw=1.2, label=lab)
+    # steps on the virtual inputs are not a physical signal: drawn from the schedule
+    for kind, lab in (("attitude_input", "step on $\\nu_{\\dot p}$ (rad/s$^2$)"),
+                      ("position_input", "step on $\\nu_{a_x}$ (m/s$^2$)")):
+        steps = [d for d in cfg.disturbances if d.kind == kind]
+        if steps:
+            value = sum(np.where((t >= d.start_s) & (t < (d.end_s or np.inf)), d.value[0], 0.0) for d in steps)
+            ax.plot(t, value, lw=1.2, label=lab)
+    if ax.lines:
         ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no disturbance", transform=ax.transAxes, ha="center", va="center", color="0.5")
     ax.set_xlabel("time (s)")
 
     if axis == "cross_track":
