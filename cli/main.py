@@ -86,7 +86,7 @@ def simulate(
     Exit codes: 0 success, 2 bad input, 4 the simulation diverged or broke an invariant (nothing written).
     """
     from indihinf.config import load_scenario_config
-    from indihinf.sim.output import write_simulation_outputs
+    from indihinf.sim.output import check_log_request, write_simulation_outputs
     from indihinf.sim.scenario import run_scenario
 
     try:
@@ -95,6 +95,8 @@ def simulate(
             model = cfg.indi.model.model_copy(update={k: v for k, v in (("G12_scale", g12_scale),
                                                                          ("tau_m_scale", tau_m_scale)) if v})
             cfg = cfg.model_copy(update={"indi": cfg.indi.model_copy(update={"model": model})})
+        if log is not None or log_controller is not None:
+            check_log_request(cfg, log_controller)
         result = run_scenario(cfg, scenario)
         write_simulation_outputs(result, out, log=log, log_controller=log_controller)
     except IndihinfError as exc:

@@ -72,6 +72,7 @@ def test_hover_trim_is_held_exactly_with_zero_input(scenario):
     """No noise, no disturbance, no reference change: the vehicle stays at its trim (rounding level)."""
     def edit(doc):
         doc.update(disturbances=[], duration_s=5.0, controllers=["pd", "reduced"])
+        doc["metrics"]["windows"] = [[0.0, 5.0]]
 
     result = _run(scenario("attitude-disturbance", edit, quiet=True))
     from indihinf.sim.vehicle import hover_command
@@ -108,6 +109,7 @@ def test_small_roll_step_matches_the_linear_closed_loop(scenario, attitude_synth
     def edit(doc):
         doc.update(controllers=[name], duration_s=3.0)
         doc["reference"] = {"roll_rad": [[0.0, 0.0], [0.5, 0.02]]}
+        doc["metrics"]["windows"] = [[0.5, 3.0]]
 
     f = _run(scenario("attitude-step", edit, quiet=True)).flights[name]
     t, phi = f.channel("t"), f.channel("phi")
@@ -154,6 +156,56 @@ def test_divergence_exit_4_names_controller_time_and_state(scenario, tmp_path):
     assert not out.exists()
 
 
+def test_saturation_is_measured_and_survived(scenario):
+    """A 0.3 N m roll torque for 0.2 s asks more than the rotors' differential thrust gives (about 0.5 N m
+    minus the INDI transient): the commands hit their limits for a while, then the vehicle recovers."""
+    def edit(doc):
+        doc.update(controllers=["pd"])
+        doc["disturbances"] = [{"kind": "torque", "start_s": 1.0, "end_s": 1.2, "value": [0.3, 0.0, 0.0]}]
+
+    m = _run(scenario("attitude-disturbance", edit)).flights["pd"].metrics
+    assert 0.05 < m["saturation_s"] < 0.5
+    # the motors lag their saturated commands but never leave their speed range (bebop.yaml: 314.16..1256.6)
+    assert 314.16 <= m["rotor_speed_min_rad_s"] < 500 and m["rotor_speed_max_rad_s"] <= 1256.6
+
+
+def test_nonzero_initial_attitude_and_heading_near_pi(scenario):
+    """A scenario may start banked; a heading of pi flies like a heading of 0 (the filtered yaw is unwrapped):
+    without sensor noise, the same wind gives the same peak deviation to 5 %."""
+    def at(psi):
+        def edit(doc):
+            doc.update(controllers=["reduced"], duration_s=12.0)
+            doc["wind"] = doc["wind"][:1]        # the 3.6 m/s step at 5 s
+            doc["reference"] = {"yaw_rad": [[0.0, psi]]}
+        return _run(scenario("wind-hover", edit, quiet=True)).flights["reduced"].metrics["peak_deviation"]
+
+    # (with the wrapped yaw filtered, the heading-pi deviation was 4 to 100 times larger)
+    assert at(np.pi) == pytest.approx(at(0.0), rel=0.05)
+    banked = _run(scenario("attitude-step", lambda d: d.update(reference={"roll_rad": [[0.0, 0.1], [1.0, 0.0]]})))
+    assert banked.flights["pd"].channel("phi")[0] == pytest.approx(0.1)
+
+
+def test_cross_track_leg_starts_at_the_previous_waypoint_on_any_axis():
+    from indihinf.sim.scenario import _previous_waypoint
+
+    ref = np.array([[0, 0, -1], [0, 0, -1], [1, 0, -1], [1, 3, -1], [1, 3, -1]], dtype=float)
+    np.testing.assert_array_equal(_previous_waypoint(ref)[[1, 2, 3, 4]],
+                                  [[0, 0, -1], [0, 0, -1], [1, 0, -1], [1, 0, -1]])
+
+
+def test_monte_carlo_repeats_draw_their_own_noise(scenario):
+    from indihinf.config import load_scenario_config
+    from indihinf.sim.scenario import build_batch, fly
+
+    path = scenario("attitude-disturbance", lambda d: d.update(controllers=["pd"], duration_s=3.0,
+                                                             disturbances=d["disturbances"][:1]))
+    batch, _, _ = build_batch(load_scenario_config(path), path)
+    _, same = fly(batch.repeated(2))
+    _, own = fly(batch.repeated(2, seed=5))
+    np.testing.assert_array_equal(same[0], same[1])
+    assert not np.array_equal(own[0], own[1])
+
+
 # ---- outputs ---------------------------------------------------------------------------------------------
 
 def test_outputs_and_log_round_trip(scenario, tmp_path):
@@ -172,11 +224,23 @@ def test_outputs_and_log_round_trip(scenario, tmp_path):
     assert names == ["t", "p", "q", "r", "az", "u1", "u2", "u3", "u4"]
     data = np.genfromtxt(log, delimiter=",", names=True)
     assert data.size == 4000
+    np.testing.assert_allclose(np.diff(data["t"]), 0.002, rtol=1e-6)   # every control step, 500 Hz
     col = dict(zip((c.split(" ")[0] for c in header), series.T))
-    np.testing.assert_allclose(data["p"], col["gyro_p"], rtol=1e-8, atol=1e-12)
-    np.testing.assert_allclose(data["az"], col["acc_z"], rtol=1e-8)
+    # the logged gyro is the true body rate plus the vehicle file's noise (0.003 rad/s, no bias)
+    gyro_error = data["p"] - col["p"]
+    assert np.std(gyro_error) == pytest.approx(0.003, rel=0.05) and abs(np.mean(gyro_error)) < 2e-4
     np.testing.assert_allclose(data["u3"], col["u3"], rtol=1e-8)
     assert np.median(data["az"]) == pytest.approx(-9.81, abs=0.05)
+
+
+def test_log_requests_are_checked_before_flying(scenario, tmp_path):
+    path = scenario("attitude-step")
+    result = _simulate_cli(path, tmp_path / "out", "--log", str(tmp_path / "l.csv"), "--log-controller", "nope")
+    assert result.exit_code == 2 and "--log-controller 'nope' is not flown" in result.output
+    path = scenario("attitude-step", lambda d: d.update(record_rate_hz=100.0))
+    result = _simulate_cli(path, tmp_path / "out", "--log", str(tmp_path / "l.csv"))
+    assert result.exit_code == 2 and "record_rate_hz (100) must equal indi.rate_hz (500)" in result.output
+    assert not (tmp_path / "out").exists() and not (tmp_path / "l.csv").exists()
 
 
 @pytest.mark.parametrize("edit, message", [
@@ -188,6 +252,9 @@ def test_outputs_and_log_round_trip(scenario, tmp_path):
      "end_s (1.0) must be after start_s (2.0)"),
     (lambda d: d.update(mode="position"), "synth.position is required in position mode"),
     (lambda d: d.update(vehicle="nowhere.yaml"), "no such file"),
+    (lambda d: d["metrics"].update(windows=[[3.0, 2.0]]), "a window [t0, t1] needs t1 > t0"),
+    (lambda d: d["metrics"].update(windows=[[9.0, 12.0]]), "metrics.windows: the window starting at 9.0 s is after the end"),
+    (lambda d: d["metrics"].update(windows=[[1.0005, 1.0015]]), "no control step lies in a metric window"),
 ])
 def test_bad_scenario_config_exit_2_one_line_no_output(scenario, tmp_path, edit, message):
     out = tmp_path / "out"

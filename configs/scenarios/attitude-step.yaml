@@ -14,4 +14,4 @@ reference:
   roll_rad: [[0.0, 0.0], [1.0, 0.2], [3.0, 0.0]]
 metrics:
   axis: roll
-  windows: [[1.0, 5.0]]       # tracking error of the steps
+  windows: [[1.5, 3.0], [3.5, 5.0]]   # tracking error once the steps have risen (rise time ~0.1 s)

@@ -17,7 +17,9 @@ rotors:
   # K_q / K_tau = 7.64e-3 m, from the ratio G1_R / G1_P = 0.0022 / 0.0639 of Paparazzi bebop_indi.xml
   # (K_q/K_tau = G1_R/G1_P * l_y * Izz/Ixx)
   torque_coefficient_n_m_s2: 1.372e-8
-  inertia_kg_m2: 1.1e-5          # Bebop 2 propeller inertia (LADAC-Examples-Data, Silano 2019)
+  # Bebop 2 propeller inertia (LADAC-Examples-Data, Silano 2019) on the Bebop 1 body: the yaw spin-up term
+  # G2 is then 278 x the yaw G1 (Paparazzi's Bebop: G2_R / G1_R = 66), so yaw leans on the G2 term of eq. (14)
+  inertia_kg_m2: 1.1e-5
 motors:
   tau_m_s: 0.018539117538005190  # 1/53.94 s: Paparazzi bebop_indi.xml ACT_DYN 0.1 at 512 Hz (paper Sec. IV-A3)
   speed_min_rad_s: 314.16        # 3000 rpm idle (assumed: Bebop ESC range 3000-12000 rpm)

@@ -44,6 +44,8 @@ def _first_error(exc: ValidationError, source: Path, model: type[BaseModel] = De
     if err["type"] == "missing":
         return f"{source}: missing key '{where}'"
     msg = err["msg"].removeprefix("Value error, ")
+    if not err["loc"]:  # a check across keys names them in its message
+        return f"{source}: {msg}"
     # a model-level check has no single input to quote
     got = f" (got {err.get('input')!r})" if err["loc"] and not isinstance(err.get("input"), dict) else ""
     return f"{source}: {where}: {msg}{got}"

@@ -199,6 +199,14 @@ class MetricsConfig(_Strict):
         None, description="[[t0, t1], ...]; default: each disturbance and wind window, plus settle_s")
     settle_s: NonNegative = 2.0
 
+    @field_validator("windows")
+    @classmethod
+    def _ordered(cls, v):
+        for a, b in v or []:
+            if b <= a:
+                raise ValueError(f"a window [t0, t1] needs t1 > t0, got [{a}, {b}]")
+        return v
+
 
 class ScenarioConfig(_Versioned):
     name: str
@@ -229,9 +237,14 @@ class ScenarioConfig(_Versioned):
             raise ValueError("controllers: name at least one controller of the synth.json files")
         if self.mode == "position" and self.synth.position is None:
             raise ValueError("synth.position is required in position mode (the guidance controllers)")
-        for d in self.disturbances:
-            if d.start_s >= self.duration_s:
-                raise ValueError(f"disturbance at start_s = {d.start_s} s is after the end ({self.duration_s} s)")
+        for what, items in (("disturbance", self.disturbances), ("wind", self.wind)):
+            for d in items:
+                if d.start_s >= self.duration_s:
+                    raise ValueError(f"{what}: start_s = {d.start_s} s is after the end ({self.duration_s} s)")
+        for a, _ in self.metrics.windows or []:
+            if a >= self.duration_s:
+                raise ValueError(f"metrics.windows: the window starting at {a} s is after the end "
+                                 f"({self.duration_s} s)")
         return self
 
     def pairs(self) -> dict[str, ControllerPair]:

@@ -14,10 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from indihinf.report.figures import COLORS, LABELS
-
-AXIS_CHANNEL = {"roll": ("phi", "phi_ref", "roll $\\phi$ (rad)"), "pitch": ("theta", "theta_ref", "pitch (rad)"),
-                "yaw": ("psi", "psi_ref", "yaw (rad)"), "x": ("x", "x_ref", "x (m)"), "y": ("y", "y_ref", "y (m)"),
-                "z": ("z", "z_ref", "z (m, down)"), "cross_track": ("x", "x_ref", "x (m)")}
+from indihinf.sim.scenario import AXIS_CHANNEL
 
 
 # the full-order controller is drawn underneath: where it misbehaves it would hide the others
@@ -34,7 +31,7 @@ def plot_scenario(result, path: Path) -> Path:
     with the 45 deg line of Fig. 10b); bottom: the disturbance or wind. Cross-track scenarios add the path."""
     cfg = result.config
     axis = cfg.metrics.axis
-    value, reference, label = AXIS_CHANNEL[axis]
+    channel, reference, label = AXIS_CHANNEL[axis]
     rows = 4 if axis == "cross_track" else 3
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows), constrained_layout=True)
     first = next(iter(result.flights.values()))
@@ -43,7 +40,7 @@ def plot_scenario(result, path: Path) -> Path:
     _shade(ax, result.windows)
     ax.plot(t, first.channel(reference), "k--", lw=1, label="reference")
     for name, f in result.flights.items():
-        ax.plot(t, f.channel(value), color=COLORS.get(name), lw=1.2, label=LABELS.get(name, name),
+        ax.plot(t, f.channel(channel), color=COLORS.get(name), lw=1.2, label=LABELS.get(name, name),
                 zorder=ZORDER.get(name, 2))
     ax.set_ylabel(label)
     ax.set_title(f"{cfg.name}: {cfg.figure}" if cfg.figure else cfg.name)

@@ -338,7 +338,7 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
         wmin, wmax = p[P_WMIN], p[P_WMAX]
         rng = np.zeros(1, dtype=np.uint64)
         rng[0] = seeds[v]
-        work = np.zeros((9, 17))
+        work = np.zeros((6, 17))
         s = np.zeros(17)
         # hover trim: level, at the first reference position, rotors at the speed that carries the weight
         w_hover = math.sqrt(m * g / (4 * p[P_KT]))
@@ -365,7 +365,6 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
         xK = np.zeros((6, K_A.shape[2]))
         xn = np.zeros(K_A.shape[2])
         incr = np.zeros(4)
-        w_hold = np.zeros(4)
         pos_m = s[0:3].copy()
         vel_m = s[3:6].copy()
         gyro = np.zeros(3)
@@ -382,8 +381,7 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
         wind = np.zeros(3)
         acc_w = np.zeros(3)
         R = np.zeros((3, 3))
-        Rt = np.zeros((3, 3))
-        thrust_c = m * g
+        R_est = np.zeros((3, 3))
         met[v, M_MIN_ROTOR] = np.inf
         met[v, M_MAX_TILT] = -1.0
         met[v, M_MAX_ROTOR] = 0.0
@@ -411,13 +409,19 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
             _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, normals), p[P_SIG_ATT] * _normal(rng, normals),
                      p[P_SIG_ATT] * _normal(rng, normals), q_est)
             _euler(q_est, eul)
-            _rotation(q_est, Rt)
+            _rotation(q_est, R_est)
             # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment -----
             for a in range(3):
                 _filter_step(p, f_gyro[a], gyro[a])
-                aw = Rt[a, 0] * acc_b[0] + Rt[a, 1] * acc_b[1] + Rt[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
+                aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
                 _filter_step(p, f_acc[a], aw)
-                _filter_step(p, f_att[a], eul[a])
+                # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
+                # filtered heading (and b_zf of eq. 17) through zero
+                ang = eul[a]
+                if a == 2:
+                    turn = ang - f_att[2, 0]
+                    ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
+                _filter_step(p, f_att[a], ang)
             _filter_step(p, f_fz, acc_b[2])
             for i in range(4):
                 if rpm_feedback == 1:
@@ -438,7 +442,9 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
             _disturbance(t, D_POS_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
             for a in range(3):
                 nu_pos[a] += dvec[a]
-            # filtered thrust vector T_f = -f_Bf b_zf, f_Bf from the filtered body-z specific force
+            # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
+            # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
+            # model and is in sync with a_f by construction
             phf, thf, psf = f_att[0, 0], f_att[1, 0], f_att[2, 0]
             f_Bf = -p[P_CTRL_MASS] * f_fz[0]
             bzf0 = math.sin(phf) * math.sin(psf) + math.cos(phf) * math.cos(psf) * math.sin(thf)   # eq. (17)
@@ -478,7 +484,9 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
             # ---- stabilisation INDI, eq. (14) --------------------------------------------------------
             for a in range(3):
                 incr[a] = nu_att[a] - f_gyro[a, 1]
-            incr[3] = -(thrust_c - f_Bf) / mc          # body-z specific-force increment of the thrust change
+            # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
+            # could never ask for less thrust)
+            incr[3] = -(thrust_c - f_Bf) / mc
             if use_g2 == 1:
                 for row in range(4):
                     acc2 = 0.0
@@ -564,8 +572,7 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
             # ---- truth from t_k to t_k+1, commands held ----------------------------------------------
             for i in range(4):
                 w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
-            w_hold[:] = w_cmd
             for sub in range(substeps):
-                _rk4(s, t + sub * h, h, w_hold, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
+                _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
                      w_edge, work)
         met[v, M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[v, M_MAX_TILT])))

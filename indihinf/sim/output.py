@@ -11,6 +11,7 @@ import numpy as np
 
 from indihinf.errors import InputError
 from indihinf.sim import kernel as K
+from indihinf.config.simulation import ScenarioConfig
 from indihinf.sim.scenario import AXIS_UNIT, ScenarioResult
 
 # the columns `indihinf identify` reads (the identification issue's log format)
@@ -37,13 +38,23 @@ def write_log(result: ScenarioResult, name: str, path: Path) -> None:
     _write_csv(path, [c for c, _ in LOG_COLUMNS], data)
 
 
+def check_log_request(cfg: ScenarioConfig, log_controller: str | None) -> None:
+    """Refuse a --log that could not be written, before anything is flown."""
+    if log_controller is not None and log_controller not in cfg.pairs():
+        raise InputError(f"--log-controller '{log_controller}' is not flown by {cfg.name} (controllers: "
+                         f"{list(cfg.pairs())})")
+    if cfg.record_rate_hz != cfg.indi.rate_hz:
+        raise InputError(f"--log needs every control step: record_rate_hz ({cfg.record_rate_hz:g}) must equal "
+                         f"indi.rate_hz ({cfg.indi.rate_hz:g})")
+
+
 def write_simulation_outputs(result: ScenarioResult, out: Path, log: Path | None = None,
                              log_controller: str | None = None) -> None:
     """Write everything into ``out`` (built in a temporary folder first, so a failure leaves no partial files)."""
     from indihinf.report.sim_figures import plot_scenario
 
-    if log_controller is not None and log_controller not in result.flights:
-        raise InputError(f"--log-controller '{log_controller}' was not flown (controllers: {list(result.flights)})")
+    if log is not None:
+        check_log_request(result.config, log_controller)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as tmp:
@@ -55,6 +66,8 @@ def write_simulation_outputs(result: ScenarioResult, out: Path, log: Path | None
         if log is not None:
             write_log(result, log_controller or next(iter(result.flights)), tmp / "log.csv")
         out.mkdir(exist_ok=True)
+        for stale in out.glob("*.csv"):  # flights of an earlier run with other controllers
+            stale.unlink()
         for f in tmp.iterdir():
             if f.name == "log.csv":
                 continue

@@ -24,6 +24,10 @@ from indihinf.synth.controller import Controller, cascaded_pd
 
 AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
              "z": K.AXIS_Z, "cross_track": K.AXIS_CROSS_TRACK}
+# the recorded channel of each metric axis, its reference channel and a plot label
+AXIS_CHANNEL = {"roll": ("phi", "phi_ref", "roll $\\phi$ (rad)"), "pitch": ("theta", "theta_ref", "pitch (rad)"),
+                "yaw": ("psi", "psi_ref", "yaw (rad)"), "x": ("x", "x_ref", "x (m)"), "y": ("y", "y_ref", "y (m)"),
+                "z": ("z", "z_ref", "z (m, down)"), "cross_track": ("x", "x_ref", "x (m)")}
 AXIS_UNIT = {"roll": "rad", "pitch": "rad", "yaw": "rad", "x": "m", "y": "m", "z": "m", "cross_track": "m"}
 DISTURBANCE_CODE = {"force": K.D_FORCE, "torque": K.D_TORQUE, "attitude_input": K.D_ATT_INPUT,
                     "position_input": K.D_POS_INPUT}
@@ -80,10 +84,14 @@ class Batch:
             iopt[getattr(K, key)] = value
         return Batch(**{**self.__dict__, "iopt": iopt})
 
-    def repeated(self, n: int) -> Batch:
-        """The same vehicles n times over (a sweep of n x len(names) vehicles; benchmarks, Monte Carlo)."""
+    def repeated(self, n: int, seed: int | None = None) -> Batch:
+        """The same vehicles n times over (n x len(names) vehicles). With ``seed``, every repeat draws its own
+        noise (Monte Carlo); without, the repeats are identical flights (benchmarks)."""
         rep = {k: np.concatenate([getattr(self, k)] * n) for k in
                ("par", "G12inv", "G2", "K_A", "K_B", "K_C", "K_D", "K_n", "seeds")}
+        if seed is not None:
+            per_repeat = np.random.default_rng(seed).integers(0, 2 ** 63, size=n, dtype=np.uint64)
+            rep["seeds"] = np.repeat(per_repeat, len(self.names))
         return Batch(**{**self.__dict__, **rep, "names": self.names * n})
 
 
@@ -161,12 +169,21 @@ def _static_pd(K_angle: float, K_rate: float, dt: float) -> Controller:
 
 
 def _schedule(rows: list, n_steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Piecewise-constant value per control step, and the value before the last change (previous waypoint)."""
+    """Piecewise-constant value per control step, and the value before the last change of this channel."""
     t = np.arange(n_steps) * dt
     times = np.array([r[0] for r in rows])
     values = np.array([r[1] for r in rows])
     idx = np.searchsorted(times, t + 1e-12, side="right") - 1
     return values[idx], values[np.maximum(idx - 1, 0)]
+
+
+def _previous_waypoint(position_ref: np.ndarray) -> np.ndarray:
+    """Per step, the reference position before its last change on any axis (the start of the current leg)."""
+    prev = position_ref.copy()
+    changed = np.flatnonzero(np.any(np.diff(position_ref, axis=0) != 0, axis=1)) + 1
+    for a, b in zip(changed, list(changed[1:]) + [len(position_ref)]):
+        prev[a:b] = position_ref[a - 1]
+    return prev
 
 
 def _windows(cfg: ScenarioConfig) -> list[tuple[float, float]]:
@@ -240,7 +257,8 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     for col, rows in ((K.R_ROLL, rc.roll_rad), (K.R_PITCH, rc.pitch_rad), (K.R_YAW, rc.yaw_rad)):
         ref[:, col], _ = _schedule(rows, n_steps, dt)
     for a, rows in enumerate((rc.x_m, rc.y_m, rc.z_m)):
-        ref[:, K.R_X + a], ref[:, K.R_PREV + a] = _schedule(rows, n_steps, dt)
+        ref[:, K.R_X + a], _ = _schedule(rows, n_steps, dt)
+    ref[:, K.R_PREV:K.R_PREV + 3] = _previous_waypoint(ref[:, K.R_X:K.R_X + 3])
 
     dist = cfg.disturbances
     disturbances = (np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
@@ -264,6 +282,9 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     window = np.zeros(n_steps, dtype=np.bool_)
     for a, b in _windows(cfg):
         window |= (t >= a) & (t < b)
+    if not window.any():
+        raise InputError("metrics: no control step lies in a metric window (give metrics.windows inside the "
+                         "flight, or disturbances / wind whose windows are)")
 
     rec_every = max(1, int(round(cfg.indi.rate_hz / cfg.record_rate_hz))) if record else 0
     iopt = np.zeros(8, dtype=np.int64)
@@ -331,8 +352,6 @@ def step_response(flight: Flight, axis: str) -> dict | None:
     """Rise time (10-90 %) and overshoot of the first reference step of ``axis`` (Fig. 7a: about 0.2 s)."""
     if axis not in ("roll", "pitch", "yaw", "x", "y", "z"):
         return None
-    from indihinf.report.sim_figures import AXIS_CHANNEL
-
     value, reference, _ = AXIS_CHANNEL[axis]
     t, y, r = flight.channel("t"), flight.channel(value), flight.channel(reference)
     changes = np.flatnonzero(np.diff(r) != 0)
@@ -348,28 +367,29 @@ def step_response(flight: Flight, axis: str) -> dict | None:
             "overshoot_percent": float(100 * max(0.0, x.max() - 1))}
 
 
-def check_hover_trim(batch: Batch, vehicle: VehicleConfig, duration_s: float = 1.0) -> None:
-    """Self-check: with no input (no noise, disturbance, wind or reference change) every flight holds hover."""
+def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
+    """Self-check: with no input (no noise, disturbance, wind or reference change, level start) every flight
+    holds its hover trim to 1e-6 m and 1e-6 rad."""
     n = int(round(duration_s / batch.dt))
     par = batch.par.copy()
     par[:, K.P_SIG_GYRO:K.P_SIG_RPM + 1] = 0.0
     par[:, K.P_BIAS_GYRO:K.P_BIAS_ACC + 3] = 0.0
     ref = np.repeat(batch.ref[:1], n, axis=0)
+    ref[:, K.R_ROLL] = ref[:, K.R_PITCH] = 0.0
     ref[:, K.R_PREV:] = ref[:, K.R_X:K.R_X + 3]
-    empty = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
-    quiet = Batch(**{**batch.__dict__, "par": par, "ref": ref, "disturbances": empty,
-                     "wind": (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64),
-                              np.zeros((0, 6)), np.zeros(0)),
-                     "window": np.ones(n, dtype=np.bool_)})
-    iopt = quiet.iopt.copy()
-    iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 0
-    iopt[K.I_AXIS] = K.AXIS_Z
-    quiet = Batch(**{**quiet.__dict__, "iopt": iopt})
-    met, _ = fly(quiet)
+    no_disturbance = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
+    no_wind = (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((0, 6)), np.zeros(0))
+    iopt = batch.iopt.copy()
+    iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 10
+    quiet = Batch(**{**batch.__dict__, "par": par, "ref": ref, "disturbances": no_disturbance, "wind": no_wind,
+                     "window": np.ones(n, dtype=np.bool_), "iopt": iopt})
+    met, rec = fly(quiet)
+    names = [c for c, _ in K.CHANNELS]
+    pos = rec[:, :, [names.index(c) for c in ("x", "y", "z")]]
     for v, name in enumerate(batch.names):
-        drift = met[v, K.M_PEAK]
-        if divergence_message(quiet, met, v) or drift > 1e-6 or met[v, K.M_MAX_TILT] > 1e-6:
-            tilt = met[v, K.M_MAX_TILT]
+        drift = float(np.abs(pos[v] - ref[0, K.R_X:K.R_X + 3]).max())
+        tilt = float(met[v, K.M_MAX_TILT])
+        if divergence_message(quiet, met, v) or not drift <= 1e-6 or not tilt <= 1e-6:
             raise SimulationError(f"hover trim check failed for controller '{name}': with zero input the "
                                   f"vehicle moved {drift:.3g} m and tilted {tilt:.3g} rad in {duration_s} s: either "
                                   f"the loop is unstable at hover (rounding errors grow) or the vehicle's trim and "
@@ -385,12 +405,7 @@ def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
         msg = divergence_message(batch, met, v)
         if msg:
             raise SimulationError(f"{cfg.name}: {msg}")
-    check_hover_trim(batch, vehicle)
-    m = vehicle.motors
-    lo, hi = met[:, K.M_MIN_ROTOR].min(), met[:, K.M_MAX_ROTOR].max()
-    if lo < m.speed_min_rad_s - 1e-6 * m.speed_max_rad_s or hi > m.speed_max_rad_s * (1 + 1e-6):
-        raise SimulationError(f"{cfg.name}: rotor speeds {lo:.1f}..{hi:.1f} rad/s left the motor limits "
-                              f"{m.speed_min_rad_s}..{m.speed_max_rad_s} rad/s (integration error)")
+    check_hover_trim(batch)
     flights = {name: Flight(name, rec[v], flight_metrics(batch, met[v])) for v, name in enumerate(batch.names)}
     for f in flights.values():
         step = step_response(f, cfg.metrics.axis)
