@@ -253,7 +253,8 @@ def test_log_requests_are_checked_before_flying(scenario, tmp_path):
     (lambda d: d.update(mode="position"), "synth.position is required in position mode"),
     (lambda d: d.update(vehicle="nowhere.yaml"), "no such file"),
     (lambda d: d["metrics"].update(windows=[[3.0, 2.0]]), "a window [t0, t1] needs t1 > t0"),
-    (lambda d: d["metrics"].update(windows=[[9.0, 12.0]]), "metrics.windows: the window starting at 9.0 s is after the end"),
+    (lambda d: d["metrics"].update(windows=[[9.0, 12.0]]),
+     "metrics.windows: the window starting at 9.0 s is after the end"),
     (lambda d: d["metrics"].update(windows=[[1.0005, 1.0015]]), "no control step lies in a metric window"),
 ])
 def test_bad_scenario_config_exit_2_one_line_no_output(scenario, tmp_path, edit, message):
