@@ -61,7 +61,10 @@ def _batch(duration_s: float):
     from indihinf.config import load_scenario_config
     from indihinf.sim.scenario import build_batch
 
-    cfg = load_scenario_config(SCENARIO).model_copy(update={"controllers": ["pd"], "duration_s": duration_s})
+    cfg = load_scenario_config(SCENARIO)
+    # shortened flights keep the scenario's waypoints and forces up to duration_s; the metrics cover all of it
+    metrics = cfg.metrics.model_copy(update={"windows": [[0.0, duration_s]]})
+    cfg = cfg.model_copy(update={"controllers": ["pd"], "duration_s": duration_s, "metrics": metrics})
     return build_batch(cfg, SCENARIO)[0]
 
 
