@@ -79,9 +79,12 @@ def main() -> None:
         plant = build_loop_model(cfg, path).design
         t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
         t_ric, g_ric = _median_time(lambda: _riccati(plant, rate_noise=1e-4), args.repeats)
+        # the attitude configs carry Wn_rate (a noise on the gyro): regular, solved by hinfsyn as they are
+        regular = bool(np.all(np.abs(plant.D21).sum(axis=1) > 0))
         report["configs"][name] = {
             "pipeline_s": t_pipeline, "lmi_s": t_lmi, "gamma_lmi_recomputed": g_lmi,
-            "riccati_s": t_ric, "gamma_riccati_rate_noise_1e-4": g_ric,
+            "riccati_s": t_ric, "gamma_riccati": g_ric,
+            "riccati_plant": "as configured (regular)" if regular else "with 1e-4 noise on the noise-free rate",
             "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric,
             "full_in_pipeline": {"gamma": result.controllers["full"].analysis.gamma_stacked,
                                  "discrete_stable": result.controllers["full"].discrete_check.stable}
@@ -89,7 +92,8 @@ def main() -> None:
             "pd_goals": {k: g.value for k, g in result.controllers["pd"].analysis.goals.items()},
         }
         print(f"{name:28s} pipeline {t_pipeline:6.2f} s | LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} | "
-              f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise) | ratio {g_lmi / g_ric:.4f}")
+              f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} ({'as is' if regular else '1e-4 rate noise'}) | "
+              f"ratio {g_lmi / g_ric:.4f}")
     index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
     for name in args.compleib or index:
         plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")
