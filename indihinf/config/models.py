@@ -26,6 +26,19 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class _Versioned(_Strict):
+    """A top-level config file: carries the format version this indihinf reads."""
+
+    format_version: int
+
+    @field_validator("format_version")
+    @classmethod
+    def _known_version(cls, v: int) -> int:
+        if v != FORMAT_VERSION:
+            raise ValueError(f"format_version {v} is not supported; this indihinf reads {FORMAT_VERSION}")
+        return v
+
+
 class FilterConfig(_Strict):
     """Second-order low-pass H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2) of eq. (15)."""
 
@@ -223,8 +236,7 @@ class AnalysisConfig(_Strict):
         return self
 
 
-class DesignConfig(_Strict):
-    format_version: int
+class DesignConfig(_Versioned):
     name: str
     loop: Literal["attitude", "position"]
     description: str = ""
@@ -233,13 +245,6 @@ class DesignConfig(_Strict):
     controllers: ControllersConfig
     discretization: DiscretizationConfig = DiscretizationConfig()
     analysis: AnalysisConfig = AnalysisConfig()
-
-    @field_validator("format_version")
-    @classmethod
-    def _known_version(cls, v: int) -> int:
-        if v != FORMAT_VERSION:
-            raise ValueError(f"format_version {v} is not supported; this indihinf reads {FORMAT_VERSION}")
-        return v
 
     @model_validator(mode="after")
     def _inner_loop_matches(self) -> DesignConfig:

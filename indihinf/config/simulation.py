@@ -10,22 +10,11 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from indihinf.config.models import FORMAT_VERSION, FilterConfig, Positive, _Strict
+from indihinf.config.models import FilterConfig, Positive, _Strict, _Versioned
 
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
-
-
-class _Versioned(_Strict):
-    format_version: int
-
-    @field_validator("format_version")
-    @classmethod
-    def _known_version(cls, v: int) -> int:
-        if v != FORMAT_VERSION:
-            raise ValueError(f"format_version {v} is not supported; this indihinf reads {FORMAT_VERSION}")
-        return v
 
 
 class BodyConfig(_Strict):

@@ -445,11 +445,13 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
             # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
             # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
             # model and is in sync with a_f by construction
-            phf, thf, psf = f_att[0, 0], f_att[1, 0], f_att[2, 0]
+            sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
+            sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
+            sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
             f_Bf = -p[P_CTRL_MASS] * f_fz[0]
-            bzf0 = math.sin(phf) * math.sin(psf) + math.cos(phf) * math.cos(psf) * math.sin(thf)   # eq. (17)
-            bzf1 = math.cos(phf) * math.sin(psf) * math.sin(thf) - math.cos(psf) * math.sin(phf)
-            bzf2 = math.cos(phf) * math.cos(thf)
+            bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
+            bzf1 = cph * sps * sth - cps * sph
+            bzf2 = cph * cth
             mc = p[P_CTRL_MASS]
             T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
             T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
@@ -467,8 +469,9 @@ def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref
                 T_c[2] = -up
                 thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
                 bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
-                eul_c[0] = math.asin(max(-1.0, min(1.0, math.sin(psi_c) * bx - math.cos(psi_c) * by)))  # eq. (20)
-                eul_c[1] = math.atan2(math.cos(psi_c) * bx + math.sin(psi_c) * by, bz)
+                spc, cpc = math.sin(psi_c), math.cos(psi_c)
+                eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
+                eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
             else:
                 eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
                 thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -82,7 +82,7 @@ class Batch:
         iopt = self.iopt.copy()
         for key, value in changes.items():
             iopt[getattr(K, key)] = value
-        return Batch(**{**self.__dict__, "iopt": iopt})
+        return replace(self, iopt=iopt)
 
     def repeated(self, n: int, seed: int | None = None) -> Batch:
         """The same vehicles n times over (n x len(names) vehicles). With ``seed``, every repeat draws its own
@@ -92,7 +92,7 @@ class Batch:
         if seed is not None:
             per_repeat = np.random.default_rng(seed).integers(0, 2 ** 63, size=n, dtype=np.uint64)
             rep["seeds"] = np.repeat(per_repeat, len(self.names))
-        return Batch(**{**self.__dict__, **rep, "names": self.names * n})
+        return replace(self, **rep, names=self.names * n)
 
 
 @dataclass(frozen=True)
@@ -381,8 +381,8 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
     no_wind = (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((0, 6)), np.zeros(0))
     iopt = batch.iopt.copy()
     iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 10
-    quiet = Batch(**{**batch.__dict__, "par": par, "ref": ref, "disturbances": no_disturbance, "wind": no_wind,
-                     "window": np.ones(n, dtype=np.bool_), "iopt": iopt})
+    quiet = replace(batch, par=par, ref=ref, disturbances=no_disturbance, wind=no_wind,
+                    window=np.ones(n, dtype=np.bool_), iopt=iopt)
     met, rec = fly(quiet)
     names = [c for c, _ in K.CHANNELS]
     pos = rec[:, :, [names.index(c) for c in ("x", "y", "z")]]
