@@ -26,14 +26,21 @@ demo: $(STAMP)
 	for s in attitude-step attitude-disturbance attitude-input-disturbance position-disturbance \
 	         position-input-disturbance wind-hover wind-waypoints; do \
 	    $(VENV)/bin/indihinf simulate configs/scenarios/$$s.yaml --out results/sim/$$s || exit 1; done
+	# identification (Sec. V-A): flight log -> identify -> a design config that references identified.yaml
+	$(VENV)/bin/indihinf simulate configs/scenarios/identification-flight.yaml \
+	    --out results/sim/identification-flight --log results/identify/flight-log.csv
+	$(VENV)/bin/indihinf identify results/identify/flight-log.csv --out results/identify
+	sed 's|^  tau_m_s: .*|  identified: identified.yaml|' configs/attitude.yaml > results/identify/attitude.yaml
+	$(VENV)/bin/indihinf synth results/identify/attitude.yaml --out results/identify/synth
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out results/bench
 	$(PY) -m benchmarks.structured --out results/bench
 	$(PY) -m benchmarks.sim --out results/bench
+	$(PY) -m benchmarks.identify --out results/bench
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check indihinf cli tests benchmarks
 
 clean:
-	rm -rf $(VENV) results/attitude results/position results/experimental results/bench results/sim
+	rm -rf $(VENV) results/attitude results/position results/experimental results/bench results/sim results/identify

@@ -113,5 +113,47 @@ def simulate(
     typer.echo(f"wrote {out}/metrics.json" + (f" and {log}" if log else ""))
 
 
+@app.command()
+def identify(
+    log: Path = typer.Argument(..., help="flight log (.csv) with columns t, p, q, r, az, u1..u4 [, rpm1..rpm4]"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder: identified.yaml, fit.png, "
+                                                      "residual_spectrum.png"),
+    config: Path = typer.Option(None, "--config", help="identification options (.yaml, see "
+                                                       "configs/identify.yaml); default: the paper's filter"),
+    t_from: float = typer.Option(None, "--from", help="start of the time window, s (skip the take-off)"),
+    t_to: float = typer.Option(None, "--to", help="end of the time window, s (skip the landing)"),
+    drop_nan: bool = typer.Option(False, "--drop-nan", help="drop rows with NaN or inf and split the log there"),
+    resample: bool = typer.Option(False, "--resample", help="interpolate an irregularly sampled log onto a "
+                                                            "uniform grid at its mean period"),
+) -> None:
+    """Estimate the control effectiveness G12 and the actuator time constant tau_m from a flight log.
+
+    Exit codes: 0 success, 2 bad input (the message names the column, row or option; nothing is written).
+    """
+    from indihinf.config import load_identify_config
+    from indihinf.identify.log import read_log
+    from indihinf.identify.method import OUTPUTS, identify as fit_log
+    from indihinf.identify.output import write_identification_outputs
+
+    try:
+        options = load_identify_config(config)
+        flight = read_log(log, t_from, t_to, drop_nan=drop_nan, resample=resample)
+        result = fit_log(flight, options)
+        write_identification_outputs(result, flight, out)
+    except IndihinfError as exc:
+        _fail(exc)
+    fit = result.fit
+    lo, hi = result.interval(fit.tau_m_s, result.tau_m_se_s)
+    typer.echo(f"{flight.source}: {flight.duration_s:.1f} s at {flight.sample_rate_hz:.0f} Hz, actuator "
+               f"{result.actuator}")
+    typer.echo(f"  tau_m = {fit.tau_m_s * 1e3:.3f} ms ({result.interval_level:.0%}: {lo * 1e3:.3f} to "
+               f"{hi * 1e3:.3f} ms), delay = {fit.delay_s * 1e3:.2f} ms")
+    typer.echo("  fit: " + ", ".join(f"{n} {v:.1f} %" for n, v in zip(OUTPUTS, result.fit_percent))
+               + f"; condition number {result.condition_number:.3g}")
+    for w in result.warnings:
+        typer.echo(f"warning: {w}", err=True)
+    typer.echo(f"wrote {out}/identified.yaml")
+
+
 def run() -> None:  # pragma: no cover - console entry point
     sys.exit(app())

@@ -53,3 +53,59 @@ def position_synth_dir(tmp_path_factory) -> Path:
 def experimental_synth_dirs(tmp_path_factory) -> tuple[Path, Path]:
     return (_synth(tmp_path_factory, "experimental/attitude.yaml", "exp_attitude"),
             _synth(tmp_path_factory, "experimental/position.yaml", "exp_position"))
+
+
+SCENARIOS = CONFIGS / "scenarios"
+SYNTH_FIXTURES = {"attitude": "attitude_synth_dir", "position": "position_synth_dir",
+                  "experimental/attitude": "experimental_synth_dirs",
+                  "experimental/position": "experimental_synth_dirs"}
+
+
+@pytest.fixture(scope="session")
+def synth_dirs(request):
+    """results/<key> of the shipped scenarios -> the session's synth folder, designed only when first asked."""
+
+    class _Lazy(dict):
+        def __missing__(self, key):
+            value = request.getfixturevalue(SYNTH_FIXTURES[key])
+            if key.startswith("experimental/"):
+                value = value[0 if key.endswith("attitude") else 1]
+            self[key] = value
+            return value
+
+    return _Lazy()
+
+
+def resolved_scenario(name: str, synth_dirs) -> dict:
+    """A shipped scenario's document with its synth and vehicle files made absolute (for a copy elsewhere)."""
+    import yaml
+
+    doc = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
+    for loop, ref in doc["synth"].items():
+        key = ref.removeprefix("../../results/").removesuffix("/synth.json")
+        doc["synth"][loop] = str(synth_dirs[key] / "synth.json")
+    doc["vehicle"] = str((SCENARIOS / doc["vehicle"]).resolve())
+    return doc
+
+
+@pytest.fixture
+def scenario(tmp_path, synth_dirs):
+    """A shipped scenario written to tmp_path with its files resolved, after ``edit(doc)``; quiet=True also
+    writes a copy of its vehicle without sensor noise."""
+    import yaml
+
+    def _make(name: str, edit=None, quiet: bool = False) -> Path:
+        doc = resolved_scenario(name, synth_dirs)
+        if quiet:
+            v = yaml.safe_load(Path(doc["vehicle"]).read_text())
+            v["sensors"] = {"position_rate_hz": 500.0}
+            vehicle = tmp_path / "quiet-vehicle.yaml"
+            vehicle.write_text(yaml.safe_dump(v))
+            doc["vehicle"] = str(vehicle)
+        if edit is not None:
+            edit(doc)
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(doc))
+        return path
+
+    return _make

@@ -46,7 +46,8 @@ def test_shipped_configs_load():
 
     from indihinf.config import load_scenario_config, load_vehicle_config
 
-    designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles")]
+    designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles")
+               and p.name != "identify.yaml"]
     assert len(designs) == 4
     for path in designs:
         cfg = load_design_config(path)
@@ -54,7 +55,7 @@ def test_shipped_configs_load():
     for path in (CONFIGS / "vehicles").glob("*.yaml"):
         assert load_vehicle_config(path).body.mass_kg == 0.381          # JSBSim bebop.xml
     scenarios = sorted(p.stem for p in (CONFIGS / "scenarios").glob("*.yaml"))
-    assert len(scenarios) == 7
+    assert len(scenarios) == 8  # the paper's seven and the identification flight
     for name in scenarios:
         cfg = load_scenario_config(CONFIGS / "scenarios" / f"{name}.yaml")
         assert cfg.name == name and cfg.indi.rate_hz == 500.0

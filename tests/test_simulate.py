@@ -13,46 +13,13 @@ import control as ct
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIGS
+from conftest import CONFIGS, resolved_scenario
 from indihinf_cli.main import app
 from typer.testing import CliRunner
 
 runner = CliRunner()
-SCENARIOS = CONFIGS / "scenarios"
 ALL = ["attitude-step", "attitude-disturbance", "attitude-input-disturbance", "position-disturbance",
        "position-input-disturbance", "wind-hover", "wind-waypoints"]
-
-
-@pytest.fixture(scope="module")
-def synth_dirs(attitude_synth_dir, position_synth_dir, experimental_synth_dirs):
-    return {"attitude": attitude_synth_dir, "position": position_synth_dir,
-            "experimental/attitude": experimental_synth_dirs[0], "experimental/position": experimental_synth_dirs[1]}
-
-
-@pytest.fixture
-def scenario(tmp_path, synth_dirs):
-    """A shipped scenario written to tmp_path with its files resolved, after ``edit(doc)``; quiet=True also
-    writes a copy of its vehicle without sensor noise."""
-
-    def _make(name: str, edit=None, quiet: bool = False) -> Path:
-        doc = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
-        for loop, ref in doc["synth"].items():
-            key = ref.removeprefix("../../results/").removesuffix("/synth.json")
-            doc["synth"][loop] = str(synth_dirs[key] / "synth.json")
-        vehicle = (SCENARIOS / doc["vehicle"]).resolve()
-        if quiet:
-            v = yaml.safe_load(vehicle.read_text())
-            v["sensors"] = {"position_rate_hz": 500.0}
-            vehicle = tmp_path / "quiet-vehicle.yaml"
-            vehicle.write_text(yaml.safe_dump(v))
-        doc["vehicle"] = str(vehicle)
-        if edit is not None:
-            edit(doc)
-        path = tmp_path / f"{name}.yaml"
-        path.write_text(yaml.safe_dump(doc))
-        return path
-
-    return _make
 
 
 def _run(path: Path):
@@ -284,11 +251,7 @@ def flown(synth_dirs, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("flown")
     results = {}
     for name in ALL:
-        doc = yaml.safe_load((SCENARIOS / f"{name}.yaml").read_text())
-        for loop, ref in doc["synth"].items():
-            doc["synth"][loop] = str(synth_dirs[ref.removeprefix("../../results/").removesuffix("/synth.json")]
-                                     / "synth.json")
-        doc["vehicle"] = str((SCENARIOS / doc["vehicle"]).resolve())
+        doc = resolved_scenario(name, synth_dirs)
         path = tmp / f"{name}.yaml"
         path.write_text(yaml.safe_dump(doc))
         results[name] = _run(path).metrics()

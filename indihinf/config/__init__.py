@@ -10,6 +10,8 @@ from pathlib import Path
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from indihinf.config.identification import DEFAULT as DEFAULT_IDENTIFY
+from indihinf.config.identification import IdentifiedFile, IdentifyConfig
 from indihinf.config.models import DesignConfig
 from indihinf.config.simulation import ScenarioConfig, VehicleConfig
 from indihinf.errors import InputError
@@ -76,8 +78,19 @@ def _load(path: Path, model: type[BaseModel]):
 
 
 def load_design_config(path: Path) -> DesignConfig:
-    """Read and validate a design configuration; errors name the offending key."""
-    return _load(path, DesignConfig)
+    """Read and validate a design configuration; errors name the offending key. A ``plant.identified`` file
+    (written by ``indihinf identify``) supplies tau_m_s."""
+    config = _load(path, DesignConfig)
+    if config.plant.identified is None:
+        return config
+    identified = load_identified(Path(path).parent / config.plant.identified)
+    plant = config.plant.model_copy(update={"tau_m_s": identified.tau_m_s})
+    return config.model_copy(update={"plant": plant})
+
+
+def load_identified(path: Path) -> IdentifiedFile:
+    """An ``identified.yaml`` referenced by a design or scenario config."""
+    return _load(path, IdentifiedFile)
 
 
 def load_scenario_config(path: Path) -> ScenarioConfig:
@@ -86,6 +99,11 @@ def load_scenario_config(path: Path) -> ScenarioConfig:
 
 def load_vehicle_config(path: Path) -> VehicleConfig:
     return _load(path, VehicleConfig)
+
+
+def load_identify_config(path: Path | None) -> IdentifyConfig:
+    """Options of ``identify``; None gives the defaults (the paper's filter)."""
+    return DEFAULT_IDENTIFY if path is None else _load(path, IdentifyConfig)
 
 
 def canonical_dump(config: BaseModel) -> dict:

@@ -62,17 +62,25 @@ class InnerLoopConfig(_Strict):
 
 
 class PlantConfig(_Strict):
-    tau_m_s: Positive = Field(description="actuator time constant of A(s) = 1/(tau_m s + 1), s")
+    tau_m_s: Positive | None = Field(None, description="actuator time constant of A(s) = 1/(tau_m s + 1), s")
+    identified: str | None = Field(None, description="identified.yaml of `indihinf identify`, relative to this "
+                                                     "file: tau_m_s is taken from it")
     filter: FilterConfig = FilterConfig()
     gravity_m_s2: Positive = 9.81
     inner_loop: InnerLoopConfig | None = None
 
     @field_validator("tau_m_s")
     @classmethod
-    def _plausible_tau(cls, v: float) -> float:
-        if v > 10.0:
+    def _plausible_tau(cls, v: float | None) -> float | None:
+        if v is not None and v > 10.0:
             raise ValueError(f"tau_m_s = {v} s is not a motor time constant (expected milliseconds to 1 s)")
         return v
+
+    @model_validator(mode="after")
+    def _one_actuator_source(self) -> PlantConfig:
+        if (self.tau_m_s is None) == (self.identified is None):
+            raise ValueError("give exactly one of plant.tau_m_s (s) and plant.identified (an identified.yaml)")
+        return self
 
 
 class TrackingTemplate(_Strict):

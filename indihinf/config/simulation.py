@@ -87,6 +87,14 @@ class ModelErrorConfig(_Strict):
     G12_scale: Positive = Field(1.0, description="controller G12 (= G1 + G2) = truth at hover times this")
     tau_m_scale: Positive = Field(1.0, description="controller actuator time constant = truth times this")
     mass_scale: Positive = Field(1.0, description="mass used by the guidance law, eq. (18)")
+    identified: str | None = Field(None, description="identified.yaml of `indihinf identify` (relative to the "
+                                                     "scenario): INDI uses its G12, G2 and tau_m")
+
+    @model_validator(mode="after")
+    def _one_source(self) -> ModelErrorConfig:
+        if self.identified is not None and (self.G12_scale != 1.0 or self.tau_m_scale != 1.0):
+            raise ValueError("identified replaces G12_scale and tau_m_scale; leave them at 1")
+        return self
 
 
 class IndiConfig(_Strict):

@@ -14,12 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from indihinf.config import canonical_dump, config_hash, load_vehicle_config
+from indihinf.config import canonical_dump, config_hash, load_identified, load_vehicle_config
 from indihinf.config.models import resolve_relative
 from indihinf.config.simulation import ScenarioConfig, VehicleConfig
 from indihinf.errors import InputError, SimulationError
 from indihinf.sim import kernel as K
-from indihinf.sim.vehicle import filter_zoh, hover_command, hover_effectiveness, truth_parameters
+from indihinf.sim.vehicle import (Effectiveness, filter_zoh, hover_command, hover_effectiveness,
+                                  truth_parameters)
 from indihinf.synth.controller import Controller, cascaded_pd
 
 AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
@@ -194,6 +195,18 @@ def _windows(cfg: ScenarioConfig) -> list[tuple[float, float]]:
             for a, b in events]
 
 
+def _identified_model(path: Path, dt: float) -> tuple[Effectiveness, float]:
+    """INDI's G1, G2 and tau_m from an identified.yaml; G2 (per sample of the log) is rescaled to the control
+    period, G1 does not depend on it."""
+    ident = load_identified(path)
+    if ident.actuator != "model":
+        raise InputError(f"{path}: G12 was identified per measured rotor-speed unit (actuator: rpm); the simulated "
+                         f"INDI needs it per motor-command unit (identify a log without rpm columns)")
+    G12, G2 = np.array(ident.G12), np.array(ident.G2)
+    G2_ctrl = G2 * (1.0 / ident.sample_rate_hz) / dt
+    return Effectiveness(G12 - G2, G2_ctrl), ident.tau_m_s
+
+
 def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tuple[Batch, VehicleConfig, dict]:
     """The kernel arrays for ``cfg`` (``path`` resolves its relative files)."""
     vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
@@ -221,13 +234,15 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     model = cfg.indi.model
     truth = hover_effectiveness(vehicle, dt)
     believed = truth.scaled(model.G12_scale)
+    tau_ctrl = vehicle.motors.tau_m_s * model.tau_m_scale
+    if model.identified is not None:
+        believed, tau_ctrl = _identified_model(resolve_relative(path, model.identified), dt)
     filt = cfg.indi.filter
     if filt is None:
         f = att_doc.get("config", {}).get("plant", {}).get("filter", {"omega_n_rad_s": 50.0, "zeta": 0.55})
         omega_n, zeta = float(f["omega_n_rad_s"]), float(f["zeta"])
     else:
         omega_n, zeta = filt.omega_n_rad_s, filt.zeta
-    tau_ctrl = vehicle.motors.tau_m_s * model.tau_m_scale
     p = truth_parameters(vehicle)
     p[K.P_CTRL_MASS] = vehicle.body.mass_kg * model.mass_scale
     p[K.P_ALPHA_ACT] = 1.0 - math.exp(-dt / tau_ctrl)

@@ -1,0 +1,205 @@
+"""Reading a flight log for ``indihinf identify``: columns, units, sampling, gaps and time windows.
+
+The log is a CSV file with a header: ``t`` (s), ``p q r`` (rad/s, body rates), ``az`` (m/s^2, body-z specific
+force, NED: about -9.81 in hover), ``u1..u4`` (motor commands in any consistent unit; the identified G12 is
+per that unit), optionally ``rpm1..rpm4`` (measured rotor speeds, any unit). Extra columns are ignored.
+
+Every check names the column, the row (1-based, the header is row 1) or the time stamp, and the fix.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from indihinf.errors import InputError
+
+REQUIRED = ("t", "p", "q", "r", "az", "u1", "u2", "u3", "u4")
+ROTOR_SPEEDS = ("rpm1", "rpm2", "rpm3", "rpm4")
+
+# Plausibility bounds that expose a wrong unit, not a bad flight: 35 rad/s is 2000 deg/s, the largest range
+# of common MEMS gyros, so larger rates are almost surely deg/s; a hovering NED body-z specific force is -g.
+MAX_RATE_RAD_S = 35.0
+HOVER_AZ_RANGE_M_S2 = (-20.0, -3.0)
+# Sampling jitter tolerated before a log counts as irregular (relative to the median period).
+JITTER_TOLERANCE = 0.05
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """A uniformly sampled log, cut into contiguous segments (a dropped NaN row splits the log there)."""
+
+    t: np.ndarray              # (N,) s
+    rates: np.ndarray          # (N, 3) rad/s, p q r
+    az: np.ndarray             # (N,) m/s^2
+    commands: np.ndarray       # (N, 4) command units
+    rotor_speeds: np.ndarray | None  # (N, 4) or None
+    segments: tuple[tuple[int, int], ...]  # [start, stop) row ranges of contiguous samples
+    sample_time_s: float
+    source: str
+    sha256: str
+    rows_read: int
+    rows_dropped: int
+    resampled: bool
+
+    @property
+    def sample_rate_hz(self) -> float:
+        return 1.0 / self.sample_time_s
+
+    @property
+    def duration_s(self) -> float:
+        return sum(stop - start for start, stop in self.segments) * self.sample_time_s
+
+    @property
+    def window_s(self) -> tuple[float, float]:
+        return float(self.t[0]), float(self.t[-1])
+
+
+def _read_table(path: Path) -> tuple[list[str], np.ndarray, str]:
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    raw = path.read_bytes()
+    text = raw.decode("utf-8", errors="replace")
+    lines = text.splitlines()
+    if not lines or not lines[0].strip():
+        raise InputError(f"{path}: empty file (expected a header line with {', '.join(REQUIRED)})")
+    header = [h.strip() for h in lines[0].split(",")]
+    missing = [c for c in REQUIRED if c not in header]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)} (the header has {', '.join(header)}; "
+                         f"required: {', '.join(REQUIRED)})")
+    body = [line for line in lines[1:] if line.strip()]
+    if not body:
+        raise InputError(f"{path}: no data rows after the header")
+    try:  # the fast path; the slow one below only finds the field to name
+        data = np.loadtxt(body, delimiter=",", ndmin=2)
+    except ValueError:
+        _name_bad_field(path, header, body)
+        raise
+    if data.shape[1] != len(header):
+        raise InputError(f"{path}: the rows have {data.shape[1]} fields, the header has {len(header)}")
+    return header, data, hashlib.sha256(raw).hexdigest()
+
+
+def _name_bad_field(path: Path, header: list[str], body: list[str]) -> None:
+    for i, line in enumerate(body):
+        fields = line.split(",")
+        if len(fields) != len(header):
+            raise InputError(f"{path}: row {i + 2} has {len(fields)} fields, the header has {len(header)}")
+        for j, field in enumerate(fields):
+            try:
+                float(field)
+            except ValueError:
+                raise InputError(f"{path}: row {i + 2}, column '{header[j]}': {field.strip()!r} is not a "
+                                 f"number") from None
+
+
+def _check_units(path: Path, rates: np.ndarray, az: np.ndarray) -> None:
+    for k, name in enumerate("pqr"):
+        peak = float(np.max(np.abs(rates[:, k])))
+        if peak > MAX_RATE_RAD_S:
+            raise InputError(f"{path}: column '{name}' reaches {peak:.4g}, beyond any body rate in rad/s "
+                             f"({MAX_RATE_RAD_S:g} rad/s = 2000 deg/s); is it in deg/s? Multiply by pi/180")
+    median = float(np.median(az))
+    lo, hi = HOVER_AZ_RANGE_M_S2
+    if lo <= median <= hi:
+        return
+    if -hi <= median <= -lo:
+        hint = "positive up: negate it (NED body z points down, so az is about -9.81 in hover)"
+    elif 0.3 < abs(median) < 2.0:
+        hint = "in g? multiply by -9.81 (or 9.81) for m/s^2, NED"
+    else:
+        hint = "expected m/s^2, NED (about -9.81 in hover)"
+    raise InputError(f"{path}: column 'az' has median {median:.4g}; {hint}")
+
+
+def _segments_without(bad: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) ranges of the rows that are not ``bad``."""
+    segments, start = [], None
+    for i, is_bad in enumerate(np.append(bad, True)):
+        if not is_bad and start is None:
+            start = i
+        elif is_bad and start is not None:
+            segments.append((start, i))
+            start = None
+    return segments
+
+
+def _check_sampling(path: Path, t: np.ndarray, resample: bool) -> tuple[np.ndarray, float, bool]:
+    """The uniform time grid of the log: the log's own, or (``resample``) a grid at the median period."""
+    if t.size < 3:
+        raise InputError(f"{path}: {t.size} samples, far too short to identify anything")
+    dt = np.diff(t)
+    backwards = np.flatnonzero(dt <= 0)
+    if backwards.size:
+        i = backwards[0]
+        raise InputError(f"{path}: column 't' must increase; row {i + 3} has t = {t[i + 1]:.6g} s after "
+                         f"t = {t[i]:.6g} s (row {i + 2})")
+    period = float(np.median(dt))
+    irregular = np.flatnonzero(np.abs(dt - period) > JITTER_TOLERANCE * period)
+    if irregular.size == 0:
+        return t, period, False
+    if not resample:
+        shown = ", ".join(f"{t[i]:.6g} s -> {t[i + 1]:.6g} s" for i in irregular[:3])
+        raise InputError(f"{path}: irregular sampling: {irregular.size} steps differ from the median period "
+                         f"{period:.6g} s by more than {JITTER_TOLERANCE:.0%} (first: {shown}); pass --resample "
+                         f"to interpolate onto a uniform grid")
+    # the mean period is the rate of a jittered clock; a median can land on either side of the jitter
+    period = float((t[-1] - t[0]) / (t.size - 1))
+    n = int(math.floor((t[-1] - t[0]) / period + 1e-9)) + 1
+    return t[0] + period * np.arange(n), period, True
+
+
+def read_log(path: Path, t_from: float | None = None, t_to: float | None = None, *, drop_nan: bool = False,
+             resample: bool = False) -> FlightLog:
+    """Read, check and window a flight log. ``drop_nan`` drops non-finite rows and splits the log there;
+    ``resample`` interpolates an irregularly sampled log onto a uniform grid at its mean period."""
+    path = Path(path)
+    header, data, digest = _read_table(path)
+    col = {name: header.index(name) for name in header}
+    has_rpm = all(c in col for c in ROTOR_SPEEDS)
+    used = REQUIRED + (ROTOR_SPEEDS if has_rpm else ())
+    table = data[:, [col[c] for c in used]]
+    rows_read = table.shape[0]
+
+    finite = np.isfinite(table)
+    if not np.all(np.isfinite(table[:, 0])):
+        i = int(np.flatnonzero(~np.isfinite(table[:, 0]))[0])
+        raise InputError(f"{path}: column 't' is not finite at row {i + 2}; time stamps cannot be dropped")
+    bad = ~finite.all(axis=1)
+    if bad.any() and not drop_nan:
+        i = int(np.flatnonzero(bad)[0])
+        cols = [used[j] for j in np.flatnonzero(~finite[i])]
+        raise InputError(f"{path}: NaN or inf in {bad.sum()} row(s), first at row {i + 2} (t = {table[i, 0]:.6g} "
+                         f"s, column {', '.join(cols)}); pass --drop-nan to drop those rows and split the log there")
+
+    t = table[:, 0]
+    grid, period, resampled = _check_sampling(path, t, resample)
+    if resampled:
+        keep = ~bad
+        table = np.column_stack([grid] + [np.interp(grid, t[keep], table[keep, j]) for j in range(1, len(used))])
+        # a dropped row is not bridged by interpolation: the grid points around it stay dropped
+        bad = np.interp(grid, t, bad.astype(float)) > 0
+        t = grid
+
+    lo = t[0] if t_from is None else t_from
+    hi = t[-1] if t_to is None else t_to
+    if hi <= lo:
+        raise InputError(f"--from {lo:g} s must be before --to {hi:g} s")
+    inside = (t >= lo) & (t <= hi)
+    if not inside.any():
+        raise InputError(f"{path}: no samples between {lo:g} s and {hi:g} s (the log covers {t[0]:.6g} s to "
+                         f"{t[-1]:.6g} s)")
+    first, last = np.flatnonzero(inside)[[0, -1]]
+    table, bad = table[first:last + 1], bad[first:last + 1]
+    segments = tuple(_segments_without(bad))
+    good = ~bad
+    _check_units(path, table[good, 1:4], table[good, 4])
+    return FlightLog(
+        t=table[:, 0], rates=table[:, 1:4], az=table[:, 4], commands=table[:, 5:9],
+        rotor_speeds=table[:, 9:13] if has_rpm else None, segments=segments, sample_time_s=period,
+        source=path.name, sha256=digest, rows_read=rows_read, rows_dropped=int(bad.sum()), resampled=resampled)
