@@ -24,6 +24,16 @@ templates:                # Table II
   Md: 10.0
   Wu: {value: 1.2, reading: bound}
   Wn: {value: 4.0, reading: bound}
+  # not in the paper (the full-order design only needs them; the eq. (5) goals and pd/reduced are unchanged):
+  # a noise on the velocity measurement, as Wn_rate in attitude.yaml: without it v_x is measured perfectly in the
+  # design model and the full-order optimum puts a gain of 1.3e5 on it above 300 rad/s (saturating on 5 mm/s of
+  # velocity noise).
+  Wn_rate: 0.1
+  # the stacked channel d -> z2 is Md T_i / Wu >= Md / Wu = 8.3 (T_i(0) = 1 behind the integrators): with a
+  # constant Wu the stacked optimum is gamma 8.4 and every goal gets 8.4 times its template (||We S|| = 2.8).
+  # The full-order synthesis therefore bounds KS by Md below 20 rad/s and by Wu above (above the loop's
+  # bandwidth, where a reference step's KS lives).
+  KS_corner_rad_s: 20.0
 controllers:
   pd:                     # Smeur's guidance INDI (guidance_indi.c): pos gain 0.7, speed gain 1.5
     K_angle: 0.7
@@ -34,6 +44,8 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+    # regular with Wn_rate: the Riccati solution (Clarabel fails on the LMIs of this plant)
+    solver: riccati
   structured:
     reduced:
       # K(s) = K_v(s) [K_xi(s), -1] with two first-order blocks; the given start is the PD

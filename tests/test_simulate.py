@@ -319,11 +319,11 @@ def test_attitude_step_rise_times_are_alike(flown):
 
 @pytest.mark.parametrize("g12, tau", [(1.3, 2.0), (0.7, 2.0), (1.3, 1.0), (0.7, 1.0)])
 def test_controllers_fly_every_scenario_with_the_model_wrong(scenario, g12, tau):
-    """Sec. V-A: the INDI model's G12 off by +/-30 % and tau_m by a factor of 2; no divergence, no saturation.
-    ``full`` flies the attitude scenarios (the full-order position controller does not fly, see README)."""
+    """Sec. V-A: the INDI model's G12 off by +/-30 % and tau_m by a factor of 2; no divergence, no saturation,
+    for every controller including the full-order ones (position: Wn_rate and the KS corner, see README)."""
     for name in ALL:
         def edit(doc):
-            doc["controllers"] = ["pd", "full", "reduced"] if doc["mode"] == "attitude" else ["pd", "reduced"]
+            doc["controllers"] = ["pd", "full", "reduced"]
             doc.setdefault("indi", {})["model"] = {"G12_scale": g12, "tau_m_scale": tau}
         result = _run(scenario(name, edit))
         for f in result.flights.values():

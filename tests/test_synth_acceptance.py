@@ -152,8 +152,48 @@ def test_position_synthesises_with_the_attitude_loop_inside(position):
     assert data["inner_controller"] == "pd"
     full = data["controllers"]["full"]
     assert full["stable"] and full["discrete_check"]["stable"]
-    # hinfsyn with 1e-4 rate noise reaches 8.384 (benchmarks/run.py); the LMI route is within 0.5 %
-    assert full["gamma"] <= 8.384 * 1.005
+
+
+def _hinfsyn_gamma(plant) -> float:
+    """Optimal level of python-control's hinfsyn, the reference for the Riccati route of the configs."""
+    import control as ct
+
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
+    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
+    return ct.hinfsyn(P, plant.ny, plant.nu)[2]
+
+
+def test_no_position_controller_has_a_stacked_gamma_below_md_over_wu(position):
+    """Table II's stacked problem: d -> z2 is Md T_i / Wu with T_i(0) = 1 behind the two integrators, so every
+    stabilising controller has ||T_wz|| >= Md / Wu = 10 / 1.2 (why the full-order design shapes the KS bound)."""
+    for name in ("pd", "full", "reduced"):
+        assert position["controllers"][name]["gamma"] >= 10 / 1.2 * (1 - 1e-6)
+
+
+@pytest.mark.parametrize("config, reference, goals", [
+    # hinfsyn's optimum of each synthesis plant (Wn_rate = 0.1, KS corner 20 rad/s for Table II); goals:
+    # values of this design recomputed from its controller, pinned to +/- 1 % (Table II: all near the
+    # reduced controller's 1.05; Table III: We_S above 1, the price of the Wn_rate noise on the velocity)
+    ("position.yaml", 2.1435, {"We_S": 1.0549, "Wd_S_di": 1.3426, "KS": 1.2370, "S_n": 0.3448}),
+    ("experimental/position.yaml", 2.0218, {"We_S": 1.3987, "Wd_S_di": 0.2965, "KS": 0.9207, "S_n": 0.1363}),
+])
+def test_position_full_order_is_the_riccati_solution_within_the_backoff(position, experimental_synth_dirs, config,
+                                                                        reference, goals):
+    from indihinf.config import load_design_config
+    from indihinf.lti.loops import build_loop_model, full_order_plant
+
+    data = position if config == "position.yaml" else json.loads(
+        (experimental_synth_dirs[1] / "synth.json").read_text())
+    cfg = load_design_config(CONFIGS / config)
+    plant = full_order_plant(cfg, build_loop_model(cfg, CONFIGS / config))
+    riccati = _hinfsyn_gamma(plant)
+    assert riccati == pytest.approx(reference, abs=1e-3)
+    full = data["controllers"]["full"]
+    gamma = full["synthesis"]["gamma_recomputed_by_synthesis"]
+    assert riccati * (1 - 1e-4) <= gamma <= riccati * (1 + cfg.controllers.full.backoff) * (1 + 1e-4)
+    assert full["warnings"] == [] and full["discrete_check"]["stable"]
+    for name, value in goals.items():
+        assert full["goals"][name]["value"] == pytest.approx(value, rel=1e-2)
 
 
 def test_position_design_plant_has_order_11_with_a_second_order_attitude_controller(tmp_path):

@@ -19,6 +19,10 @@ templates:
   Md: 2.0
   Wu: {value: 2.0, reading: bound}
   Wn: {value: 0.1, reading: weight}            # here 0.1 works as a weight (peak |S_n| of the PD is 1.4)
+  # not in the paper: a noise on the velocity measurement (as in configs/position.yaml); without it the
+  # full-order optimum puts a gain of 9e4 on v_x above 300 rad/s. Md = Wu here, so the stacked floor Md / Wu
+  # is 1 and the KS bound needs no corner.
+  Wn_rate: 0.1
 controllers:
   pd:
     K_angle: 0.8
@@ -29,6 +33,8 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
+    # regular with Wn_rate: the Riccati solution
+    solver: riccati
   structured:
     reduced:
       # K(s) = K_v(s) [K_xi(s), -1] with two first-order blocks, started from the PD above

@@ -10,7 +10,7 @@ synth:
   position: ../../results/experimental/position/synth.json
 # 'full' is left out: the full-order position controller of the LMI synthesis (a pole at -1.8e5 rad/s that
 # Tustin folds onto z = -0.989) does not stabilise the nonlinear sampled loop and diverges here (README).
-controllers: [pd, reduced]
+controllers: [pd, full, reduced]
 mode: position
 duration_s: 56.0
 seed: 0

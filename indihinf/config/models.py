@@ -102,6 +102,17 @@ class TemplatesConfig(_Strict):
                           "n_rate; not in the paper. The problem becomes regular (D21 full rank) and the "
                           "controller's rate gain is bounded where it meets the KS channel: |K_rate| <= Wu gamma "
                           "/ Wn_rate for a Wu bound")
+    KS_corner_rad_s: Positive | None = Field(
+        None, description="full-order synthesis only, not in the paper: below this frequency the stacked problem's "
+                          "KS bound is relaxed from Wu to Md, W_u(s) = (s + c Wu/Md) / (Wu (s + c)). The stacked "
+                          "channel d -> z2 is Md T_i / Wu and T_i(0) = 1 behind the integrators, so with Md > Wu no "
+                          "controller has a stacked gamma below Md / Wu; the goals of eq. (5) are unchanged")
+
+    @model_validator(mode="after")
+    def _corner_needs_a_wu_bound_below_md(self) -> TemplatesConfig:
+        if self.KS_corner_rad_s is not None and (self.Wu.reading != "bound" or self.Md <= self.Wu.value):
+            raise ValueError("KS_corner_rad_s relaxes a Wu bound to Md: it needs Wu.reading: bound and Md > Wu.value")
+        return self
 
 
 class PDConfig(_Strict):
@@ -118,6 +129,11 @@ class FullOrderConfig(_Strict):
         default=5e-3,
         description="relative gamma the LMI synthesis may give up for a controller whose sampled loop is "
         "stable (or, for plant files, whose fastest pole is slower); 0 returns the smallest verified gamma",
+    )
+    solver: Literal["lmi", "riccati"] = Field(
+        default="lmi",
+        description="'lmi': the LMI route (any plant); 'riccati': SLICOT's two-Riccati solution (python-control "
+        "hinfsyn, SB10AD), for regular problems only (D12 full column rank, D21 full row rank)",
     )
     residualize_above_rad_s: Positive | None = Field(
         default=None,

@@ -109,6 +109,26 @@ def _with_rate_noise(plant: GeneralizedPlant, weight: float) -> GeneralizedPlant
                             w=plant.w + ("n_rate",), u=plant.u, z=plant.z, y=plant.y)
 
 
+def with_ks_corner(plant: GeneralizedPlant, wu: float, md: float, corner: float) -> GeneralizedPlant:
+    """z2 (= nu / Wu) shaped by Wu W(s), W(s) = (s + c Wu/Md)/(s + c): the KS bound Md below the corner c,
+    Wu above it (one more state, xw' = -c xw + z2)."""
+    i, n = plant.z.index("z2"), plant.nx
+    A = np.block([[plant.A, np.zeros((n, 1))], [plant.C1[[i]], -corner * np.ones((1, 1))]])
+    C1 = np.hstack([plant.C1, np.zeros((plant.nz, 1))])
+    C1[i, n] = corner * wu / md - corner
+    return GeneralizedPlant(A=A, B1=np.vstack([plant.B1, plant.D11[[i]]]), B2=np.vstack([plant.B2, plant.D12[[i]]]),
+                            C1=C1, C2=np.hstack([plant.C2, np.zeros((plant.ny, 1))]), D11=plant.D11,
+                            D12=plant.D12, D21=plant.D21, D22=plant.D22, w=plant.w, u=plant.u, z=plant.z, y=plant.y)
+
+
+def full_order_plant(config: DesignConfig, model: LoopModel) -> GeneralizedPlant:
+    """The plant the full-order controller is synthesised on: the design plant, with ``KS_corner_rad_s``."""
+    t = config.templates
+    if t.KS_corner_rad_s is None:
+        return model.design
+    return with_ks_corner(model.design, t.Wu.value, t.Md, t.KS_corner_rad_s)
+
+
 def close_loop(analysis: ct.StateSpace, controller: Controller) -> ct.StateSpace:
     """Closed loop r, d_i, d_o, n -> e, nu, y, angle, rate of the analysis plant with ``controller``."""
     K = controller.to_ss()

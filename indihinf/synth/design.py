@@ -18,7 +18,7 @@ from indihinf.config import DesignConfig, canonical_dump, config_hash
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
-from indihinf.lti.loops import LoopModel, build_loop_model
+from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.controller import Controller, cascaded_pd
@@ -73,6 +73,31 @@ def _lmi_synthesis(plant: GeneralizedPlant, backoff: float):
     return lmi, info
 
 
+def _riccati_synthesis(plant: GeneralizedPlant, backoff: float) -> tuple[Controller, dict]:
+    """SLICOT's two-Riccati solution of a regular plant: the optimal level by SB10AD's bisection, then the
+    central controller at ``(1 + backoff)`` times it by SB10FD (the optimal one has poles at 1e8-1e9 rad/s)."""
+    import slycot
+
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
+    if np.linalg.matrix_rank(D12) < D12.shape[1] or np.linalg.matrix_rank(D21) < D21.shape[0]:
+        raise DesignError("controllers.full.solver: riccati needs a regular plant (D12 full column rank, D21 full "
+                          "row rank); put a noise on every measurement (templates.Wn_rate) or use solver: lmi")
+    start = time.perf_counter()
+    B, C, D = np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]])
+    sizes = (plant.nx, B.shape[1], C.shape[0], plant.nu, plant.ny)
+    try:
+        gamma_opt = float(slycot.sb10ad(*sizes, 1e100, A, B, C, D, job=3)[0])
+        level = (1 + backoff) * gamma_opt
+        AK, BK, CK, DK = slycot.sb10fd(*sizes, level, A, B, C, D)[:4]
+    except Exception as exc:  # slycot reports a failed Riccati solution as an exception
+        raise DesignError(f"the Riccati H-infinity synthesis (SLICOT SB10AD) failed: {exc}") from None
+    info = {"method": "Riccati (Glover-Doyle formulas): optimal level by SLICOT SB10AD, central controller at "
+                      "(1 + backoff) times it by SB10FD",
+            "gamma_optimal_riccati": gamma_opt, "gamma_riccati": level, "solve_time_s": time.perf_counter() - start,
+            "backoff": backoff, "notes": []}
+    return _as_controller(plant, (AK, BK, CK, DK)), info
+
+
 def _as_controller(plant: GeneralizedPlant, matrices) -> Controller:
     AK, BK, CK, DK = matrices
     return Controller(A=AK, B=BK, C=CK, D=DK, inputs=plant.y, outputs=plant.u)
@@ -94,7 +119,10 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
     is preferred, then the smallest continuous gamma.
     """
     backoff = config.controllers.full.backoff
-    lmi, info = _lmi_synthesis(model.design, backoff)
+    plant = full_order_plant(config, model)
+    if config.controllers.full.solver == "riccati":
+        return _riccati_for_sampling(model, config, plant)
+    lmi, info = _lmi_synthesis(plant, backoff)
     best = min(c.gamma for c in lmi.candidates)
     near = sorted((c for c in lmi.candidates if c.gamma <= (1 + backoff) * best), key=lambda c: c.gamma)
     tried = []
@@ -104,7 +132,7 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
         meta = dict(info, gamma_lmi=cand.gamma_lmi, gamma_recomputed_by_synthesis=cand.gamma,
                     solver_status=cand.status, chosen={"stage": cand.stage, "kind": cand.kind})
         designed = _discretise(model, "full", "full", K, analysis, config, meta,
-                               _verify(cand.gamma_lmi, analysis.gamma_stacked))
+                               _verify(cand.gamma_lmi, _synthesis_gamma(plant, model, K, analysis)))
         tried.append(designed)
         if designed.discrete_check.stable:
             break
@@ -115,6 +143,22 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
                 f"{config.discretization.rate_hz:g} Hz is unstable")
         chosen = replace(chosen, synthesis=dict(chosen.synthesis, notes=chosen.synthesis["notes"] + [note]))
     return chosen
+
+
+def _synthesis_gamma(plant: GeneralizedPlant, model: LoopModel, K: Controller, analysis: ClosedLoopAnalysis) -> float:
+    """Stacked gamma on the plant the controller was synthesised on, recomputed."""
+    return analysis.gamma_stacked if plant is model.design else _stacked_gamma(plant, K)
+
+
+def _riccati_for_sampling(model: LoopModel, config: DesignConfig, plant: GeneralizedPlant) -> DesignedController:
+    """The Riccati controller, re-verified like the LMI ones: one candidate, no choice to make."""
+    K, info = _riccati_synthesis(plant, config.controllers.full.backoff)
+    analysis = analyse(model, K)
+    gamma = _synthesis_gamma(plant, model, K, analysis)
+    meta = dict(info, gamma_recomputed_by_synthesis=gamma, solver_status="solved")
+    if plant is not model.design:
+        meta["synthesis_plant"] = {"KS_corner_rad_s": config.templates.KS_corner_rad_s, "gamma": gamma}
+    return _discretise(model, "full", "full", K, analysis, config, meta, _verify(info["gamma_riccati"], gamma))
 
 
 def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
