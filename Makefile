@@ -17,21 +17,10 @@ setup: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
-# The main job on the default configs (the full paper pipeline arrives with the main-job issue).
+# The main job: every design and flight of the paper, the identification, and the report
+# (results/paper/report.html); a second run reuses every stage whose inputs did not change.
 demo: $(STAMP)
-	$(VENV)/bin/indihinf synth configs/attitude.yaml --out results/attitude
-	$(VENV)/bin/indihinf synth configs/position.yaml --out results/position
-	$(VENV)/bin/indihinf synth configs/experimental/attitude.yaml --out results/experimental/attitude
-	$(VENV)/bin/indihinf synth configs/experimental/position.yaml --out results/experimental/position
-	for s in attitude-step attitude-disturbance attitude-input-disturbance position-disturbance \
-	         position-input-disturbance wind-hover wind-waypoints; do \
-	    $(VENV)/bin/indihinf simulate configs/scenarios/$$s.yaml --out results/sim/$$s || exit 1; done
-	# identification (Sec. V-A): flight log -> identify -> a design config that references identified.yaml
-	$(VENV)/bin/indihinf simulate configs/scenarios/identification-flight.yaml \
-	    --out results/sim/identification-flight --log results/identify/flight-log.csv
-	$(VENV)/bin/indihinf identify results/identify/flight-log.csv --out results/identify
-	sed 's|^  tau_m_s: .*|  identified: identified.yaml|' configs/attitude.yaml > results/identify/attitude.yaml
-	$(VENV)/bin/indihinf synth results/identify/attitude.yaml --out results/identify/synth
+	$(VENV)/bin/indihinf run configs/paper.yaml --out results/paper
 
 bench: $(STAMP)
 	$(PY) -m benchmarks.run --out results/bench
@@ -43,4 +32,4 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check indihinf cli tests benchmarks
 
 clean:
-	rm -rf $(VENV) results/attitude results/position results/experimental results/bench results/sim results/identify
+	rm -rf $(VENV) results/attitude results/position results/experimental results/bench results/sim results/identify results/paper

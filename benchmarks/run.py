@@ -21,7 +21,8 @@ import control as ct
 import numpy as np
 
 from indihinf.config import load_design_config
-from indihinf.lti.loops import build_loop_model
+from indihinf.errors import DesignError
+from indihinf.lti.loops import build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.design import synthesize_config
@@ -76,24 +77,33 @@ def main() -> None:
         path = ROOT / "configs" / name
         cfg = load_design_config(path)
         t_pipeline, result = _median_time(lambda: synthesize_config(cfg, path), max(1, args.repeats // 2))
-        plant = build_loop_model(cfg, path).design
-        t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
+        # the plant the full-order controller is synthesised on (with KS_corner_rad_s where configured)
+        plant = full_order_plant(cfg, build_loop_model(cfg, path))
+        try:
+            t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
+        except DesignError as exc:  # the position configs use solver: riccati because of this
+            t_lmi, g_lmi = None, None
+            lmi_failure = f"DesignError: {exc}"
+        else:
+            lmi_failure = None
         t_ric, g_ric = _median_time(lambda: _riccati(plant, rate_noise=1e-4), args.repeats)
-        # the attitude configs carry Wn_rate (a noise on the gyro): regular, solved by hinfsyn as they are
+        # the configs carry Wn_rate (a noise on the rate): regular, solved by hinfsyn as they are
         regular = bool(np.all(np.abs(plant.D21).sum(axis=1) > 0))
         report["configs"][name] = {
-            "pipeline_s": t_pipeline, "lmi_s": t_lmi, "gamma_lmi_recomputed": g_lmi,
+            "pipeline_s": t_pipeline, "full_solver": cfg.controllers.full.solver, "lmi_s": t_lmi,
+            "gamma_lmi_recomputed": g_lmi, "lmi_failure": lmi_failure,
             "riccati_s": t_ric, "gamma_riccati": g_ric,
             "riccati_plant": "as configured (regular)" if regular else "with 1e-4 noise on the noise-free rate",
-            "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric,
+            "gamma_ratio_lmi_over_riccati": g_lmi / g_ric if g_lmi else None,
+            "time_ratio_lmi_over_riccati": t_lmi / t_ric if t_lmi else None,
             "full_in_pipeline": {"gamma": result.controllers["full"].analysis.gamma_stacked,
                                  "discrete_stable": result.controllers["full"].discrete_check.stable}
             if "full" in result.controllers else None,
             "pd_goals": {k: g.value for k, g in result.controllers["pd"].analysis.goals.items()},
         }
-        print(f"{name:28s} pipeline {t_pipeline:6.2f} s | LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} | "
-              f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} ({'as is' if regular else '1e-4 rate noise'}) | "
-              f"ratio {g_lmi / g_ric:.4f}")
+        lmi_text = f"LMI {t_lmi:6.2f} s gamma {g_lmi:.5g}" if g_lmi else "LMI failed"
+        print(f"{name:28s} pipeline {t_pipeline:6.2f} s | {lmi_text} | "
+              f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} ({'as is' if regular else '1e-4 rate noise'})")
     index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
     for name in args.compleib or index:
         plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")

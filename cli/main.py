@@ -155,5 +155,79 @@ def identify(
     typer.echo(f"wrote {out}/identified.yaml")
 
 
+class _RichProgress:
+    """The pipeline's progress as a rich bar: stages done of all, the current stage and what it flies."""
+
+    def __init__(self, progress):
+        self.progress, self.task = progress, None
+
+    def start(self, total: int) -> None:
+        self.task = self.progress.add_task("starting", total=total)
+
+    def stage(self, name: str, detail: str) -> None:
+        self.progress.update(self.task, description=f"{name}: {detail}")
+
+    def done(self, record) -> None:
+        status = "reused" if record.reused else f"{record.wall_time_s:.1f} s"
+        self.progress.console.print(f"  {record.name:40s} {status}")
+        self.progress.advance(self.task)
+
+
+@app.command("run")
+def run_command(
+    config: Path = typer.Argument(..., help="pipeline config (.yaml), e.g. configs/paper.yaml"),
+    out: Path = typer.Option(..., "--out", "-o", help="run folder: designs/, scenarios/, report.html, manifest.json"),
+    force: bool = typer.Option(False, "--force", help="recompute every stage, even those whose inputs did not change"),
+    check: bool = typer.Option(False, "--check", help="also write summary.json and exit with 5 when a required "
+                                                      "claim or design goal fails (for CI)"),
+) -> None:
+    """Design every controller, fly every scenario and write the report: the paper end to end.
+
+    Stages whose inputs (config, upstream files, code) did not change are reused. Exit codes: 0 success,
+    2 bad input, 3 design failed, 4 simulation diverged, 5 a required check failed (with --check).
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from indihinf.config import load_pipeline_config
+    from indihinf.errors import CheckFailed
+    from indihinf.pipeline import run_pipeline
+    from indihinf.report.render import build_report
+
+    try:
+        cfg = load_pipeline_config(config)
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+        with Progress(*columns, transient=True) as bar:
+            result = run_pipeline(cfg, config, out, force=force, check=check, progress=_RichProgress(bar))
+        reused = result.reused
+        typer.echo(f"{len(result.stages)} stages in {result.wall_time_s:.1f} s"
+                   + (f"; reused {len(reused)}: {', '.join(reused)}" if reused else "; none reused"))
+        report = build_report(out)
+        claims = [c for c in report.checks if c.kind == "claim"]
+        typer.echo(f"claims: {sum(c.passed for c in claims)} of {len(claims)} hold; wrote {out}/report.html")
+        failed = [c for c in report.checks if c.required and not c.passed]
+        if check and failed:
+            raise CheckFailed(f"{len(failed)} required check(s) failed: "
+                              + "; ".join(f"{c.id} ({c.statement})" for c in failed) + f"; see {out}/summary.json")
+    except IndihinfError as exc:
+        _fail(exc)
+
+
+@app.command()
+def report(
+    run_dir: Path = typer.Argument(..., help="the folder of an 'indihinf run'"),
+    check: bool = typer.Option(False, "--check", help="also write summary.json"),
+) -> None:
+    """Render report.html (self-contained, figures embedded) and report.md from a run folder's files."""
+    from indihinf.report.render import write_report
+
+    try:
+        result = write_report(run_dir, check=check)
+    except IndihinfError as exc:
+        _fail(exc)
+    claims = [c for c in result.checks if c.kind == "claim"]
+    typer.echo(f"claims: {sum(c.passed for c in claims)} of {len(claims)} hold; wrote {run_dir}/report.html and "
+               f"{run_dir}/report.md")
+
+
 def run() -> None:  # pragma: no cover - console entry point
     sys.exit(app())

@@ -26,3 +26,9 @@ class SimulationError(IndihinfError):
     """A simulation that violates its own invariants, e.g. diverges (exit code 4)."""
 
     exit_code = 4
+
+
+class CheckFailed(IndihinfError):
+    """``run --check``: the run completed, but a required claim or design goal does not hold (exit code 5)."""
+
+    exit_code = 5

@@ -47,8 +47,13 @@ def test_shipped_configs_load():
     from indihinf.config import load_scenario_config, load_vehicle_config
 
     designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles")
-               and p.name != "identify.yaml"]
+               and p.name not in ("identify.yaml", "paper.yaml")]
     assert len(designs) == 4
+    from indihinf.config import load_pipeline_config
+
+    paper = load_pipeline_config(CONFIGS / "paper.yaml")
+    assert set(paper.designs) == {"simulation/attitude", "simulation/position", "experimental/attitude",
+                                  "experimental/position"} and len(paper.scenarios) == 7
     for path in designs:
         cfg = load_design_config(path)
         assert cfg.discretization.rate_hz == 500.0

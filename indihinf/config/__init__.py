@@ -13,6 +13,7 @@ from pydantic import BaseModel, ValidationError
 from indihinf.config.identification import DEFAULT as DEFAULT_IDENTIFY
 from indihinf.config.identification import IdentifiedFile, IdentifyConfig
 from indihinf.config.models import DesignConfig
+from indihinf.config.pipeline import PipelineConfig
 from indihinf.config.simulation import ScenarioConfig, VehicleConfig
 from indihinf.errors import InputError
 
@@ -22,14 +23,17 @@ __all__ = ["DesignConfig", "ScenarioConfig", "VehicleConfig", "canonical_dump", 
 
 def _known_keys(loc: tuple, model: type[BaseModel]) -> list[str]:
     """Field names of the model that holds the key at ``loc`` (for a did-you-mean hint)."""
+    mapping_key = False  # the next part is a key of a dict[str, Model] field, not a field name
     for part in loc[:-1]:
-        if isinstance(part, int):
+        if isinstance(part, int) or mapping_key:
+            mapping_key = False
             continue
         field = model.model_fields.get(str(part))
         annotation = getattr(field, "annotation", None)
         candidates = [a for a in getattr(annotation, "__args__", (annotation,)) if hasattr(a, "model_fields")]
         if not candidates:
             return []
+        mapping_key = getattr(annotation, "__origin__", None) is dict
         model = candidates[0]
     return list(model.model_fields)
 
@@ -68,19 +72,30 @@ def load_yaml(path: Path) -> dict:
     return data
 
 
-def _load(path: Path, model: type[BaseModel]):
+def merge(base: dict, override: dict) -> dict:
+    """``base`` with ``override`` merged in, mappings recursively (a pipeline's quick-run edits)."""
+    merged = dict(base)
+    for key, value in override.items():
+        merged[key] = merge(merged[key], value) if isinstance(value, dict) and isinstance(merged.get(key), dict) \
+            else value
+    return merged
+
+
+def _load(path: Path, model: type[BaseModel], override: dict | None = None):
     path = Path(path)
     data = load_yaml(path)
+    if override:
+        data = merge(data, override)
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         raise InputError(_first_error(exc, path, model)) from None
 
 
-def load_design_config(path: Path) -> DesignConfig:
+def load_design_config(path: Path, override: dict | None = None) -> DesignConfig:
     """Read and validate a design configuration; errors name the offending key. A ``plant.identified`` file
     (written by ``indihinf identify``) supplies tau_m_s."""
-    config = _load(path, DesignConfig)
+    config = _load(path, DesignConfig, override)
     if config.plant.identified is None:
         return config
     identified = load_identified(Path(path).parent / config.plant.identified)
@@ -93,8 +108,12 @@ def load_identified(path: Path) -> IdentifiedFile:
     return _load(path, IdentifiedFile)
 
 
-def load_scenario_config(path: Path) -> ScenarioConfig:
-    return _load(path, ScenarioConfig)
+def load_scenario_config(path: Path, override: dict | None = None) -> ScenarioConfig:
+    return _load(path, ScenarioConfig, override)
+
+
+def load_pipeline_config(path: Path) -> PipelineConfig:
+    return _load(path, PipelineConfig)
 
 
 def load_vehicle_config(path: Path) -> VehicleConfig:

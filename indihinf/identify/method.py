@@ -295,8 +295,10 @@ def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig) -> tuple[float, float,
     return math.exp(res.x[0]), max(res.x[1] * T, 0.0), evaluations
 
 
-def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_delay: bool) -> np.ndarray:
-    """Sandwich covariance of (tau_m, [delay], the row coefficients), score summed over blocks."""
+def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
+                free_delay: bool) -> tuple[np.ndarray, int, list[int]]:
+    """Sandwich covariance of (tau_m, [delay], the row coefficients), the score summed over blocks; also the
+    number of nonlinear parameters in front and the number of coefficients per output row."""
     g2 = cfg.g2 == "yaw"
     X, dX = problem.regressors(fit.tau_m_s, fit.delay_s)
     Z = np.hstack([X, dX])
@@ -346,10 +348,62 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
     return 100 * (1 - np.linalg.norm(y - y_hat, axis=0) / np.linalg.norm(y - y.mean(axis=0), axis=0))
 
 
+def _excitation_warnings(cond: float, fits: np.ndarray, cfg: IdentifyConfig) -> list[str]:
+    warnings = []
+    if cond > cfg.max_condition:
+        warnings.append(f"poorly excited log: condition number {cond:.3g} of the regression exceeds "
+                        f"{cfg.max_condition:g} (max_condition); G12 is uncertain, see its intervals")
+    weak = [f"{OUTPUTS[i]} {fits[i]:.0f} %" for i in range(3) if fits[i] < cfg.min_fit_percent]
+    if weak:
+        warnings.append(f"poorly excited log: the motor commands explain little of the angular accelerations "
+                        f"({', '.join(weak)}, below min_fit_percent {cfg.min_fit_percent:g} %), as in hover; the "
+                        f"commands then mostly answer sensor noise, which biases a closed-loop fit. Fly steps on "
+                        f"roll, pitch, yaw and thrust (configs/scenarios/identification-flight.yaml)")
+    return warnings
+
+
+def _bound_warnings(tau: float, delay: float, cfg: IdentifyConfig) -> list[str]:
+    """A result on a search bound is a bound, not an estimate (a delay of 0 is a real answer)."""
+    warnings = []
+    lo, hi = cfg.tau_m_bounds_s
+    margin = 1e-3 * (hi - lo)
+    if not lo + margin < tau < hi - margin:
+        warnings.append(f"tau_m = {tau:.4g} s sits at its search bound [{lo:g}, {hi:g}] s; widen tau_m_bounds_s")
+    if cfg.delay_max_s > 0 and delay > (1 - 1e-3) * cfg.delay_max_s:
+        warnings.append(f"delay = {delay:.4g} s sits at delay_max_s = {cfg.delay_max_s:g} s; raise it")
+    return warnings
+
+
+@dataclass(frozen=True)
+class _Errors:
+    tau_m_s: float          # NaN where tau_m came from the rotor speeds
+    delay_s: float | None   # None where the delay is not a free parameter
+    G12: np.ndarray
+    G2: np.ndarray
+
+
+def _standard_errors(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_delay: bool) -> _Errors:
+    cov, n_nl, sizes = _covariance(problem, fit, cfg, free_delay)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    G12_se, G2_se = np.zeros((4, 4)), np.zeros((4, 4))
+    offset = n_nl
+    for i, k in enumerate(sizes):
+        block = cov[offset:offset + k, offset:offset + k]
+        if k == 8:
+            # var(G1 + G2) per motor, with their (strong, negative) correlation
+            G12_se[i] = np.sqrt(np.maximum([block[j, j] + block[j + 4, j + 4] + 2 * block[j, j + 4]
+                                            for j in range(4)], 0.0))
+            G2_se[i] = se[offset + 4:offset + 8]
+        else:
+            G12_se[i] = se[offset:offset + 4]
+        offset += k
+    return _Errors(tau_m_s=float(se[0]) if problem.actuator == "model" else math.nan,
+                   delay_s=float(se[1]) if free_delay else None, G12=G12_se, G2=G2_se)
+
+
 def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
     """Fit tau_m, the command delay, G1 and G2 of eqs. (22)-(24) to a log, with their uncertainty."""
     problem = _Problem(log, cfg)
-    warnings = []
     rotor_evaluations = 0
     if problem.actuator == "rpm":
         tau, delay, rotor_evaluations = _fit_rotor_model(log, cfg)
@@ -363,48 +417,15 @@ def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
         raise InputError(f"{log.source}: the motor commands are not excited independently (condition number "
                          f"{cond:.3g}); fly steps on roll, pitch, yaw and thrust, e.g. "
                          f"configs/scenarios/identification-flight.yaml")
-    if cond > cfg.max_condition:
-        warnings.append(f"poorly excited log: condition number {cond:.3g} of the regression exceeds "
-                        f"{cfg.max_condition:g} (max_condition); G12 is uncertain, see its intervals")
     fits = fit_percent(problem.Y, fit.predicted)
-    weak = [f"{OUTPUTS[i]} {fits[i]:.0f} %" for i in range(3) if fits[i] < cfg.min_fit_percent]
-    if weak:
-        warnings.append(f"poorly excited log: the motor commands explain little of the angular accelerations "
-                        f"({', '.join(weak)}, below min_fit_percent {cfg.min_fit_percent:g} %), as in hover; the "
-                        f"commands then mostly answer sensor noise, which biases a closed-loop fit. Fly steps on "
-                        f"roll, pitch, yaw and thrust (configs/scenarios/identification-flight.yaml)")
+    warnings = _excitation_warnings(cond, fits, cfg) + _bound_warnings(tau, delay, cfg)
     T = log.sample_time_s
-    bounds = cfg.tau_m_bounds_s
-    for label, value, (lo, hi) in (("tau_m", tau, bounds), ("delay", delay, (0.0, cfg.delay_max_s))):
-        if cfg.delay_max_s == 0 and label == "delay":
-            continue
-        if value <= lo + 1e-3 * (hi - lo) or value >= hi - 1e-3 * (hi - lo):
-            if not (label == "delay" and value <= lo + 1e-3 * (hi - lo)):
-                warnings.append(f"{label} = {value:.4g} s sits at its search bound [{lo:g}, {hi:g}] s; widen "
-                                f"{'tau_m_bounds_s' if label == 'tau_m' else 'delay_max_s'}")
-    free_delay = problem.actuator == "model" and T * 0.05 < delay < cfg.delay_max_s - 0.05 * T
-    cov, n_nl, sizes = _covariance(problem, fit, cfg, free_delay)
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    G12_se, G2_se = np.zeros((4, 4)), np.zeros((4, 4))
-    offset = n_nl
-    for i in range(4):
-        k = sizes[i]
-        block = cov[offset:offset + k, offset:offset + k]
-        if k == 8:
-            # var(G1 + G2) per motor, with their (strong, negative) correlation
-            G12_se[i] = np.sqrt(np.maximum([block[j, j] + block[j + 4, j + 4] + 2 * block[j, j + 4]
-                                            for j in range(4)], 0.0))
-            G2_se[i] = se[offset + 4:offset + 8]
-        else:
-            G12_se[i] = se[offset:offset + 4]
-        offset += k
-    tau_se = float(se[0]) if problem.actuator == "model" else math.nan
-    delay_se = float(se[1]) if free_delay else None
-
+    free_delay = problem.actuator == "model" and 0.05 * T < delay < cfg.delay_max_s - 0.05 * T
+    errors = _standard_errors(problem, fit, cfg, free_delay)
     initial = problem.solve(cfg.tau_m_initial_s, 0.0, g2=False) if problem.actuator == "model" else \
         problem.solve(tau, delay, g2=False)
     return Identification(
-        fit=fit, tau_m_se_s=tau_se, delay_se_s=delay_se, G12_se=G12_se, G2_se=G2_se,
+        fit=fit, tau_m_se_s=errors.tau_m_s, delay_se_s=errors.delay_s, G12_se=errors.G12, G2_se=errors.G2,
         interval_level=cfg.interval_level, fit_percent=fits,
         condition_number=cond, condition_number_g2=cond_g2, initial=initial,
         initial_fit_percent=fit_percent(problem.Y, initial.predicted), measured=problem.Y, t=problem.t,

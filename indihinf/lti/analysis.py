@@ -109,6 +109,30 @@ def sensitivities(model: LoopModel, K: Controller, omega: np.ndarray) -> dict[st
     return {name: frequency_response(cl, out, inp, omega) for name, (inp, out, _) in SENSITIVITIES.items()}
 
 
+def bandwidths(model: LoopModel, K: Controller) -> dict[str, float | None]:
+    """Closed-loop bandwidths (rad/s) of the analysis plant: where |S| first reaches 1/sqrt(2) from below
+    (Skogestad's omega_B) and where |T| first falls below 1/sqrt(2) (omega_BT); None when not crossed."""
+    omega = np.logspace(-4, 4, 1601)
+    resp = sensitivities(model, K, omega)
+    level = 1 / np.sqrt(2)
+
+    def first_crossing(mag: np.ndarray, rising: bool) -> float | None:
+        above = mag >= level
+        idx = np.flatnonzero(above[1:] != above[:-1]) if rising else np.flatnonzero(above[:-1] & ~above[1:])
+        if rising:
+            idx = [i for i in idx if not above[i]]
+        if not len(idx):
+            return None
+        i = idx[0]
+        # interpolate in log-log between the two grid points
+        a, b = np.log(mag[i]), np.log(mag[i + 1])
+        f = (np.log(level) - a) / (b - a)
+        return float(np.exp(np.log(omega[i]) + f * (np.log(omega[i + 1]) - np.log(omega[i]))))
+
+    return {"omega_B_S_rad_s": first_crossing(np.abs(resp["S"]), rising=True),
+            "omega_BT_rad_s": first_crossing(np.abs(resp["T"]), rising=False)}
+
+
 @dataclass(frozen=True)
 class DiscreteCheck:
     stable: bool

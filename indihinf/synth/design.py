@@ -16,7 +16,7 @@ import numpy as np
 
 from indihinf.config import DesignConfig, canonical_dump, config_hash
 from indihinf.errors import DesignError
-from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, discrete_check
+from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, bandwidths, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
 from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
@@ -307,6 +307,8 @@ def result_to_dict(result: DesignResult) -> dict:
             "poles": [[p.real, p.imag] for p in a.poles],
             "controller_poles": [[p.real, p.imag] for p in dc.continuous.poles()],
             "margins": asdict(a.margins) if a.margins else None,
+            "bandwidth": bandwidths(result.model, dc.continuous) if result.model is not None and a.stable
+            else None,
             "discrete_check": dc.discrete_check.to_dict() if dc.discrete_check else None,
             "residualization": None if dc.residualization is None else {
                 "max_frequency_rad_s": dc.residualization.max_frequency_rad_s,

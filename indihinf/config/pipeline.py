@@ -1,0 +1,94 @@
+"""The pipeline configuration (``indihinf run configs/paper.yaml``): which designs, which flights, which claims.
+
+Paths are relative to the pipeline file. ``override`` entries are merged into the referenced YAML document
+before it is validated (e.g. fewer starts or a shorter flight for a quick run), so the referenced file stays the
+single source of every other number.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, model_validator
+
+from indihinf.config.models import _Strict, _Versioned
+
+DesignKey = Annotated[str, Field(pattern=r"^[a-z0-9_-]+/[a-z0-9_-]+$")]
+
+
+class DesignStage(_Strict):
+    config: str = Field(description="design config (.yaml), relative to the pipeline file")
+    override: dict[str, Any] = Field({}, description="keys merged into the design config before validation")
+
+
+class ScenarioStage(_Strict):
+    config: str = Field(description="scenario config (.yaml), relative to the pipeline file")
+    attitude: DesignKey = Field(description="the design stage whose synth.json the attitude loop flies")
+    position: DesignKey | None = Field(None, description="the design stage of the guidance loop, if any")
+    override: dict[str, Any] = Field({}, description="keys merged into the scenario config before validation")
+
+
+class IdentificationStage(_Strict):
+    """Fly an identification flight, identify G12 and tau_m from its log, and compare with the truth."""
+
+    scenario: ScenarioStage
+    options: str | None = Field(None, description="identify options (.yaml); default: the paper's filter")
+
+
+class Claim(_Strict):
+    """One row of the claims table: the paper's statement and the measured quantity it is checked against."""
+
+    statement: str = Field(description="the paper's words")
+    quantity: Literal[
+        "improvement_percent", "max_pitch_cmd_rad", "controller_order", "rise_time_s", "bandwidth_rad_s",
+        "rise_time_ratio", "bandwidth_ratio", "peak_deviation"] = Field(description="what is measured")
+    scenario: str | None = Field(None, description="the scenario stage it is measured on")
+    scenarios: list[str] | None = Field(None, description="several scenario stages (the largest value counts)")
+    design: str | None = Field(None, description="the design stage it is read from")
+    controller: str | None = None
+    controllers: list[str] | None = Field(None, description="several controllers (the largest value counts)")
+    reference: str | None = Field(None, description="the controller a ratio is taken against (default: pd)")
+    at_least: float | None = None
+    at_most: float | None = None
+    equals: float | None = None
+    paper_value: str = Field("", description="the paper's number, as text (never used in a computation)")
+    required: bool = Field(False, description="a failed required check makes `run --check` exit non-zero")
+    note: str = Field("", description="why ours may differ, shown in the report")
+
+    @model_validator(mode="after")
+    def _one_test(self) -> Claim:
+        if sum(v is not None for v in (self.at_least, self.at_most, self.equals)) == 0:
+            raise ValueError(f"claim '{self.statement}': give a threshold (at_least, at_most or equals)")
+        if self.scenario is None and self.scenarios is None and self.design is None:
+            raise ValueError(f"claim '{self.statement}': name the scenario(s) or the design it is measured on")
+        return self
+
+
+class PipelineConfig(_Versioned):
+    name: str
+    description: str = ""
+    designs: dict[DesignKey, DesignStage]
+    scenarios: dict[str, ScenarioStage] = {}
+    identification: IdentificationStage | None = None
+    claims: list[Claim] = []
+    goal_threshold: float = Field(1.0, gt=0, description="a design goal passes when its value is at most this")
+    required_goals: list[str] = Field([], description="'<design>/<controller>' whose goals are required checks")
+
+    @model_validator(mode="after")
+    def _references_exist(self) -> PipelineConfig:
+        for name, stage in self.scenarios.items():
+            for loop in (stage.attitude, stage.position):
+                if loop is not None and loop not in self.designs:
+                    raise ValueError(f"scenarios.{name}: design '{loop}' is not among designs "
+                                     f"({', '.join(self.designs)})")
+        for claim in self.claims:
+            for sc in (claim.scenarios or []) + ([claim.scenario] if claim.scenario else []):
+                if sc not in self.scenarios:
+                    raise ValueError(f"claim '{claim.statement}': scenario '{sc}' is not among scenarios")
+            if claim.design is not None and claim.design not in self.designs:
+                raise ValueError(f"claim '{claim.statement}': design '{claim.design}' is not among designs")
+        for goal in self.required_goals:
+            design = goal.rsplit("/", 1)[0]
+            if design not in self.designs:
+                raise ValueError(f"required_goals: '{goal}' names no design stage")
+        return self

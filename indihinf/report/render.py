@@ -1,0 +1,265 @@
+"""The report of a run (``indihinf report DIR``): one self-contained HTML file (figures embedded) and its Markdown
+twin (figures linked), from the run's files only; with ``check``, also summary.json for CI."""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+from indihinf.errors import InputError
+from indihinf.report.claims import Check, RunFiles, claim_checks, goal_checks, identification_check
+
+GOALS = ("We_S", "Wd_S_di", "KS", "S_n")
+
+
+@dataclass(frozen=True)
+class Figure:
+    path: Path      # relative to the run folder
+    caption: str
+
+
+@dataclass(frozen=True)
+class Table:
+    header: list[str]
+    rows: list[list[str]]
+
+
+@dataclass(frozen=True)
+class Section:
+    title: str
+    text: str = ""
+    tables: tuple[Table, ...] = ()
+    figures: tuple[Figure, ...] = ()
+    details: str = ""   # long material (discrete coefficients), folded in HTML
+
+
+def _fmt(x, digits: int = 4) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, (int, float)):
+        return "inf" if x == float("inf") else f"{x:.{digits}g}"
+    return str(x)
+
+
+def _discrete_transfer(d: dict) -> list[str]:
+    """K(z) per input as numerator/denominator in powers of z (the discrete Tustin form flown at 500 Hz)."""
+    A, B, C, D = (np.atleast_2d(np.array(d[k], dtype=float)) for k in "ABCD")
+    lines = []
+    for j, name in enumerate(d["inputs"]):
+        if A.size == 0:
+            lines.append(f"{name}: {D[0, j]:.6g}")
+            continue
+        num, den = signal.ss2tf(A, B[:, [j]], C, D[:, [j]])
+        lines.append(f"{name}: [{', '.join(f'{c:.6g}' for c in num[0])}] / [{', '.join(f'{c:.6g}' for c in den)}]")
+    return lines
+
+
+def _check_rows(checks: list[Check]) -> list[list[str]]:
+    rows = []
+    for c in checks:
+        unit = f" {c.unit}" if c.unit else ""
+        if len(c.measured) > 4:  # a bound over many flights: the one nearest to it says whether it holds
+            measured = f"worst {c.worst}: {_fmt(c.measured[c.worst])}{unit} (of {len(c.measured)} flights)"
+        else:
+            measured = ", ".join(f"{k} {_fmt(v)}{unit}" for k, v in c.measured.items())
+        verdict = ("holds" if c.passed else "does not hold") + (" (required)" if c.required else "")
+        rows.append([c.statement, c.paper_value, measured, c.threshold, verdict, c.note])
+    return rows
+
+
+def _design_section(files: RunFiles, design: str) -> Section:
+    doc = files.synth(design)
+    rows, details = [], []
+    for name, c in doc["controllers"].items():
+        m, bw = c.get("margins") or {}, c.get("bandwidth") or {}
+        rows.append([name, c["structure"], str(c["order"]), _fmt(c["gamma"])]
+                    + [_fmt(c["goals"].get(g, {}).get("value")) for g in GOALS]
+                    + [_fmt(m.get("gain_margin_db"), 3), _fmt(m.get("phase_margin_deg"), 3),
+                       _fmt(m.get("disk_margin"), 3), _fmt(bw.get("omega_B_S_rad_s"), 3),
+                       _fmt((c.get("discrete_check") or {}).get("stable"))])
+        if c.get("discrete"):
+            details += [f"{design} / {name} (order {c['order']}, dt = {c['discrete']['dt']} s):"] + \
+                       [f"    {line}" for line in _discrete_transfer(c["discrete"])]
+    table = Table(["controller", "structure", "order", "stacked gamma", *GOALS, "GM (dB)", "PM (deg)", "disk margin",
+                   "omega_B (rad/s)", "sampled loop stable"], rows)
+    text = (f"Loop `{doc['loop']}`, design plant order {doc.get('design_plant_order')}, inner controller "
+            f"`{doc.get('inner_controller')}`. Goal values are the H-infinity norms of eq. (5), recomputed from "
+            f"each returned controller (<= 1 meets the template).")
+    fig = Figure(Path("designs") / design / "sensitivities.png", f"{design}: sensitivities (as the paper's Figs. 6 "
+                                                                  f"and 9)")
+    return Section(f"Design {design}", text, (table,), (fig,), "\n".join(details))
+
+
+def _scenario_section(files: RunFiles, scenario: str) -> Section:
+    m = files.metrics(scenario)
+    gain = m.get("improvement_percent", {})
+    rows = [[name, _fmt(c["peak_deviation"]), _fmt(c["rms_deviation"]), _fmt(gain.get(name), 3),
+             _fmt(c["max_pitch_cmd_rad"], 3), _fmt(c["max_tilt_rad"], 3), _fmt(c["saturation_s"], 3)]
+            for name, c in m["controllers"].items()]
+    unit = m["unit"]
+    table = Table(["controller", f"peak deviation ({unit})", f"rms deviation ({unit})", "vs pd (%)",
+                   "max pitch cmd (rad)", "max tilt (rad)", "saturated (s)"], rows)
+    text = f"{m['figure'] or ''}: deviation of `{m['axis']}` in the disturbance windows; seed {m['seed']}."
+    return Section(f"Scenario {scenario}", text, (table,),
+                   (Figure(Path("scenarios") / scenario / "figure.png", f"{scenario} ({m['figure']})"),))
+
+
+def _identification_section(files: RunFiles) -> Section | None:
+    result = identification_check(files)
+    if result is None:
+        return None
+    rows = [["tau_m (s)", _fmt(result["tau_m_s"], 5), _fmt(result["tau_m_truth_s"], 5),
+             f"{result['tau_m_error_percent']:+.2f} %"],
+            ["G12 (relative Frobenius error)", "", "", f"{result['G12_error_percent']:.2f} %"],
+            ["command delay (s)", _fmt(result["delay_s"], 3), "0 (the simulator's)", ""]]
+    fits = ", ".join(f"{k} {v:.1f} %" for k, v in result["fit_percent"].items())
+    warn = ("; warnings: " + "; ".join(result["warnings"])) if result["warnings"] else ""
+    return Section("Identification (Sec. V-A)", f"An identification flight of the simulator, identified from its "
+                   f"onboard-style log and compared with the simulator's truth. Fit: {fits}{warn}.",
+                   (Table(["quantity", "identified", "truth", "error"], rows),),
+                   (Figure(Path("identification") / "fit.png", "measured against predicted increments (eq. 22)"),
+                    Figure(Path("identification") / "residual_spectrum.png", "residual spectrum")))
+
+
+@dataclass(frozen=True)
+class Report:
+    title: str
+    intro: str
+    checks: list[Check]
+    sections: list[Section]
+
+
+def build_report(out: Path) -> Report:
+    from indihinf.pipeline import load_run
+
+    manifest, pipeline = load_run(out)
+    files = RunFiles(out, pipeline)
+    checks = claim_checks(files) + goal_checks(files)
+    claims = [c for c in checks if c.kind == "claim"]
+    goals = [c for c in checks if c.kind == "goal"]
+    stages = manifest["stages"]
+    reused = [s["name"] for s in stages if s["reused"]]
+    intro = (f"{pipeline.get('description', '')} Run of `{manifest['source']}` on {manifest['started']}, "
+             f"{manifest['wall_time_s']:.0f} s wall time, code {manifest['code_version']}; "
+             f"{len(stages)} design, identification and flight stages"
+             + (f", {len(reused)} reused from an earlier run" if reused else "") +
+             ". Every number below is computed from this run's files.")
+    header = ["the paper says", "paper", "measured here", "check", "verdict", "why it may differ"]
+    sections = [Section("Claims of the paper", f"{sum(c.passed for c in claims)} of {len(claims)} hold.",
+                        (Table(header, _check_rows(claims)),)),
+                Section("Design goals", f"{sum(c.passed for c in goals)} of {len(goals)} controllers meet every "
+                        f"template they were designed for (pd is designed for none).",
+                        (Table(header, _check_rows(goals)),))]
+    sections += [_design_section(files, d) for d in pipeline["designs"]]
+    ident = _identification_section(files)
+    if ident is not None:
+        sections.append(ident)
+    sections += [_scenario_section(files, s) for s in pipeline["scenarios"]]
+    stage_rows = [[s["name"], "reused" if s["reused"] else "computed", f"{s['wall_time_s']:.2f}", s["key"]]
+                  for s in stages]
+    sections.append(Section("Stages", "", (Table(["stage", "status", "wall time (s)", "input key"], stage_rows),)))
+    return Report(f"indihinf: {pipeline['name']}", intro, checks, sections)
+
+
+def _md_table(t: Table) -> str:
+    def cell(x: str) -> str:
+        return x.replace("|", "\\|").replace("\n", " ")
+
+    lines = ["| " + " | ".join(map(cell, t.header)) + " |", "|" + "---|" * len(t.header)]
+    lines += ["| " + " | ".join(map(cell, row)) + " |" for row in t.rows]
+    return "\n".join(lines)
+
+
+def render_markdown(report: Report) -> str:
+    parts = [f"# {report.title}", "", report.intro, ""]
+    for s in report.sections:
+        parts += [f"## {s.title}", ""]
+        if s.text:
+            parts += [s.text, ""]
+        for t in s.tables:
+            parts += [_md_table(t), ""]
+        for f in s.figures:
+            parts += [f"![{f.caption}]({f.path.as_posix()})", ""]
+        if s.details:
+            parts += ["Discrete controllers (Tustin, as flown):", "", "```", s.details, "```", ""]
+    return "\n".join(parts)
+
+
+CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:1em 0;font-size:0.9em}td:first-child{min-width:16em}
+td,th{border:1px solid #ccc;padding:4px 8px;text-align:left;vertical-align:top}th{background:#f2f2f2}
+img{max-width:100%;border:1px solid #eee}
+.holds{color:#1a7f37;font-weight:600}.fails{color:#b42318;font-weight:600}figure{margin:1em 0}
+figcaption{font-size:0.85em;color:#555}pre{background:#f7f7f7;padding:0.5em;overflow-x:auto;font-size:0.8em}"""
+
+# the test in headless Chromium reads this attribute: every image decoded
+IMAGE_CHECK = """<script>window.addEventListener('load',function(){var im=document.images,ok=0;
+for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0){ok++;}}
+document.body.setAttribute('data-images-loaded',ok+'/'+im.length);});</script>"""
+
+
+def _html_table(t: Table) -> str:
+    def cell(x: str) -> str:
+        text = html.escape(x)
+        if x.startswith("holds"):
+            return f'<td class="holds">{text}</td>'
+        if x.startswith("does not hold"):
+            return f'<td class="fails">{text}</td>'
+        return f"<td>{text}</td>"
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in t.header)
+    body = "".join("<tr>" + "".join(cell(c) for c in row) + "</tr>" for row in t.rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def render_html(report: Report, out: Path) -> str:
+    parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(report.title)}</title>"
+             f"<style>{CSS}</style></head><body><h1>{html.escape(report.title)}</h1><p>{html.escape(report.intro)}</p>"]
+    for s in report.sections:
+        parts.append(f"<h2>{html.escape(s.title)}</h2>")
+        if s.text:
+            parts.append(f"<p>{html.escape(s.text)}</p>")
+        parts += [_html_table(t) for t in s.tables]
+        for f in s.figures:
+            data = base64.b64encode((out / f.path).read_bytes()).decode()
+            parts.append(f"<figure><img src='data:image/png;base64,{data}' alt='{html.escape(f.caption)}'>"
+                         f"<figcaption>{html.escape(f.caption)}</figcaption></figure>")
+        if s.details:
+            parts.append(f"<details><summary>Discrete controllers (Tustin, as flown)</summary>"
+                         f"<pre>{html.escape(s.details)}</pre></details>")
+    parts.append(IMAGE_CHECK + "</body></html>")
+    return "".join(parts)
+
+
+def summary_document(report: Report) -> dict:
+    failed = [c.id for c in report.checks if c.required and not c.passed]
+    return {"checks": [c.to_dict() for c in report.checks], "required_failed": failed, "pass": not failed}
+
+
+def write_report(out: Path, *, check: bool = False) -> Report:
+    """report.html and report.md (and summary.json with ``check``) in the run folder ``out``."""
+    out = Path(out)
+    report = build_report(out)
+    for s in report.sections:
+        for f in s.figures:
+            if not (out / f.path).is_file():
+                raise InputError(f"{out / f.path}: missing figure; rerun 'indihinf run' for this folder")
+    with tempfile.TemporaryDirectory(dir=out, prefix=".report.") as tmp:
+        tmp = Path(tmp)
+        (tmp / "report.html").write_text(render_html(report, out))
+        (tmp / "report.md").write_text(render_markdown(report))
+        if check:
+            (tmp / "summary.json").write_text(json.dumps(summary_document(report), indent=2))
+        for f in tmp.iterdir():
+            shutil.move(str(f), out / f.name)
+    return report
