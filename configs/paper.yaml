@@ -139,7 +139,7 @@ claims:
     at_least: 30
     paper_value: "0.45 m -> 0.15 m (67 %)"
     required: true
-    note: "the paper's wind generator is a measured flow field; ours steps and a 1 - cos gust of the same speeds"
+    note: "the paper flies a real Bebop in front of a wind generator; ours is the simulator with uniform wind steps of the same speeds and a 1 - cos gust"
   - statement: "reduced-order H-infinity reduces the lateral deviation crossing the wind zone against PD (Fig. 13)"
     quantity: improvement_percent
     scenario: wind-waypoints
