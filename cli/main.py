@@ -130,6 +130,8 @@ def identify(
 
     Exit codes: 0 success, 2 bad input (the message names the column, row or option; nothing is written).
     """
+    import numpy as np
+
     from indihinf.config import load_identify_config
     from indihinf.identify.log import read_log
     from indihinf.identify.method import OUTPUTS, identify as fit_log
@@ -144,10 +146,11 @@ def identify(
         _fail(exc)
     fit = result.fit
     lo, hi = result.interval(fit.tau_m_s, result.tau_m_se_s)
+    interval = "no interval: from the rotor speeds" if np.isnan(result.tau_m_se_s) else \
+        f"{result.interval_level:.0%}: {lo * 1e3:.3f} to {hi * 1e3:.3f} ms"
     typer.echo(f"{flight.source}: {flight.duration_s:.1f} s at {flight.sample_rate_hz:.0f} Hz, actuator "
                f"{result.actuator}")
-    typer.echo(f"  tau_m = {fit.tau_m_s * 1e3:.3f} ms ({result.interval_level:.0%}: {lo * 1e3:.3f} to "
-               f"{hi * 1e3:.3f} ms), delay = {fit.delay_s * 1e3:.2f} ms")
+    typer.echo(f"  tau_m = {fit.tau_m_s * 1e3:.3f} ms ({interval}), delay = {fit.delay_s * 1e3:.2f} ms")
     typer.echo("  fit: " + ", ".join(f"{n} {v:.1f} %" for n, v in zip(OUTPUTS, result.fit_percent))
                + f"; condition number {result.condition_number:.3g}")
     for w in result.warnings:

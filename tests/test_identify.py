@@ -20,6 +20,7 @@ from typer.testing import CliRunner
 
 from indihinf.config import load_design_config, load_identify_config
 from indihinf.config.identification import DEFAULT
+from indihinf.errors import InputError
 from indihinf.identify.log import read_log
 from indihinf.identify.method import identify
 from indihinf.identify.synthetic import generate
@@ -46,7 +47,7 @@ def _identify(path, **options):
 # ---- the method against exact data ---------------------------------------------------------------------------
 
 def test_recovers_tau_delay_and_G12_of_the_linear_generator(synthetic_csv):
-    """Measured: tau_m -0.07 %, delay 6.000 ms, G12 0.2 %; bounds leave room for other noise seeds."""
+    """Measured: tau_m +0.05 %, delay 6.000 ms, G12 0.12 %; bounds leave room for other noise seeds."""
     gen, path = synthetic_csv
     r = _identify(path)
     assert r.fit.tau_m_s == pytest.approx(gen.tau_m_s, rel=0.01)
@@ -57,7 +58,8 @@ def test_recovers_tau_delay_and_G12_of_the_linear_generator(synthetic_csv):
     assert rel_err(r.fit.G2[2], gen.G2[2]) < 0.02
     # the statistical interval covers the truth where the model is exact (tau_m: 4 standard errors)
     assert abs(r.fit.tau_m_s - gen.tau_m_s) < 4 * r.tau_m_se_s
-    assert r.warnings == ()
+    # 6 ms against 18.5 ms: the design configs, which take tau_m only, are told
+    assert len(r.warnings) == 1 and "command delay (6 ms) is not small against tau_m" in r.warnings[0]
 
 
 def test_an_ignored_delay_biases_tau_m_upwards(synthetic_csv):
@@ -133,13 +135,48 @@ def test_time_window_and_resampling(tmp_path):
     path = gen.write_csv(tmp_path / "log.csv")
     log = read_log(path, 5.0, 15.0)
     assert log.window_s == pytest.approx((5.0, 15.0))
-    # jitter of 30 % on every stamp: refused, then interpolated onto the median period
+    # jitter of 30 % on every other stamp: refused, then interpolated onto the mean period
     table = np.loadtxt(path, delimiter=",", skiprows=1)
     table[1::2, 0] += 0.3 * 0.002
     np.savetxt(tmp_path / "jitter.csv", table, delimiter=",", header=path.read_text().splitlines()[0],
                comments="")
+    with pytest.raises(InputError, match="irregular sampling"):
+        read_log(tmp_path / "jitter.csv")
     resampled = read_log(tmp_path / "jitter.csv", resample=True)
     assert resampled.resampled and resampled.sample_time_s == pytest.approx(0.002, rel=1e-3)
+    assert rel_err(identify(resampled, DEFAULT).fit.G12, gen.G12) < 0.05
+
+
+def test_resampling_splits_at_a_gap_instead_of_bridging_it(tmp_path):
+    """A 1 s dropout: the grid keeps the 500 Hz period of the regular steps and the log is split there."""
+    gen = generate(duration_s=20.0, seed=6)
+    table = np.loadtxt(gen.write_csv(tmp_path / "log.csv"), delimiter=",", skiprows=1)
+    gap = table[(table[:, 0] < 8.0) | (table[:, 0] >= 9.0)]
+    np.savetxt(tmp_path / "gap.csv", gap, delimiter=",", header="t,p,q,r,az,u1,u2,u3,u4", comments="")
+    log = read_log(tmp_path / "gap.csv", resample=True)
+    assert log.sample_time_s == pytest.approx(0.002, rel=1e-6)
+    assert len(log.segments) == 2 and log.rows_dropped == pytest.approx(500, abs=2)
+    # the window is applied first: a window without the gap needs no resampling
+    assert not read_log(tmp_path / "gap.csv", 9.0, None).resampled
+
+
+def test_fractional_delay_matches_a_finely_simulated_actuator():
+    """_apply_actuator against the continuous first-order motor with held, delayed commands, solved exactly on a
+    grid of 1000 substeps per sample (delays on that grid); agreement to rounding (a linearly interpolated
+    delay would be off by about 1e-3)."""
+    from scipy.signal import lfilter
+
+    from indihinf.identify.method import _apply_actuator
+
+    T, tau, sub = 0.002, 0.0185, 1000
+    u = np.random.default_rng(0).standard_normal(200)
+    a = np.exp(-T / sub / tau)
+    for delay in (0.0, 0.0007, 0.002, 0.0033, 0.0061):
+        held = np.repeat(u, sub)
+        shift = int(round(delay / (T / sub)))
+        delayed = np.concatenate([np.zeros(shift), held[:held.size - shift]])
+        exact = lfilter([0.0, 1 - a], [1.0, -a], delayed)[::sub]  # exact for inputs constant over a substep
+        assert np.max(np.abs(_apply_actuator(u[None, :], tau, delay, T)[0] - exact)) < 1e-9, delay
 
 
 # ---- round trip through the simulator (acceptance) ----------------------------------------------------------
@@ -172,7 +209,9 @@ def test_round_trip_through_the_simulator_recovers_tau_m_and_G12(flight_log, tmp
     for row in range(3):
         assert rel_err(doc["G12"][row], G12[row]) < 0.02
     assert doc["fit_percent"]["p_dot"] > 90 and doc["warnings"] == []
-    assert doc["source"]["sha256"] and doc["sample_rate_hz"] == 500.0
+    import hashlib
+
+    assert doc["source"]["sha256"] == hashlib.sha256(log.read_bytes()).hexdigest() and doc["sample_rate_hz"] == 500.0
     assert (out / "fit.png").stat().st_size > 10_000 and (out / "residual_spectrum.png").stat().st_size > 10_000
 
 
@@ -309,6 +348,56 @@ def test_motors_moving_as_one_are_not_excited(tmp_path):
     assert "not excited" in _bad(tmp_path, table=(header, rows))
 
 
+def test_a_bom_quoted_names_extra_text_columns_and_blank_lines_are_read(tmp_path):
+    """What spreadsheets and loggers write: a UTF-8 BOM, quoted header names, a text column (ignored), blank
+    lines (row numbers in messages stay the file's)."""
+    header, rows = _table()
+    lines = ['\ufeff"' + '","'.join(header.split(",")) + '","mode"'] + \
+        [",".join(f"{v:.10g}" for v in row) + ",MANUAL" for row in rows]
+    lines.insert(1, "")
+    path = tmp_path / "log.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    assert read_log(path).rows_read == len(rows)
+    lines[12] = lines[12].replace(lines[12].split(",")[2], "abc", 1)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    with pytest.raises(InputError, match="row 13, column 'q': 'abc' is not a number"):
+        read_log(path)
+
+
+def test_duplicated_and_partial_columns(tmp_path):
+    header, rows = _table()
+    assert "column(s) p appear more than once" in _bad(tmp_path, table=(header + ",p", np.column_stack([rows,
+                                                                                                       rows[:, 1]])))
+    msg = _bad(tmp_path, table=(header + ",rpm1,rpm2", np.column_stack([rows, rows[:, 5:7]])))
+    assert "rpm1, rpm2 present but rpm3, rpm4 missing" in msg
+
+
+def test_a_column_nan_everywhere_is_named(tmp_path):
+    header, rows = _table()
+    rows[:, 5] = np.nan
+    assert "column u1 is NaN or inf in every row" in _bad(tmp_path, None, "--drop-nan", table=(header, rows))
+
+
+def test_an_absurd_value_is_located(tmp_path):
+    header, rows = _table()
+    rows[1234, 5] = 1e200
+    assert "column 'u1' has 1e+200 at t = 2.468 s" in _bad(tmp_path, table=(header, rows))
+
+
+def test_time_in_milliseconds(tmp_path):
+    header, rows = _table()
+    rows[:, 0] *= 1000
+    assert "is t in ms or us?" in _bad(tmp_path, table=(header, rows))
+
+
+def test_out_that_is_a_file(tmp_path):
+    header, rows = _table()
+    path = tmp_path / "log.csv"
+    path.write_text(header + "\n" + "\n".join(",".join(f"{v:.10g}" for v in row) for row in rows) + "\n")
+    result = runner.invoke(app, ["identify", str(path), "--out", str(path)])
+    assert result.exit_code == 2 and "is a file, not a folder" in result.output
+
+
 def test_rates_in_deg_per_s(tmp_path):
     header, rows = _table()
     rows[:, 1:4] *= 180 / np.pi * 50
@@ -326,6 +415,8 @@ def test_accelerometer_units_and_sign(tmp_path, transform, hint):
 def test_empty_time_window(tmp_path):
     assert "no samples between 100 s and 200 s" in _bad(tmp_path, None, "--from", "100", "--to", "200",
                                                           table=_table())
+    assert "no samples between 100 s and 5.998 s" in _bad(tmp_path, None, "--from", "100", table=_table())
+    assert "--from 3 s must be before --to 2 s" in _bad(tmp_path, None, "--from", "3", "--to", "2", table=_table())
 
 
 def test_bad_identify_config_names_the_key(tmp_path):

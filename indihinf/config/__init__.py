@@ -98,6 +98,8 @@ def load_design_config(path: Path, override: dict | None = None) -> DesignConfig
     config = _load(path, DesignConfig, override)
     if config.plant.identified is None:
         return config
+    if config.plant.tau_m_s is not None:
+        raise InputError(f"{path}: give exactly one of plant.tau_m_s (s) and plant.identified (an identified.yaml)")
     identified = load_identified(Path(path).parent / config.plant.identified)
     plant = config.plant.model_copy(update={"tau_m_s": identified.tau_m_s})
     return config.model_copy(update={"plant": plant})

@@ -77,9 +77,11 @@ class PlantConfig(_Strict):
         return v
 
     @model_validator(mode="after")
-    def _one_actuator_source(self) -> PlantConfig:
-        if (self.tau_m_s is None) == (self.identified is None):
-            raise ValueError("give exactly one of plant.tau_m_s (s) and plant.identified (an identified.yaml)")
+    def _an_actuator_source(self) -> PlantConfig:
+        # a config as written gives exactly one (the loader checks); a resolved one carries both: tau_m_s read
+        # from the identified file it names
+        if self.tau_m_s is None and self.identified is None:
+            raise ValueError("give plant.tau_m_s (s) or plant.identified (an identified.yaml)")
         return self
 
 

@@ -42,8 +42,9 @@ OUTPUT_UNITS = ("rad/s^2", "rad/s^2", "rad/s^2", "m/s^2")
 YAW = 2
 # grid points over log tau_m: the objective is smooth over a factor 1.5 in tau_m, the local search refines
 TAU_GRID = 10
-# a regression this badly conditioned cannot separate the motors at all (four commands moving as one)
-UNEXCITED_CONDITION = 1e8
+# a regression this badly conditioned cannot separate the motors at all (four commands moving as one); the
+# normal equations square it, so beyond this the least-squares solution itself loses its digits
+UNEXCITED_CONDITION = 1e6
 
 
 @dataclass(frozen=True)
@@ -164,9 +165,25 @@ class _Problem:
                              f"{cfg.min_duration_s:g} s (min_duration_s)")
         self.Y = np.vstack(ys)
         self.t = np.concatenate(ts)
+        self.source = log.source
+        self._check_finite(log, drive)
         self.yy = np.sum(self.Y ** 2, axis=0)
         self._check_excited(log)
         self.evaluations = 0
+
+    def _check_finite(self, log: FlightLog, drive: np.ndarray) -> None:
+        """An absurd value (1e200 in one row) overflows the regression: name its column, time and value."""
+        signals = {"p": log.rates[:, 0], "q": log.rates[:, 1], "r": log.rates[:, 2], "az": log.az}
+        names = ROTOR_NAMES if self.actuator == "rpm" else COMMAND_NAMES
+        signals.update({n: drive[:, j] for j, n in enumerate(names)})
+        with np.errstate(over="ignore", invalid="ignore"):  # the regression squares the signals
+            finite = np.isfinite(np.sum(self.Y ** 2)) and all(np.isfinite(np.sum(d ** 2)) for d, _ in self.segments)
+        if finite:
+            return
+        name, x = max(signals.items(), key=lambda kv: np.nanmax(np.abs(kv[1])))
+        i = int(np.nanargmax(np.abs(x)))
+        raise InputError(f"{log.source}: column '{name}' has {x[i]:.4g} at t = {log.t[i]:.6g} s, so large that the "
+                         f"regression overflows; drop or fix that sample")
 
     def _check_excited(self, log: FlightLog) -> None:
         for i, name in enumerate(("p", "q", "r", "az")):
@@ -242,8 +259,8 @@ def _search(problem: _Problem, cfg: IdentifyConfig) -> tuple[float, float]:
     values = [problem.objective(math.exp(lt), d) for lt, d in grid]
     best = grid[int(np.argmin(values))]
     if not np.isfinite(min(values)):
-        raise InputError("the regression is singular at every actuator time constant tried; the log is not "
-                         "excited")
+        raise InputError(f"{problem.source}: the regression is singular at every actuator time constant tried; "
+                         f"the log is not excited")
 
     def cost(z: np.ndarray) -> float:
         lt, d = z[0], z[1] * T
@@ -320,20 +337,26 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     n_nl = len(nonlinear)
     sizes = [len(c) for c in coef]
     p = n_nl + sum(sizes)
-    jac = np.zeros((4, n, p))     # d y_hat_i / d theta
+    block = max(1, int(round(cfg.block_s / problem.T)))
+    starts = np.arange(0, n, block)
+    bread, sums = np.zeros((p, p)), np.zeros((len(starts), p))
     offset = n_nl
     for i in range(4):
+        # d y_hat_i / d theta is zero outside the shared nonlinear columns and row i's own coefficients, so each
+        # row's Jacobian is built on those columns only (n x (n_nl + k), not n x p)
         k = sizes[i]
+        cols = list(range(n_nl)) + list(range(offset, offset + k))
+        jac = np.empty((n, n_nl + k))
         for j, dZ in enumerate(nonlinear):
-            jac[i, :, j] = dZ[:, :k] @ coef[i]
-        jac[i, :, offset:offset + k] = Z[:, :k]
+            jac[:, j] = dZ[:, :k] @ coef[i]
+        jac[:, n_nl:] = Z[:, :k]
+        w = 1 / sigma2[i]
+        bread[np.ix_(cols, cols)] += w * jac.T @ jac
+        sums[:, cols] += np.add.reduceat(jac * (w * residual[:, i])[:, None], starts, axis=0)
         offset += k
-    weights = 1 / sigma2
-    bread = sum(weights[i] * jac[i].T @ jac[i] for i in range(4))
-    scores = sum(jac[i] * (weights[i] * residual[:, i])[:, None] for i in range(4))
-    block = max(1, int(round(cfg.block_s / problem.T)))
-    sums = np.add.reduceat(scores, np.arange(0, n, block), axis=0)
-    meat = sums.T @ sums
+    # small-sample correction of the block-sum estimator (G blocks)
+    G = len(starts)
+    meat = sums.T @ sums * (G / max(G - 1, 1))
     inv = linalg.pinvh(bread)
     return inv @ meat @ inv, n_nl, sizes
 
@@ -419,9 +442,20 @@ def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
                          f"configs/scenarios/identification-flight.yaml")
     fits = fit_percent(problem.Y, fit.predicted)
     warnings = _excitation_warnings(cond, fits, cfg) + _bound_warnings(tau, delay, cfg)
+    if cond_g2 is not None and cond_g2 > cfg.max_condition:
+        warnings.append(f"the yaw row's regression with G2 has condition number {cond_g2:.3g} (above "
+                        f"{cfg.max_condition:g}): G1 and G2 of the yaw row are poorly separated; fly yaw steps")
+    if delay > 0.2 * tau:
+        warnings.append(f"the command delay ({delay * 1e3:.3g} ms) is not small against tau_m ({tau * 1e3:.3g} ms): "
+                        f"design configs take tau_m only (A(s) has no delay), so a design from it is optimistic")
     T = log.sample_time_s
     free_delay = problem.actuator == "model" and 0.05 * T < delay < cfg.delay_max_s - 0.05 * T
     errors = _standard_errors(problem, fit, cfg, free_delay)
+    blocks = math.ceil(len(problem.t) / max(1, round(cfg.block_s / T)))
+    parameters = 2 + 16 + (4 if cfg.g2 == "yaw" else 0)
+    if blocks < 3 * parameters:
+        warnings.append(f"short log: {blocks} blocks of {cfg.block_s:g} s for {parameters} parameters; the intervals "
+                        f"are too narrow below about {3 * parameters} blocks ({3 * parameters * cfg.block_s:g} s)")
     initial = problem.solve(cfg.tau_m_initial_s, 0.0, g2=False) if problem.actuator == "model" else \
         problem.solve(tau, delay, g2=False)
     return Identification(

@@ -12,6 +12,8 @@ import numpy as np
 import yaml
 
 from indihinf.config import canonical_dump
+from indihinf.config.models import FORMAT_VERSION
+from indihinf.errors import InputError
 from indihinf.identify.log import FlightLog
 from indihinf.identify.method import OUTPUTS, Identification
 
@@ -46,7 +48,7 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
     fit, cfg = result.fit, result.config
     lo, hi = result.interval(fit.G12, result.G12_se)
     doc = {
-        "format_version": 1,
+        "format_version": FORMAT_VERSION,
         "kind": "identified",
         "tau_m_s": _num(fit.tau_m_s),
         "tau_m_standard_error_s": None if np.isnan(result.tau_m_se_s) else _num(result.tau_m_se_s, 3),
@@ -90,9 +92,18 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
 
 
 def write_identification_outputs(result: Identification, log: FlightLog, out: Path) -> None:
+    out = Path(out)
+    try:
+        _write(result, log, out)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def _write(result: Identification, log: FlightLog, out: Path) -> None:
     from indihinf.report.identify_figures import plot_fit, plot_residual_spectrum
 
-    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: is a file, not a folder")
     out.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as tmp:
         tmp = Path(tmp)

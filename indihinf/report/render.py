@@ -92,11 +92,13 @@ def _design_section(files: RunFiles, design: str) -> Section:
                        [f"    {line}" for line in _discrete_transfer(c["discrete"])]
     table = Table(["controller", "structure", "order", "stacked gamma", *GOALS, "GM (dB)", "PM (deg)", "disk margin",
                    "omega_B (rad/s)", "sampled loop stable"], rows)
-    text = (f"Loop `{doc['loop']}`, design plant order {doc.get('design_plant_order')}, inner controller "
-            f"`{doc.get('inner_controller')}`. Goal values are the H-infinity norms of eq. (5), recomputed from "
-            f"each returned controller (<= 1 meets the template).")
-    fig = Figure(Path("designs") / design / "sensitivities.png", f"{design}: sensitivities (as the paper's Figs. 6 "
-                                                                  f"and 9)")
+    inner = f", attitude loop `{doc['inner_controller']}` closed inside" if doc.get("inner_controller") else ""
+    text = (f"Loop `{doc['loop']}`, design plant order {doc.get('design_plant_order')}{inner}. Goal values are "
+            f"the H-infinity norms of eq. (5), recomputed from each returned controller (<= 1 meets the template).")
+    paper_figure = {"attitude": "Fig. 6", "position": "Fig. 9"}.get(doc["loop"], "")
+    like = f"the paper's {paper_figure}" if design.startswith("simulation/") else \
+        f"laid out as the paper's {paper_figure}; the paper shows no figure of this design"
+    fig = Figure(Path("designs") / design / "sensitivities.png", f"{design}: closed-loop sensitivities ({like})")
     return Section(f"Design {design}", text, (table,), (fig,), "\n".join(details))
 
 
