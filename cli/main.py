@@ -194,7 +194,6 @@ def run_command(
     from indihinf.config import load_pipeline_config
     from indihinf.errors import CheckFailed
     from indihinf.pipeline import run_pipeline
-    from indihinf.report.render import build_report
 
     try:
         cfg = load_pipeline_config(config)
@@ -204,7 +203,7 @@ def run_command(
         reused = result.reused
         typer.echo(f"{len(result.stages)} stages in {result.wall_time_s:.1f} s"
                    + (f"; reused {len(reused)}: {', '.join(reused)}" if reused else "; none reused"))
-        report = build_report(out)
+        report = result.report
         claims = [c for c in report.checks if c.kind == "claim"]
         typer.echo(f"claims: {sum(c.passed for c in claims)} of {len(claims)} hold; wrote {out}/report.html")
         failed = [c for c in report.checks if c.required and not c.passed]

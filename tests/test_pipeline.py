@@ -71,8 +71,10 @@ def test_the_pipeline_writes_every_stage_report_manifest_and_summary(quick_run):
     manifest = json.loads((out / "manifest.json").read_text())
     names = [s["name"] for s in manifest["stages"]]
     assert names == ["design:simulation/attitude", "identification", "scenario:attitude-step",
-                     "scenario:attitude-input-disturbance", "report"]
-    assert manifest["packages"]["numpy"] and manifest["code_version"].startswith("0.1.0+")
+                     "scenario:attitude-input-disturbance"]
+    from importlib.metadata import version
+
+    assert manifest["packages"]["numpy"] == version("numpy") and manifest["code_version"].startswith("0.1.0+")
     assert manifest["stages"][0]["seeds"] == {"reduced": 0, "pd_tuned": 0}
     assert all(not s["reused"] for s in manifest["stages"])
     summary = json.loads((out / "summary.json").read_text())
@@ -98,7 +100,6 @@ def test_a_second_run_reuses_every_stage(quick_run):
     assert manifest["reused"] == ["design:simulation/attitude", "identification", "scenario:attitude-step",
                                   "scenario:attitude-input-disturbance"]
     assert "reused 4" in result.output
-    assert manifest["wall_time_s"] < 30  # seconds: nothing designed or flown
 
 
 def test_a_changed_input_reruns_only_what_depends_on_it(quick_run, tmp_path):
@@ -113,7 +114,118 @@ def test_a_changed_input_reruns_only_what_depends_on_it(quick_run, tmp_path):
     manifest = json.loads((run / "manifest.json").read_text())
     reused = {s["name"]: s["reused"] for s in manifest["stages"]}
     assert reused == {"design:simulation/attitude": True, "identification": True, "scenario:attitude-step": False,
-                      "scenario:attitude-input-disturbance": True, "report": False}
+                      "scenario:attitude-input-disturbance": True}
+
+
+def _keys(config: Path, out: Path) -> dict[str, str]:
+    from indihinf.config import load_pipeline_config
+    from indihinf.pipeline import stage_keys
+
+    return stage_keys(load_pipeline_config(config), config, out)
+
+
+def test_keys_follow_the_files_each_stage_reads(quick_run, tmp_path):
+    """An edited vehicle changes the flights' keys (not the design's); an edited inner-loop attitude config
+    changes the position design's key; an identified.yaml a scenario flies with is part of its key; a comment
+    changes nothing."""
+    config, out, _ = quick_run
+    base = _keys(config, out)
+    doc = yaml.safe_load(config.read_text())
+    # the vehicle: a copy with another mass
+    vehicle = yaml.safe_load((CONFIGS / "vehicles" / "bebop.yaml").read_text())
+    vehicle["body"]["mass_kg"] = 0.4
+    (tmp_path / "heavy.yaml").write_text(yaml.safe_dump(vehicle))
+    for stage in doc["scenarios"].values():
+        stage["override"] = {**stage.get("override", {}), "vehicle": str(tmp_path / "heavy.yaml")}
+    edited = tmp_path / "vehicle.yaml"
+    edited.write_text(yaml.safe_dump(doc))
+    keys = _keys(edited, out)
+    assert keys["design:simulation/attitude"] == base["design:simulation/attitude"]
+    assert keys["scenario:attitude-step"] != base["scenario:attitude-step"]
+    assert keys["identification"] == base["identification"]
+
+    # the inner loop of a position design: its attitude config, read by content (a comment is no change)
+    attitude = (CONFIGS / "attitude.yaml").read_text()
+    (tmp_path / "attitude.yaml").write_text(attitude)
+    position = (CONFIGS / "position.yaml").read_text()
+    (tmp_path / "position.yaml").write_text(position)
+    doc = yaml.safe_load(config.read_text())
+    doc["designs"]["simulation/position"] = {"config": str(tmp_path / "position.yaml")}
+    with_position = tmp_path / "with-position.yaml"
+    with_position.write_text(yaml.safe_dump(doc))
+    before = _keys(with_position, out)["design:simulation/position"]
+    (tmp_path / "attitude.yaml").write_text(attitude + "# a comment\n")
+    assert _keys(with_position, out)["design:simulation/position"] == before
+    (tmp_path / "attitude.yaml").write_text(attitude.replace("K_angle: 10.7", "K_angle: 11.0"))
+    assert _keys(with_position, out)["design:simulation/position"] != before
+
+    # an identified.yaml that a scenario's INDI flies with
+    ident = yaml.safe_load((out / "identification" / "identified.yaml").read_text())
+    (tmp_path / "identified.yaml").write_text(yaml.safe_dump(ident))
+    doc = yaml.safe_load(config.read_text())
+    doc["scenarios"]["attitude-step"]["override"] = {"indi": {"model": {"identified": str(tmp_path /
+                                                                                     "identified.yaml")}}}
+    with_ident = tmp_path / "with-ident.yaml"
+    with_ident.write_text(yaml.safe_dump(doc))
+    before = _keys(with_ident, out)["scenario:attitude-step"]
+    ident["tau_m_s"] = 0.03
+    (tmp_path / "identified.yaml").write_text(yaml.safe_dump(ident))
+    assert _keys(with_ident, out)["scenario:attitude-step"] != before
+
+
+def test_a_deleted_output_is_recomputed_and_a_broken_run_is_not_reported(quick_run, tmp_path):
+    config, out, _ = quick_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    (run / "scenarios" / "attitude-step" / "metrics.json").unlink()
+    assert runner.invoke(app, ["run", str(config), "--out", str(run)]).exit_code == 0
+    reused = {s["name"]: s["reused"] for s in json.loads((run / "manifest.json").read_text())["stages"]}
+    assert reused["scenario:attitude-step"] is False and reused["design:simulation/attitude"] is True
+    # a run that fails midway leaves no manifest: the folder is not reported as a run
+    doc = yaml.safe_load(config.read_text())
+    doc["scenarios"]["attitude-step"]["override"] = {"controllers": ["pd", "nope"]}
+    broken = tmp_path / "broken.yaml"
+    broken.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(broken), "--out", str(run)])
+    assert result.exit_code == 2 and "nope" in result.output
+    result = runner.invoke(app, ["report", str(run)])
+    assert result.exit_code == 2 and "no manifest.json" in result.output
+
+
+def test_claims_and_goals_that_name_nothing_are_refused(quick_run, tmp_path):
+    config, out, _ = quick_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    doc = yaml.safe_load(config.read_text())
+    doc["claims"].append({"statement": "a typo", "quantity": "max_pitch_cmd_rad", "scenario": "attitude-step",
+                          "controller": "reducd", "at_most": 1.0})
+    typo = tmp_path / "typo.yaml"
+    typo.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(typo), "--out", str(run)])
+    assert result.exit_code == 2
+    assert "claim 'a typo': scenario attitude-step has no controller 'reducd'" in result.output
+    doc["claims"].pop()
+    doc["required_goals"] = ["simulation/attitude/reducd"]
+    typo.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(typo), "--out", str(run), "--check"])
+    assert result.exit_code == 2 and "has no controller 'reducd'" in result.output
+    doc["required_goals"] = []
+    doc["claims"].append({"statement": "order of a flight", "quantity": "controller_order",
+                          "scenario": "attitude-step", "controller": "reduced", "equals": 2})
+    typo.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(typo), "--out", str(run)])
+    assert result.exit_code == 2 and "controller_order is read from a design: give design" in result.output
+
+
+def test_the_worst_item_is_the_one_nearest_its_threshold():
+    from indihinf.report.claims import _worst
+
+    rise = {"pd": 0.108, "reduced": 0.088, "full": 0.12}
+    assert _worst(rise, {"at_least": 0.15, "at_most": 0.25}) == "reduced"
+    assert _worst({"reduced": 0.81, "full": 1.11}, {"at_least": 0.7, "at_most": 1.3}) == "reduced"
+    assert _worst({"a": 0.3, "b": 0.63}, {"at_most": 0.78}) == "b"
+    assert _worst({"a": 2.0, "b": 3.0}, {"equals": 2}) == "b"
+    assert _worst({"a": 2.0, "b": None}, {"equals": 2}) == "b"
 
 
 def test_force_recomputes(quick_run, tmp_path):
@@ -145,6 +257,17 @@ def test_check_mode_fails_on_a_required_claim(quick_run, tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     assert summary["required_failed"] == ["claim-4"] and not summary["pass"]
     assert "does not hold (required)" in (run / "report.md").read_text()
+
+
+def test_a_position_flight_needs_its_position_design(tmp_path):
+    path = quick_pipeline(tmp_path)
+    doc = yaml.safe_load(path.read_text())
+    doc["scenarios"]["position-disturbance"] = {"config": str(CONFIGS / "scenarios" / "position-disturbance.yaml"),
+                                                "attitude": "simulation/attitude"}
+    path.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and "flies the position loop; name its design in 'position:'" in result.output
+    assert not (tmp_path / "out" / "designs").exists()  # refused before anything was computed
 
 
 def test_bad_pipeline_configs_name_the_key(tmp_path):

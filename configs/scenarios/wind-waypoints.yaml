@@ -8,8 +8,7 @@ vehicle: ../vehicles/bebop-experimental.yaml
 synth:
   attitude: ../../results/experimental/attitude/synth.json
   position: ../../results/experimental/position/synth.json
-# 'full' is left out: the full-order position controller of the LMI synthesis (a pole at -1.8e5 rad/s that
-# Tustin folds onto z = -0.989) does not stabilise the nonlinear sampled loop and diverges here (README).
+# 'full' is the Riccati design of experimental/position.yaml with the velocity-noise input (README, Simulation)
 controllers: [pd, full, reduced]
 mode: position
 duration_s: 56.0

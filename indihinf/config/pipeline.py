@@ -35,6 +35,9 @@ class IdentificationStage(_Strict):
     options: str | None = Field(None, description="identify options (.yaml); default: the paper's filter")
 
 
+DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio")
+
+
 class Claim(_Strict):
     """One row of the claims table: the paper's statement and the measured quantity it is checked against."""
 
@@ -43,10 +46,10 @@ class Claim(_Strict):
         "improvement_percent", "max_pitch_cmd_rad", "controller_order", "rise_time_s", "bandwidth_rad_s",
         "rise_time_ratio", "bandwidth_ratio", "peak_deviation"] = Field(description="what is measured")
     scenario: str | None = Field(None, description="the scenario stage it is measured on")
-    scenarios: list[str] | None = Field(None, description="several scenario stages (the largest value counts)")
+    scenarios: list[str] | None = Field(None, description="several scenario stages (every one must pass)")
     design: str | None = Field(None, description="the design stage it is read from")
     controller: str | None = None
-    controllers: list[str] | None = Field(None, description="several controllers (the largest value counts)")
+    controllers: list[str] | None = Field(None, description="several controllers (every one must pass)")
     reference: str | None = Field(None, description="the controller a ratio is taken against (default: pd)")
     at_least: float | None = None
     at_most: float | None = None
@@ -57,10 +60,21 @@ class Claim(_Strict):
 
     @model_validator(mode="after")
     def _one_test(self) -> Claim:
+        name = f"claim '{self.statement}'"
         if sum(v is not None for v in (self.at_least, self.at_most, self.equals)) == 0:
-            raise ValueError(f"claim '{self.statement}': give a threshold (at_least, at_most or equals)")
-        if self.scenario is None and self.scenarios is None and self.design is None:
-            raise ValueError(f"claim '{self.statement}': name the scenario(s) or the design it is measured on")
+            raise ValueError(f"{name}: give a threshold (at_least, at_most or equals)")
+        if self.scenario is not None and self.scenarios is not None:
+            raise ValueError(f"{name}: give scenario or scenarios, not both")
+        if (self.controller is None) == (self.controllers is None):
+            raise ValueError(f"{name}: give exactly one of controller and controllers")
+        on_design = self.quantity in DESIGN_QUANTITIES
+        if on_design and self.design is None:
+            raise ValueError(f"{name}: {self.quantity} is read from a design: give design")
+        if not on_design and self.scenario is None and self.scenarios is None:
+            raise ValueError(f"{name}: {self.quantity} is measured in a flight: give scenario or scenarios")
+        if on_design and (self.scenario or self.scenarios) or not on_design and self.design:
+            raise ValueError(f"{name}: {self.quantity} is measured on a "
+                             f"{'design' if on_design else 'scenario'} only")
         return self
 
 

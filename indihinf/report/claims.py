@@ -42,7 +42,13 @@ class RunFiles:
         if path not in self._cache:
             if not path.is_file():
                 raise InputError(f"{path}: missing; rerun 'indihinf run' for this folder")
-            self._cache[path] = json.loads(path.read_text())
+            try:
+                doc = json.loads(path.read_text())
+            except json.JSONDecodeError as exc:
+                raise InputError(f"{path}: unreadable ({exc}); rerun 'indihinf run' for this folder") from None
+            if not isinstance(doc, dict) or "controllers" not in doc:
+                raise InputError(f"{path}: not a synth.json or metrics.json of indihinf")
+            self._cache[path] = doc
         return self._cache[path]
 
     def synth(self, design: str) -> dict:
@@ -51,37 +57,49 @@ class RunFiles:
     def metrics(self, scenario: str) -> dict:
         return self._json(self.out / "scenarios" / scenario / "metrics.json")
 
-    def identified(self) -> dict | None:
+    def identified(self) -> dict:
         path = self.out / "identification" / "identified.yaml"
-        return yaml.safe_load(path.read_text()) if path.is_file() else None
+        if not path.is_file():
+            raise InputError(f"{path}: missing; rerun 'indihinf run' for this folder")
+        return yaml.safe_load(path.read_text())
 
-    def flight_model(self) -> dict | None:
-        path = self.out / "identification" / "flight" / "metrics.json"
-        return self._json(path)["controller_model"] if path.is_file() else None
+    def flight_model(self) -> dict:
+        return self._json(self.out / "identification" / "flight" / "metrics.json")["controller_model"]
+
+
+def _entry(table: dict, controller: str, where: str, claim: dict) -> dict:
+    if controller not in table:
+        raise InputError(f"claim '{claim['statement']}': {where} has no controller '{controller}' (it has "
+                         f"{', '.join(table)})")
+    return table[controller]
 
 
 def _value(files: RunFiles, claim: dict, scenario: str | None, controller: str) -> float | None:
     q = claim["quantity"]
     ref = claim.get("reference") or "pd"
+    if claim.get("design") is not None:
+        controllers = files.synth(claim["design"])["controllers"]
+        where = f"design {claim['design']}"
+        if q == "controller_order":
+            return float(_entry(controllers, controller, where, claim)["order"])
+        bandwidth = {c: (v.get("bandwidth") or {}).get("omega_B_S_rad_s") for c, v in controllers.items()}
+        value = _entry(bandwidth, controller, where, claim)
+        if q == "bandwidth_rad_s" or value is None:
+            return value
+        base = _entry(bandwidth, ref, where, claim)
+        return None if base is None else value / base
+    metrics = files.metrics(scenario)
+    flown, where = metrics["controllers"], f"scenario {scenario}"
+    entry = _entry(flown, controller, where, claim)
     if q == "improvement_percent":
-        return files.metrics(scenario).get("improvement_percent", {}).get(controller)
-    if q == "max_pitch_cmd_rad":
-        return files.metrics(scenario)["controllers"][controller]["max_pitch_cmd_rad"]
-    if q == "peak_deviation":
-        return files.metrics(scenario)["controllers"][controller]["peak_deviation"]
-    if q in ("rise_time_s", "rise_time_ratio"):
-        rise = {c: (m.get("step_response") or {}).get("rise_time_s")
-                for c, m in files.metrics(scenario)["controllers"].items()}
-        if rise.get(controller) is None:
-            return None
-        return rise[controller] if q == "rise_time_s" else rise[controller] / rise[ref]
-    controllers = files.synth(claim["design"])["controllers"]
-    if q == "controller_order":
-        return float(controllers[controller]["order"])
-    bandwidth = {c: (v.get("bandwidth") or {}).get("omega_B_S_rad_s") for c, v in controllers.items()}
-    if bandwidth.get(controller) is None:
-        return None
-    return bandwidth[controller] if q == "bandwidth_rad_s" else bandwidth[controller] / bandwidth[ref]
+        return metrics.get("improvement_percent", {}).get(controller)
+    if q in ("max_pitch_cmd_rad", "peak_deviation"):
+        return entry[q]
+    rise = (entry.get("step_response") or {}).get("rise_time_s")
+    if q == "rise_time_s" or rise is None:
+        return rise
+    base = (_entry(flown, ref, where, claim).get("step_response") or {}).get("rise_time_s")
+    return None if base is None else rise / base
 
 
 def _meets(value: float | None, claim: dict) -> bool:
@@ -109,22 +127,37 @@ UNITS = {"improvement_percent": "%", "max_pitch_cmd_rad": "rad", "peak_deviation
          "bandwidth_rad_s": "rad/s", "rise_time_ratio": "", "bandwidth_ratio": "", "controller_order": ""}
 
 
-def _worst(measured: dict[str, float | None], claim: dict) -> str:
-    known = {k: v for k, v in measured.items() if v is not None}
-    if len(known) < len(measured):
-        return next(k for k, v in measured.items() if v is None)
-    if claim.get("at_most") is not None:
-        return max(known, key=known.get)
+def _unit(files: RunFiles, claim: dict, scenario: str | None) -> str:
+    if claim["quantity"] == "peak_deviation":
+        return files.metrics(scenario)["unit"]
+    return UNITS[claim["quantity"]]
+
+
+def _margin(value: float, claim: dict) -> float:
+    """How far ``value`` is inside the claim's threshold (negative: outside)."""
+    margins = []
     if claim.get("at_least") is not None:
-        return min(known, key=known.get)
-    return next(iter(known))
+        margins.append(value - claim["at_least"])
+    if claim.get("at_most") is not None:
+        margins.append(claim["at_most"] - value)
+    if claim.get("equals") is not None:
+        margins.append(-abs(value - claim["equals"]))
+    return min(margins)
+
+
+def _worst(measured: dict[str, float | None], claim: dict) -> str:
+    """The item nearest to failing its threshold (or failing it the most); a missing value is the worst."""
+    missing = [k for k, v in measured.items() if v is None or not math.isfinite(v)]
+    if missing:
+        return missing[0]
+    return min(measured, key=lambda k: _margin(measured[k], claim))
 
 
 def claim_checks(files: RunFiles) -> list[Check]:
     checks = []
     for i, claim in enumerate(files.pipeline.get("claims", [])):
         scenarios = claim.get("scenarios") or ([claim["scenario"]] if claim.get("scenario") else [None])
-        controllers = claim.get("controllers") or [claim.get("controller") or "reduced"]
+        controllers = claim.get("controllers") or [claim["controller"]]
         measured = {}
         for sc in scenarios:
             for c in controllers:
@@ -134,7 +167,7 @@ def claim_checks(files: RunFiles) -> list[Check]:
             id=f"claim-{i + 1}", kind="claim", statement=claim["statement"], paper_value=claim.get("paper_value", ""),
             measured=measured, threshold=_threshold_text(claim),
             passed=all(_meets(v, claim) for v in measured.values()), required=claim.get("required", False),
-            note=claim.get("note", ""), unit=UNITS[claim["quantity"]], worst=_worst(measured, claim)))
+            note=claim.get("note", ""), unit=_unit(files, claim, scenarios[0]), worst=_worst(measured, claim)))
     return checks
 
 
@@ -142,6 +175,10 @@ def goal_checks(files: RunFiles) -> list[Check]:
     """Every design goal of eq. (5) of every controller, recomputed by synth, against the goal threshold."""
     threshold = files.pipeline.get("goal_threshold", 1.0)
     required = set(files.pipeline.get("required_goals", []))
+    for goal in required:
+        design, controller = goal.rsplit("/", 1)
+        _entry(files.synth(design)["controllers"], controller, f"design {design}",
+               {"statement": f"required_goals: {goal}"})
     checks = []
     for design in files.pipeline["designs"]:
         for name, c in files.synth(design)["controllers"].items():
@@ -158,10 +195,11 @@ def goal_checks(files: RunFiles) -> list[Check]:
 
 
 def identification_check(files: RunFiles) -> dict | None:
-    """Identified against the simulator's truth (only the simulator knows it)."""
-    ident, truth = files.identified(), files.flight_model()
-    if ident is None or truth is None:
+    """Identified against the simulator's truth (only the simulator knows it); None if the run has no
+    identification stage."""
+    if not files.pipeline.get("identification"):
         return None
+    ident, truth = files.identified(), files.flight_model()
     import numpy as np
 
     G, G_true = np.array(ident["G12"]), np.array(truth["G12_truth"])

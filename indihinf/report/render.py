@@ -6,6 +6,7 @@ from __future__ import annotations
 import base64
 import html
 import json
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ class Figure:
 class Table:
     header: list[str]
     rows: list[list[str]]
+    verdict_column: int | None = None   # coloured holds / does not hold in HTML
 
 
 @dataclass(frozen=True)
@@ -158,17 +160,18 @@ def build_report(out: Path) -> Report:
              ". Every number below is computed from this run's files.")
     header = ["the paper says", "paper", "measured here", "check", "verdict", "why it may differ"]
     sections = [Section("Claims of the paper", f"{sum(c.passed for c in claims)} of {len(claims)} hold.",
-                        (Table(header, _check_rows(claims)),)),
+                        (Table(header, _check_rows(claims), verdict_column=4),)),
                 Section("Design goals", f"{sum(c.passed for c in goals)} of {len(goals)} controllers meet every "
-                        f"template they were designed for (pd is designed for none).",
-                        (Table(header, _check_rows(goals)),))]
+                        f"template they were designed for (the structured ones: their active goals; pd, whose "
+                        f"gains come from [13], and full: all four).",
+                        (Table(header, _check_rows(goals), verdict_column=4),))]
     sections += [_design_section(files, d) for d in pipeline["designs"]]
     ident = _identification_section(files)
     if ident is not None:
         sections.append(ident)
     sections += [_scenario_section(files, s) for s in pipeline["scenarios"]]
     stage_rows = [[s["name"], "reused" if s["reused"] else "computed", f"{s['wall_time_s']:.2f}", s["key"]]
-                  for s in stages]
+                  for s in stages]  # the report itself is not a stage: it is rendered every time
     sections.append(Section("Stages", "", (Table(["stage", "status", "wall time (s)", "input key"], stage_rows),)))
     return Report(f"indihinf: {pipeline['name']}", intro, checks, sections)
 
@@ -210,27 +213,29 @@ for(var i=0;i<im.length;i++){if(im[i].complete&&im[i].naturalWidth>0){ok++;}}
 document.body.setAttribute('data-images-loaded',ok+'/'+im.length);});</script>"""
 
 
+def _html_text(text: str) -> str:
+    """Escaped, with the Markdown `code` spans of the shared texts as <code>."""
+    return re.sub(r"`([^`]*)`", r"<code>\1</code>", html.escape(text))
+
+
 def _html_table(t: Table) -> str:
-    def cell(x: str) -> str:
-        text = html.escape(x)
-        if x.startswith("holds"):
-            return f'<td class="holds">{text}</td>'
-        if x.startswith("does not hold"):
-            return f'<td class="fails">{text}</td>'
-        return f"<td>{text}</td>"
+    def cell(x: str, column: int) -> str:
+        if column == t.verdict_column:
+            return f'<td class="{"holds" if x.startswith("holds") else "fails"}">{html.escape(x)}</td>'
+        return f"<td>{_html_text(x)}</td>"
 
     head = "".join(f"<th>{html.escape(h)}</th>" for h in t.header)
-    body = "".join("<tr>" + "".join(cell(c) for c in row) + "</tr>" for row in t.rows)
+    body = "".join("<tr>" + "".join(cell(c, j) for j, c in enumerate(row)) + "</tr>" for row in t.rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
 def render_html(report: Report, out: Path) -> str:
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(report.title)}</title>"
-             f"<style>{CSS}</style></head><body><h1>{html.escape(report.title)}</h1><p>{html.escape(report.intro)}</p>"]
+             f"<style>{CSS}</style></head><body><h1>{html.escape(report.title)}</h1><p>{_html_text(report.intro)}</p>"]
     for s in report.sections:
         parts.append(f"<h2>{html.escape(s.title)}</h2>")
         if s.text:
-            parts.append(f"<p>{html.escape(s.text)}</p>")
+            parts.append(f"<p>{_html_text(s.text)}</p>")
         parts += [_html_table(t) for t in s.tables]
         for f in s.figures:
             data = base64.b64encode((out / f.path).read_bytes()).decode()
@@ -262,6 +267,8 @@ def write_report(out: Path, *, check: bool = False) -> Report:
         (tmp / "report.md").write_text(render_markdown(report))
         if check:
             (tmp / "summary.json").write_text(json.dumps(summary_document(report), indent=2))
+        else:
+            (out / "summary.json").unlink(missing_ok=True)  # a summary of an earlier check would be stale
         for f in tmp.iterdir():
             shutil.move(str(f), out / f.name)
     return report
