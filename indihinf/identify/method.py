@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from scipy import linalg, optimize, signal, stats
@@ -149,9 +150,9 @@ class _Problem:
             # eq. (22): increments between consecutive samples of the filtered signals
             outputs = np.column_stack([_lfilter_steady(h_ydot, den, log.rates[sl]),
                                        _lfilter_steady(h_y, den, log.az[sl])])
-            # rows are signals (contiguous along time, where lfilter is fastest)
             # G2's regressor is the increment of the filtered rotor acceleration (the derivative state of H on
-            # the rotor speed) times T: the second difference of eq. (22) without its half-sample lag
+            # the rotor speed) times T: the second difference of eq. (22) without its half-sample lag; rows are
+            # signals (contiguous along time, where lfilter is fastest)
             filtered = np.hstack([_lfilter_steady(h_y, den, drive[sl]), T * _lfilter_steady(h_ydot, den, drive[sl])])
             du = np.ascontiguousarray(np.diff(filtered, axis=0).T)
             keep = slice(self.startup_samples, None)
@@ -208,7 +209,7 @@ class _Problem:
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
     def regressors(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """dw and dw_k - dw_{k-1} on the fit rows, each (n, 4)."""
+        """dw and T dw' (the regressors of G1 and G2) on the fit rows, each (n, 4)."""
         z = self.regressors_t(tau_m_s, delay_s)
         return z[:4].T, z[4:].T
 
@@ -250,23 +251,23 @@ COMMAND_NAMES = ("u1", "u2", "u3", "u4")
 ROTOR_NAMES = ("rpm1", "rpm2", "rpm3", "rpm4")
 
 
-def _search(problem: _Problem, cfg: IdentifyConfig) -> tuple[float, float]:
+def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: float,
+            source: str) -> tuple[float, float]:
     """Global grid over (log tau_m, delay), then Nelder-Mead from its best point, inside the bounds."""
-    T = problem.T
     lo, hi = (math.log(b) for b in cfg.tau_m_bounds_s)
     delays = np.arange(0.0, cfg.delay_max_s + 1e-12, T) if cfg.delay_max_s > 0 else np.array([0.0])
     grid = [(lt, d) for lt in np.linspace(lo, hi, TAU_GRID) for d in delays]
-    values = [problem.objective(math.exp(lt), d) for lt, d in grid]
+    values = [objective(math.exp(lt), d) for lt, d in grid]
     best = grid[int(np.argmin(values))]
     if not np.isfinite(min(values)):
-        raise InputError(f"{problem.source}: the regression is singular at every actuator time constant tried; "
+        raise InputError(f"{source}: the regression is singular at every actuator time constant tried; "
                          f"the log is not excited")
 
     def cost(z: np.ndarray) -> float:
         lt, d = z[0], z[1] * T
         if not (lo <= lt <= hi and 0 <= d <= cfg.delay_max_s):
             return math.inf
-        return problem.objective(math.exp(lt), d)
+        return objective(math.exp(lt), d)
 
     if cfg.delay_max_s > 0:
         start = np.array([best[0], best[1] / T])
@@ -298,18 +299,11 @@ def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig) -> tuple[float, float,
             x = _apply_actuator((u - u[0]).T, tau, delay, T).T[skip:] + u[0]
             for j in range(4):
                 A = np.column_stack([x[:, j], np.ones(len(x))])
-                total[j] += np.linalg.lstsq(A, w[skip:, j], rcond=None)[1].sum() if len(x) > 2 else 0.0
+                total[j] += np.linalg.lstsq(A, w[skip:, j], rcond=None)[1].sum()
         return float(np.sum(np.log(np.maximum(total, 1e-300))))
 
-    lo, hi = (math.log(v) for v in cfg.tau_m_bounds_s)
-    delays = np.arange(0.0, cfg.delay_max_s + 1e-12, T) if cfg.delay_max_s > 0 else np.array([0.0])
-    grid = [(lt, d) for lt in np.linspace(lo, hi, TAU_GRID) for d in delays]
-    values = [objective(math.exp(lt), d) for lt, d in grid]
-    lt0, d0 = grid[int(np.argmin(values))]
-    res = optimize.minimize(lambda z: objective(math.exp(z[0]), z[1] * T)
-                            if lo <= z[0] <= hi and 0 <= z[1] * T <= cfg.delay_max_s else math.inf,
-                            [lt0, d0 / T], method="Nelder-Mead", options={"xatol": 1e-5, "fatol": 1e-9})
-    return math.exp(res.x[0]), max(res.x[1] * T, 0.0), evaluations
+    tau, delay = _search(objective, cfg, T, log.source)
+    return tau, delay, evaluations
 
 
 def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
@@ -431,7 +425,7 @@ def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
     if problem.actuator == "rpm":
         tau, delay, rotor_evaluations = _fit_rotor_model(log, cfg)
     else:
-        tau, delay = _search(problem, cfg)
+        tau, delay = _search(problem.objective, cfg, problem.T, problem.source)
     fit = problem.solve(tau, delay)
     X, dX = problem.regressors(tau, delay)
     cond = _condition(X)
