@@ -22,7 +22,8 @@ import numpy as np
 
 from indihinf.config import load_design_config
 from indihinf.errors import DesignError
-from indihinf.lti.loops import build_loop_model, full_order_plant
+from indihinf.synth.inner import loop_model
+from indihinf.lti.loops import full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.design import synthesize_config
@@ -78,7 +79,7 @@ def main() -> None:
         cfg = load_design_config(path)
         t_pipeline, result = _median_time(lambda: synthesize_config(cfg, path), max(1, args.repeats // 2))
         # the plant the full-order controller is synthesised on (with KS_corner_rad_s where configured)
-        plant = full_order_plant(cfg, build_loop_model(cfg, path))
+        plant = full_order_plant(cfg, loop_model(cfg, path))
         try:
             t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
         except DesignError as exc:  # the position configs use solver: riccati because of this

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.config import load_design_config
-from indihinf.lti.loops import build_loop_model
+from indihinf.synth.inner import loop_model
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
@@ -47,9 +47,10 @@ GAMMA_FLOOR = 1e-6
 def _config_design(name: str, workers: int | None):
     path = ROOT / "configs" / name
     cfg = load_design_config(path)
-    plant = build_loop_model(cfg, path).design
+    plant = loop_model(cfg, path).design
     spec = cfg.controllers.structured["reduced"]
-    structure, goals, _ = from_config(spec, plant, cfg.residualize_above_rad_s)
+    built = from_config(spec, plant, cfg.residualize_above_rad_s)
+    structure, goals = built.structure, built.goals
     t0 = time.perf_counter()
     result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
                   options=OptimizerOptions(max_iter=spec.max_iterations))

@@ -194,16 +194,17 @@ def run_command(
     from indihinf.config import load_pipeline_config
     from indihinf.errors import CheckFailed
     from indihinf.pipeline import run_pipeline
+    from indihinf.report.render import write_report
 
     try:
         cfg = load_pipeline_config(config)
         columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
         with Progress(*columns, transient=True) as bar:
-            result = run_pipeline(cfg, config, out, force=force, check=check, progress=_RichProgress(bar))
+            result = run_pipeline(cfg, config, out, force=force, progress=_RichProgress(bar))
         reused = result.reused
         typer.echo(f"{len(result.stages)} stages in {result.wall_time_s:.1f} s"
                    + (f"; reused {len(reused)}: {', '.join(reused)}" if reused else "; none reused"))
-        report = result.report
+        report = write_report(out, check=check)
         claims = [c for c in report.checks if c.kind == "claim"]
         typer.echo(f"claims: {sum(c.passed for c in claims)} of {len(claims)} hold; wrote {out}/report.html")
         failed = [c for c in report.checks if c.required and not c.passed]

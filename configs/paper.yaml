@@ -8,9 +8,9 @@ name: paper
 description: "Hachem, Roos, Miquel, Bronz: Improving INDI robustness using robust control in aerial robotics."
 designs:
   simulation/attitude: {config: attitude.yaml}                     # Table I
-  simulation/position: {config: position.yaml}                     # Table II, PD attitude loop inside
+  simulation/position: {config: position.yaml, inner_loop: simulation/attitude}   # Table II, PD attitude loop inside
   experimental/attitude: {config: experimental/attitude.yaml}      # Table III, tau_m = 1/25.65 s
-  experimental/position: {config: experimental/position.yaml}
+  experimental/position: {config: experimental/position.yaml, inner_loop: experimental/attitude}
 identification:
   scenario: {config: scenarios/identification-flight.yaml, attitude: simulation/attitude}
 scenarios:

@@ -10,8 +10,8 @@ class IndihinfError(Exception):
     exit_code = 1
 
 
-class InputError(IndihinfError):
-    """Bad configuration, plant file or log (exit code 2)."""
+class InputError(IndihinfError, ValueError):
+    """Bad configuration, plant file or log (exit code 2); a ``ValueError``, as bad arguments are in Python."""
 
     exit_code = 2
 

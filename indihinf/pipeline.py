@@ -9,24 +9,13 @@ identify options) and the code of the library (not of the report). A stage whose
 outputs are intact is reused; ``force`` recomputes. ``manifest.json`` records versions, keys, seeds, times and
 what was reused; it is removed when a run starts and written when it ends, so a report never mixes runs.
 
-Layout of a run folder::
-
-    designs/<setup>/<loop>/    synth.json, summary.md, sensitivities.png       (indihinf synth)
-    identification/            identified.yaml, fit.png, ..., flight/, flight-log.csv   (optional)
-    scenarios/<name>/          metrics.json, <controller>.csv, figure.png        (indihinf simulate)
-    report.html, report.md     the report (indihinf report), summary.json with --check
-    pipeline.json              the resolved pipeline config;  manifest.json
+The layout of a run folder and its bookkeeping files are in ``indihinf.runfolder``.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import platform
 import time
-from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
-from importlib import metadata
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -35,86 +24,19 @@ from indihinf.config import (canonical_dump, load_design_config, load_identified
 from indihinf.config.models import resolve_relative
 from indihinf.config.pipeline import PipelineConfig, ScenarioStage
 from indihinf.errors import IndihinfError, InputError
+from indihinf.runfolder import (PIPELINE_FILE, MANIFEST_FILE, STAGE_FILE, StageRecord, code_version, content_key,
+                                is_cached, now, output_hashes, synth_hash, write_json_atomic, write_manifest,
+                                write_stage_record)
 
-PACKAGES = ("indihinf", "numpy", "scipy", "control", "slycot", "cvxpy", "clarabel", "numba", "pydantic", "pyyaml",
-            "matplotlib", "typer", "rich")
-STAGE_FILE = "stage.json"
-# the report's own modules (the figure modules draw stage outputs and count as stage code)
-REPORT_ONLY = {"claims.py", "render.py"}
-# fields of synth.json that say how long a design took, not what it is
-TIMING_KEYS = {"wall_time_s", "solve_time_s", "time_s"}
-
-
-def code_version() -> str:
-    """The package version and a hash of the library's source, the report excluded (rewording a report must
-    not recompute designs and flights)."""
-    root = Path(__file__).resolve().parent
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        if path.relative_to(root).parts[0] == "report" and path.name in REPORT_ONLY:
-            continue
-        digest.update(str(path.relative_to(root)).encode())
-        digest.update(path.read_bytes())
-    return f"{_version('indihinf')}+{digest.hexdigest()[:12]}"
-
-
-def _version(package: str) -> str | None:
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return None
-
-
-def _sha(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()[:16]
-
-
-def _key(*parts) -> str:
-    return _sha(json.dumps(parts, sort_keys=True, default=str).encode())
-
-
-def _without_timing(doc):
-    if isinstance(doc, dict):
-        return {k: _without_timing(v) for k, v in doc.items() if k not in TIMING_KEYS}
-    if isinstance(doc, list):
-        return [_without_timing(v) for v in doc]
-    return doc
-
-
-def _synth_hash(path: Path) -> str:
-    """A synth.json by what it designed: a recomputed design that came out the same keeps downstream keys."""
-    try:
-        return _key(_without_timing(json.loads(Path(path).read_text())))
-    except (OSError, json.JSONDecodeError):
-        return "missing"  # an upstream stage of this run writes it; the key is taken again after it ran
-
-
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-@dataclass
-class StageRecord:
-    name: str
-    folder: str
-    key: str
-    reused: bool
-    wall_time_s: float
-    started: str
-    ended: str
-    inputs: dict[str, str] = field(default_factory=dict)
-    seeds: dict[str, int] = field(default_factory=dict)
-    outputs: dict[str, str] = field(default_factory=dict)
-
-
-@dataclass
+@dataclass(frozen=True)
 class PipelineResult:
+    """What ``run_pipeline`` did: every stage's record (computed or reused) and the run's times."""
+
     out: Path
     stages: list[StageRecord]
     started: str
     ended: str
     wall_time_s: float
-    report: object = None   # the rendered Report (indihinf.report.render)
 
     @property
     def reused(self) -> list[str]:
@@ -142,28 +64,11 @@ class Stage:
     seeds: dict[str, int]
 
 
-def _outputs(folder: Path) -> dict[str, str]:
-    return {str(p.relative_to(folder)): _sha(p.read_bytes()) for p in sorted(folder.rglob("*"))
-            if p.is_file() and p.name != STAGE_FILE}
-
-
-def _cached(folder: Path, key: str) -> bool:
-    """Reusable: stage.json has this key and every file it lists is there, unchanged."""
-    try:
-        record = json.loads((folder / STAGE_FILE).read_text())
-    except (OSError, json.JSONDecodeError):
-        return False
-    if record.get("key") != key or not record.get("outputs"):
-        return False
-    return all((folder / name).is_file() and _sha((folder / name).read_bytes()) == digest
-               for name, digest in record["outputs"].items())
-
-
 def _execute(stage: Stage, out: Path, code: str, force: bool) -> StageRecord:
-    started, t0 = _now(), time.perf_counter()
+    started, t0 = now(), time.perf_counter()
     inputs = stage.inputs()
-    key = _key(code, inputs)
-    reused = not force and _cached(stage.folder, key)
+    key = content_key(code, inputs)
+    reused = not force and is_cached(stage.folder, key)
     if not reused:
         stale = stage.folder / STAGE_FILE
         if stale.exists():
@@ -173,14 +78,14 @@ def _execute(stage: Stage, out: Path, code: str, force: bool) -> StageRecord:
         except IndihinfError as exc:
             raise type(exc)(f"stage {stage.name}: {exc}") from None
     record = StageRecord(name=stage.name, folder=str(stage.folder.relative_to(out)), key=key, reused=reused,
-                         wall_time_s=time.perf_counter() - t0, started=started, ended=_now(), inputs=inputs,
-                         seeds=stage.seeds, outputs=_outputs(stage.folder))
+                         wall_time_s=time.perf_counter() - t0, started=started, ended=now(), inputs=inputs,
+                         seeds=stage.seeds, outputs=output_hashes(stage.folder))
     if not reused:
-        (stage.folder / STAGE_FILE).write_text(json.dumps(asdict(record), indent=2))
+        write_stage_record(stage.folder, record)
     return record
 
 
-def _design_stage(key: str, stage, path: Path, out: Path) -> Stage:
+def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
     from indihinf.synth.design import synthesize_config
     from indihinf.synth.output import write_synth_outputs
 
@@ -188,19 +93,24 @@ def _design_stage(key: str, stage, path: Path, out: Path) -> Stage:
     design = load_design_config(config_path, stage.override)
     folder = out / "designs" / key
     inner = design.plant.inner_loop
+    if stage.inner_loop is not None and inner is None:
+        raise InputError(f"designs.{key}.inner_loop: {stage.config} is an {design.loop} design; only position "
+                         f"designs hold an inner loop")
+    inner_synth = designs[stage.inner_loop] / "synth.json" if stage.inner_loop is not None else None
 
     def inputs() -> dict[str, str]:
-        found = {"config": _key(canonical_dump(design))}
+        found = {"config": content_key(canonical_dump(design))}
         if inner is not None:
             inner_path = resolve_relative(config_path, inner.config)
-            found["inner_loop"] = _key(canonical_dump(load_design_config(inner_path)))
-            if inner.synth is not None:
-                found["inner_loop_synth"] = _synth_hash(resolve_relative(config_path, inner.synth))
+            found["inner_loop"] = content_key(canonical_dump(load_design_config(inner_path)))
+            synth = inner_synth or (resolve_relative(config_path, inner.synth) if inner.synth else None)
+            if synth is not None:
+                found["inner_loop_synth"] = synth_hash(synth)
         return found
 
     controllers = ["pd"] + (["full"] if design.controllers.full.enabled else []) + list(design.controllers.structured)
     return Stage(f"design:{key}", folder, ", ".join(controllers), inputs,
-                 lambda: write_synth_outputs(synthesize_config(design, config_path), folder),
+                 lambda: write_synth_outputs(synthesize_config(design, config_path, inner_synth), folder),
                  {name: s.seed for name, s in design.controllers.structured.items()})
 
 
@@ -222,13 +132,14 @@ def _scenario_inputs(cfg, path: Path) -> Callable[[], dict[str, str]]:
     def inputs() -> dict[str, str]:
         # the scenario without its file paths (they enter as contents), so a moved run folder keeps its keys
         dump = {k: v for k, v in canonical_dump(cfg).items() if k not in ("synth", "vehicle")}
-        found = {"config": _key(dump), "vehicle": _key(canonical_dump(load_vehicle_config(Path(cfg.vehicle))))}
+        vehicle = load_vehicle_config(Path(cfg.vehicle))
+        found = {"config": content_key(dump), "vehicle": content_key(canonical_dump(vehicle))}
         for loop in ("attitude", "position"):
             synth = getattr(cfg.synth, loop)
             if synth is not None:
-                found[f"synth_{loop}"] = _synth_hash(Path(synth))
+                found[f"synth_{loop}"] = synth_hash(Path(synth))
         if cfg.indi.model.identified is not None:
-            found["identified"] = _key(canonical_dump(load_identified(resolve_relative(path,
+            found["identified"] = content_key(canonical_dump(load_identified(resolve_relative(path,
                                                                                        cfg.indi.model.identified))))
         return found
 
@@ -253,7 +164,7 @@ def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: d
     flight_inputs = _scenario_inputs(scenario, scenario_path)
 
     def inputs() -> dict[str, str]:
-        return {**flight_inputs(), "options": _key(canonical_dump(options))}
+        return {**flight_inputs(), "options": content_key(canonical_dump(options))}
 
     def work() -> None:
         import shutil
@@ -283,8 +194,8 @@ def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: d
 def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     """Every stage of ``cfg``, its config loaded and validated, in the order they run."""
     path, out = Path(path), Path(out).resolve()
-    stages = [_design_stage(key, stage, path, out) for key, stage in cfg.designs.items()]
     designs = {key: out / "designs" / key for key in cfg.designs}
+    stages = [_design_stage(key, stage, path, out, designs) for key, stage in cfg.designs.items()]
     if cfg.identification is not None:
         stages.append(_identification_stage(cfg, path, out, designs))
     stages += [_flight_stage(name, stage, path, out, designs) for name, stage in cfg.scenarios.items()]
@@ -294,78 +205,50 @@ def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
 def stage_keys(cfg: PipelineConfig, path: Path, out: Path) -> dict[str, str]:
     """The key each stage would have now (upstream files as they are in ``out``): what a run would reuse."""
     code = code_version()
-    return {stage.name: _key(code, stage.inputs()) for stage in plan(cfg, path, out)}
+    return {stage.name: content_key(code, stage.inputs()) for stage in plan(cfg, path, out)}
 
 
-def run_pipeline(cfg: PipelineConfig, path: Path, out: Path, *, force: bool = False, check: bool = False,
+def run_pipeline(cfg: PipelineConfig, path: Path, out: Path, *, force: bool = False,
                  progress: Progress | None = None) -> PipelineResult:
-    """Run (or reuse) every stage of ``cfg`` into ``out`` and render the report there."""
-    from indihinf.report.render import write_report
+    """Run (or reuse) every stage of ``cfg`` into ``out``; the report is rendered from the folder afterwards
+    (``indihinf.report.write_report``).
 
+    Parameters
+    ----------
+    cfg : PipelineConfig
+        The validated pipeline (``indihinf.config.load_pipeline_config``).
+    path : Path
+        Its file (the stage configs are relative to it).
+    out : Path
+        The run folder; stages whose key and files are unchanged are reused.
+    force : bool
+        Recompute every stage.
+    progress : Progress, optional
+        Told of each stage as it starts and ends (the CLI draws a progress bar).
+
+    Returns
+    -------
+    PipelineResult
+    """
     progress = progress or Progress()
     path, out = Path(path), Path(out).resolve()
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder")
     stages = plan(cfg, path, out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "manifest.json").unlink(missing_ok=True)  # until this run is complete, the folder holds no run
+    (out / MANIFEST_FILE).unlink(missing_ok=True)  # until this run is complete, the folder holds no run
     code = code_version()
-    started, t0 = _now(), time.perf_counter()
-    progress.start(len(stages) + 1)
+    started, t0 = now(), time.perf_counter()
+    progress.start(len(stages))
     records = []
     for stage in stages:
         progress.stage(stage.name.replace(":", " "), stage.detail)
         records.append(_execute(stage, out, code, force))
         progress.done(records[-1])
 
-    (out / "pipeline.json").write_text(json.dumps({"source": str(path), **canonical_dump(cfg)}, indent=2))
-    progress.stage("report", "report.html, report.md" + (", summary.json" if check else ""))
-    result = PipelineResult(out=out, stages=records, started=started, ended=_now(),
+    write_json_atomic(out / PIPELINE_FILE, {"source": str(path), **canonical_dump(cfg)})
+    result = PipelineResult(out=out, stages=records, started=started, ended=now(),
                             wall_time_s=time.perf_counter() - t0)
-    write_manifest(result, cfg, path, code)
-    t_report = time.perf_counter()
-    result.report = write_report(out, check=check)
-    progress.done(StageRecord(name="report", folder=".", key="", reused=False,
-                              wall_time_s=time.perf_counter() - t_report, started=result.ended, ended=_now()))
+    write_manifest(out, pipeline=cfg.name, source=path, started=result.started, ended=result.ended,
+                   wall_time_s=result.wall_time_s, code=code, stages=records)
     return result
-
-
-def write_manifest(result: PipelineResult, cfg: PipelineConfig, path: Path, code: str) -> None:
-    manifest = {
-        "pipeline": cfg.name, "source": str(path), "pipeline_hash": _sha(Path(path).read_bytes()),
-        "started": result.started, "ended": result.ended, "wall_time_s": result.wall_time_s,
-        "code_version": code, "python": platform.python_version(), "machine": platform.machine(),
-        "packages": {p: _version(p) for p in PACKAGES},
-        "stages": [asdict(s) for s in result.stages],
-        "reused": result.reused,
-    }
-    (result.out / "manifest.json").write_text(json.dumps(manifest, indent=2))
-
-
-def load_run(out: Path) -> tuple[dict, dict]:
-    """The manifest and the resolved pipeline config of a complete run folder (for ``indihinf report``)."""
-    out = Path(out)
-    docs = []
-    for name in ("manifest.json", "pipeline.json"):
-        try:
-            doc = json.loads((out / name).read_text())
-        except FileNotFoundError:
-            raise InputError(f"{out}: no {name}; is this the folder of a complete 'indihinf run'?") from None
-        except (OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"{out / name}: unreadable ({exc})") from None
-        if not isinstance(doc, dict) or not doc:
-            raise InputError(f"{out / name}: not an indihinf run file")
-        docs.append(doc)
-    manifest, pipeline = docs
-    for key in ("stages", "designs", "scenarios"):
-        if key not in (manifest if key == "stages" else pipeline):
-            raise InputError(f"{out}: {'manifest' if key == 'stages' else 'pipeline'}.json has no '{key}'; rerun "
-                             f"'indihinf run'")
-    for stage in manifest["stages"]:
-        try:
-            key = json.loads((out / stage["folder"] / STAGE_FILE).read_text()).get("key")
-        except (OSError, json.JSONDecodeError):
-            key = None
-        if key != stage["key"]:
-            raise InputError(f"{out}: stage {stage['name']} is incomplete or from another run; rerun 'indihinf run'")
-    return manifest, pipeline

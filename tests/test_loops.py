@@ -8,14 +8,15 @@ from conftest import CONFIGS
 from indihinf.config import load_design_config
 from indihinf.lti.analysis import analyse
 from indihinf.lti.blocks import indi_rotational_loop
-from indihinf.lti.loops import build_loop_model, frequency_response
-from indihinf.synth.controller import cascaded_pd
+from indihinf.synth.inner import loop_model
+from indihinf.lti.loops import frequency_response
+from indihinf.lti.controller import cascaded_pd
 
 
 def _pd_analysis(name):
     path = CONFIGS / name
     cfg = load_design_config(path)
-    model = build_loop_model(cfg, path)
+    model = loop_model(cfg, path)
     return model, analyse(model, cascaded_pd(cfg.controllers.pd.K_angle, cfg.controllers.pd.K_rate))
 
 

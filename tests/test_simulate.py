@@ -70,8 +70,9 @@ def test_small_roll_step_matches_the_linear_closed_loop(scenario, attitude_synth
     """A 0.02 rad roll step: the nonlinear sampled loop follows the design core's continuous linear loop
     within 3 % of the step (sampling at 500 Hz adds ~1 ms of lag to a 0.1 s rise)."""
     from indihinf.config import load_design_config
-    from indihinf.lti.loops import build_loop_model, close_loop
-    from indihinf.synth.controller import Controller
+    from indihinf.synth.inner import loop_model
+    from indihinf.lti.loops import close_loop
+    from indihinf.lti.controller import Controller
 
     def edit(doc):
         doc.update(controllers=[name], duration_s=3.0)
@@ -80,7 +81,7 @@ def test_small_roll_step_matches_the_linear_closed_loop(scenario, attitude_synth
 
     f = _run(scenario("attitude-step", edit, quiet=True)).flights[name]
     t, phi = f.channel("t"), f.channel("phi")
-    model = build_loop_model(load_design_config(CONFIGS / "attitude.yaml"), CONFIGS / "attitude.yaml")
+    model = loop_model(load_design_config(CONFIGS / "attitude.yaml"), CONFIGS / "attitude.yaml")
     doc = json.loads((attitude_synth_dir / "synth.json").read_text())
     cl = close_loop(model.analysis, Controller.from_dict(doc["controllers"][name]["continuous"]))
     after = t >= 0.5

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 from indihinf.config import load_design_config
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import GOAL_CHANNELS
-from indihinf.lti.loops import build_loop_model
+from indihinf.synth.inner import loop_model
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
@@ -32,7 +32,7 @@ INDEX = json.loads((DATA / "compleib" / "index.json").read_text())["plants"]
 @pytest.fixture(scope="module")
 def attitude_plant() -> GeneralizedPlant:
     config = load_design_config(CONFIGS / "attitude.yaml")
-    return build_loop_model(config, CONFIGS / "attitude.yaml").design
+    return loop_model(config, CONFIGS / "attitude.yaml").design
 
 
 def _eq5_goals(plant, hard=()):
@@ -324,8 +324,9 @@ def test_parameter_bounds_are_respected(write_config, tmp_path):
     config = load_design_config(path)
     from indihinf.synth.structured import from_config
 
-    plant = build_loop_model(config, path).design
-    structure, goals, _ = from_config(config.controllers.structured["reduced"], plant)
+    plant = loop_model(config, path).design
+    spec = from_config(config.controllers.structured["reduced"], plant)
+    structure, goals = spec.structure, spec.goals
     result = tune(plant, structure, goals, starts=3, seed=0, workers=1)
     assert 5.0 - 1e-9 <= result.blocks["K_Omega"]["a0"] <= 50.0 + 1e-9
     assert result.blocks["K_mu"]["b1"] <= 8.0 + 1e-9

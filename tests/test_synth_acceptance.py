@@ -63,7 +63,7 @@ def position(position_synth_dir):
 
 
 def _controller(doc, name):
-    from indihinf.synth.controller import Controller
+    from indihinf.lti.controller import Controller
 
     return Controller.from_dict(doc["controllers"][name]["continuous"])
 
@@ -113,9 +113,9 @@ def test_attitude_reduced_halves_the_peak_roll_after_an_input_disturbance_step(a
     """REFERENCE.md linear check: PD 3.34e-3 rad after a unit step on d; the structured design at least
     50 % lower (the 1.1069 design gives 53 %)."""
     from indihinf.config import load_design_config
-    from indihinf.lti.loops import build_loop_model
+    from indihinf.synth.inner import loop_model
 
-    model = build_loop_model(load_design_config(CONFIGS / "attitude.yaml"), CONFIGS / "attitude.yaml")
+    model = loop_model(load_design_config(CONFIGS / "attitude.yaml"), CONFIGS / "attitude.yaml")
     pd = _peak_angle_after_unit_step(model, _controller(attitude[0], "pd"), "d_i")
     reduced = _peak_angle_after_unit_step(model, _controller(attitude[0], "reduced"), "d_i")
     assert pd == pytest.approx(3.34e-3, rel=1e-2)
@@ -134,9 +134,9 @@ def test_position_reduced_beats_the_pd_on_disturbances_at_low_frequency(position
     """Issue 3 acceptance (Fig. 9): |S_di| and |S_do| of the reduced design below the PD's at low frequency."""
     from indihinf.config import load_design_config
     from indihinf.lti.analysis import sensitivities
-    from indihinf.lti.loops import build_loop_model
+    from indihinf.synth.inner import loop_model
 
-    model = build_loop_model(load_design_config(CONFIGS / "position.yaml"), CONFIGS / "position.yaml")
+    model = loop_model(load_design_config(CONFIGS / "position.yaml"), CONFIGS / "position.yaml")
     omega = np.logspace(-4, -1, 31)   # rad/s, below the 0.1 Hz tracking bandwidth of Table II
     pd = sensitivities(model, _controller(position, "pd"), omega)
     reduced = sensitivities(model, _controller(position, "reduced"), omega)
@@ -180,12 +180,13 @@ def test_no_position_controller_has_a_stacked_gamma_below_md_over_wu(position):
 def test_position_full_order_is_the_riccati_solution_within_the_backoff(position, experimental_synth_dirs, config,
                                                                         reference, goals):
     from indihinf.config import load_design_config
-    from indihinf.lti.loops import build_loop_model, full_order_plant
+    from indihinf.synth.inner import loop_model
+    from indihinf.lti.loops import full_order_plant
 
     data = position if config == "position.yaml" else json.loads(
         (experimental_synth_dirs[1] / "synth.json").read_text())
     cfg = load_design_config(CONFIGS / config)
-    plant = full_order_plant(cfg, build_loop_model(cfg, CONFIGS / config))
+    plant = full_order_plant(cfg, loop_model(cfg, CONFIGS / config))
     riccati = _hinfsyn_gamma(plant)
     assert riccati == pytest.approx(reference, abs=1e-3)
     full = data["controllers"]["full"]
@@ -218,14 +219,14 @@ def test_position_design_plant_has_order_11_with_a_second_order_attitude_control
 def _position_model(tmp_path, inner_controller: str):
     """The loop model of position.yaml with its inner-loop controller line replaced."""
     from indihinf.config import load_design_config
-    from indihinf.lti.loops import build_loop_model
+    from indihinf.synth.inner import loop_model
 
     text = (CONFIGS / "position.yaml").read_text()
     text = text.replace("config: attitude.yaml", f"config: {CONFIGS / 'attitude.yaml'}")
     text = text.replace("controller: pd ", inner_controller + " ", 1)
     path = tmp_path / "position.yaml"
     path.write_text(text)
-    return build_loop_model(load_design_config(path), path)
+    return loop_model(load_design_config(path), path)
 
 
 def test_position_config_can_close_the_reduced_attitude_design_inside(tmp_path):

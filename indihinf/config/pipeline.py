@@ -18,6 +18,8 @@ DesignKey = Annotated[str, Field(pattern=r"^[a-z0-9_-]+/[a-z0-9_-]+$")]
 
 class DesignStage(_Strict):
     config: str = Field(description="design config (.yaml), relative to the pipeline file")
+    inner_loop: DesignKey | None = Field(None, description="position designs: the attitude design stage whose "
+                                         "synth.json the inner loop's controller is read from (not re-tuned)")
     override: dict[str, Any] = Field({}, description="keys merged into the design config before validation")
 
 
@@ -90,6 +92,11 @@ class PipelineConfig(_Versioned):
 
     @model_validator(mode="after")
     def _references_exist(self) -> PipelineConfig:
+        keys = list(self.designs)
+        for key, stage in self.designs.items():
+            if stage.inner_loop is not None and stage.inner_loop not in keys[:keys.index(key)]:
+                raise ValueError(f"designs.{key}.inner_loop: '{stage.inner_loop}' is not a design listed before "
+                                 f"it ({', '.join(keys[:keys.index(key)]) or 'none'})")
         for name, stage in self.scenarios.items():
             for loop in (stage.attitude, stage.position):
                 if loop is not None and loop not in self.designs:

@@ -100,7 +100,7 @@ def write_identification_outputs(result: Identification, log: FlightLog, out: Pa
 
 
 def _write(result: Identification, log: FlightLog, out: Path) -> None:
-    from indihinf.report.identify_figures import plot_fit, plot_residual_spectrum
+    from indihinf.identify.figures import plot_fit, plot_residual_spectrum
 
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder")

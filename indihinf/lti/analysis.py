@@ -21,7 +21,7 @@ from indihinf.lti.loops import LoopModel, close_loop
 from indihinf.lti.margins import Margins, loop_margins
 from indihinf.lti.norms import closed_loop, discrete_hinf_norm, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.controller import Controller
+from indihinf.lti.controller import Controller
 
 # goal name -> (w signal, z signal, what it shapes); readings come from the config's templates
 GOAL_CHANNELS = {

@@ -14,18 +14,16 @@ For the attitude loop "angle" is phi and "rate" is p; for the position loop they
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import control as ct
 import numpy as np
 
-from indihinf.config.models import DesignConfig, ScalarTemplate, resolve_relative
-from indihinf.errors import DesignError, InputError
+from indihinf.config.models import DesignConfig, ScalarTemplate
+from indihinf.errors import InputError
 from indihinf.lti import blocks
 from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.controller import Controller, cascaded_pd
+from indihinf.lti.controller import Controller
 
 W = ("r", "d", "n")
 U = ("nu",)
@@ -34,6 +32,22 @@ Y = ("e", "rate")
 # analysis inputs: unweighted disturbances, and nu so that the loop can be broken at the plant input
 ANALYSIS_INPUTS = ("r", "d_i", "d_o", "n", "nu")
 ANALYSIS_OUTPUTS = ("e", "rate", "y", "angle")
+
+
+@dataclass(frozen=True)
+class InnerLoop:
+    """The closed attitude loop a position design holds (Fig. 8).
+
+    Parameters
+    ----------
+    controller : str
+        The attitude controller's name (``pd``, ``reduced``, ``full``, ...).
+    closed_loop : control.StateSpace
+        theta_c -> theta of the nominal attitude loop with that controller (see ``attitude_closed_loop``).
+    """
+
+    controller: str
+    closed_loop: ct.StateSpace
 
 
 @dataclass(frozen=True)
@@ -73,12 +87,38 @@ def _open_loop(config: DesignConfig, with_filters: bool, attitude: ct.StateSpace
     return blocks.connect([accel, rate, angle], inputs=["nu", "d_i", "d_o"], outputs=["angle", "rate"], name="G")
 
 
-def build_loop_model(config: DesignConfig, config_path: Path | None = None) -> LoopModel:
-    """Design and analysis plants of ``config`` (``config_path`` resolves the inner-loop reference)."""
+def build_loop_model(config: DesignConfig, inner: InnerLoop | None = None) -> LoopModel:
+    """Design and analysis plants of the loop ``config`` describes.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        A validated design config (plant, filter, templates; the controllers are not read).
+    inner : InnerLoop, optional
+        The closed attitude loop inside a position design; required for ``loop: position``, refused otherwise.
+        ``indihinf.synth.inner.resolve_inner_loop`` builds it from the config's ``plant.inner_loop``.
+
+    Returns
+    -------
+    LoopModel
+        ``design`` (the generalized plant of Fig. 2/8 with the templates) and ``analysis`` (r, d_i, d_o, n, nu ->
+        e, rate, y, angle, without weights).
+
+    Examples
+    --------
+    >>> from indihinf.config import load_design_config
+    >>> model = build_loop_model(load_design_config("configs/attitude.yaml"))
+    >>> model.design_plant_order, model.design.nx
+    (3, 4)
+    """
+    if config.loop == "position" and inner is None:
+        raise InputError("a position loop holds the closed attitude loop: pass inner= (build it with "
+                         "indihinf.synth.inner.resolve_inner_loop)")
+    if config.loop == "attitude" and inner is not None:
+        raise InputError("an attitude loop has no inner loop: inner= is for position designs")
     templates = config.templates
     we = templates.We
-    # resolved once: a structured inner controller is tuned on the way
-    attitude, inner = inner_attitude_loop(config, config_path) if config.loop == "position" else (None, None)
+    attitude = inner.closed_loop if inner is not None else None
     design_G = _open_loop(config, with_filters=config.loop == "position", attitude=attitude)
     analysis_G = _open_loop(config, with_filters=True, attitude=attitude)
 
@@ -96,7 +136,8 @@ def build_loop_model(config: DesignConfig, config_path: Path | None = None) -> L
 
     analysis = blocks.connect([analysis_G, meas, err], inputs=list(ANALYSIS_INPUTS),
                                outputs=list(ANALYSIS_OUTPUTS), name="P_analysis")
-    return LoopModel(loop=config.loop, design=design, analysis=analysis, inner_controller=inner)
+    return LoopModel(loop=config.loop, design=design, analysis=analysis,
+                     inner_controller=inner.controller if inner is not None else None)
 
 
 def _with_rate_noise(plant: GeneralizedPlant, weight: float) -> GeneralizedPlant:
@@ -143,63 +184,6 @@ def attitude_closed_loop(config: DesignConfig, controller: Controller) -> ct.Sta
     cl = blocks.connect([G, err, controller.to_ss()], inputs=["r"], outputs=["angle"],
                          ignore_inputs=["d_i", "d_o"], name="attitude_loop")
     return ct.ss(cl.A, cl.B, cl.C, cl.D, inputs=["theta_c"], outputs=["theta"], name="T_theta")
-
-
-def inner_attitude_loop(config: DesignConfig, config_path: Path | None) -> tuple[ct.StateSpace, str]:
-    """Resolve ``plant.inner_loop`` to the closed attitude loop; returns it and the controller's name."""
-    from indihinf.config import load_design_config
-
-    ref = config.plant.inner_loop
-    if config_path is None:
-        raise InputError("plant.inner_loop.config is relative to the position config: its path is needed")
-    att_path = resolve_relative(config_path, ref.config)
-    att = load_design_config(att_path)
-    if att.loop != "attitude":
-        raise InputError(f"plant.inner_loop.config: {att_path} is a '{att.loop}' design, expected 'attitude'")
-    if ref.controller == "pd" and ref.synth is None:
-        pd = att.controllers.pd
-        controller = cascaded_pd(pd.K_angle, pd.K_rate)
-    elif ref.synth is None and ref.controller in att.controllers.structured:
-        controller = _structured_attitude_controller(att, att_path, ref.controller)
-    else:
-        if ref.synth is None:
-            raise InputError(f"plant.inner_loop.controller: '{ref.controller}' is neither 'pd' nor a structured "
-                             f"controller of {att_path} (controllers.structured: "
-                             f"{sorted(att.controllers.structured)}); for 'full', name the synth.json that "
-                             f"'indihinf synth {att_path}' wrote in plant.inner_loop.synth")
-        synth_path = resolve_relative(config_path, ref.synth)
-        if not synth_path.is_file():
-            raise InputError(f"plant.inner_loop.synth: {synth_path} does not exist "
-                             f"(run 'indihinf synth {att_path} --out {synth_path.parent}' first)")
-        data = json.loads(synth_path.read_text())
-        entry = data.get("controllers", {}).get(ref.controller)
-        if entry is None:
-            raise InputError(f"plant.inner_loop.controller: '{ref.controller}' is not in {synth_path} "
-                             f"(it has {sorted(data.get('controllers', {}))})")
-        controller = Controller.from_dict(entry["continuous"])
-    return attitude_closed_loop(att, controller), ref.controller
-
-
-def _structured_attitude_controller(att: DesignConfig, att_path: Path, name: str) -> Controller:
-    """A structured controller of the attitude config, designed here (seeded, so the same every time):
-    a position config can name it without a synth.json."""
-    from indihinf.synth.structured import from_config
-    from indihinf.synth.structured.optimizer import OptimizerOptions
-    from indihinf.synth.structured.tune import tune
-
-    spec = att.controllers.structured[name]
-    plant = build_loop_model(att, att_path).design
-    where = f"plant.inner_loop: attitude controller '{name}' of {att_path}"
-    try:
-        structure, goals, _ = from_config(spec, plant, att.residualize_above_rad_s, where=f"{att_path}: "
-                                          f"controllers.structured.{name}")
-        result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, min_decay=spec.min_decay_rad_s,
-                      options=OptimizerOptions(max_iter=spec.max_iterations))
-    except DesignError as exc:
-        raise DesignError(f"{where}: {exc}") from None
-    if not result.hard_satisfied:
-        raise DesignError(f"{where}: its hard goals are not met ({'; '.join(result.notes)})")
-    return result.controller
 
 
 def frequency_response(sys: ct.StateSpace, output: str, input: str, omega: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ import numpy as np
 from scipy import signal
 
 from indihinf.errors import InputError
+from indihinf.runfolder import load_run
 from indihinf.report.claims import Check, RunFiles, claim_checks, goal_checks, identification_check
 
 GOALS = ("We_S", "Wd_S_di", "KS", "S_n")
@@ -144,9 +145,8 @@ class Report:
 
 
 def build_report(out: Path) -> Report:
-    from indihinf.pipeline import load_run
-
-    manifest, pipeline = load_run(out)
+    run = load_run(out)
+    manifest, pipeline = run.manifest, run.pipeline
     files = RunFiles(out, pipeline)
     checks = claim_checks(files) + goal_checks(files)
     claims = [c for c in checks if c.kind == "claim"]

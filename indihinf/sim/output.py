@@ -51,7 +51,7 @@ def check_log_request(cfg: ScenarioConfig, log_controller: str | None) -> None:
 def write_simulation_outputs(result: ScenarioResult, out: Path, log: Path | None = None,
                              log_controller: str | None = None) -> None:
     """Write everything into ``out`` (built in a temporary folder first, so a failure leaves no partial files)."""
-    from indihinf.report.sim_figures import plot_scenario
+    from indihinf.sim.figures import plot_scenario
 
     if log is not None:
         check_log_request(result.config, log_controller)

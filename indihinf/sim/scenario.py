@@ -6,7 +6,6 @@ batch with the same noise seed, so that the flights differ by their controller o
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -21,7 +20,8 @@ from indihinf.errors import InputError, SimulationError
 from indihinf.sim import kernel as K
 from indihinf.sim.vehicle import (Effectiveness, filter_zoh, hover_command, hover_effectiveness,
                                   truth_parameters)
-from indihinf.synth.controller import Controller, cascaded_pd
+from indihinf.lti.controller import Controller, cascaded_pd
+from indihinf.synth.synthfile import SynthFile, read_synth_file
 
 AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
              "z": K.AXIS_Z, "cross_track": K.AXIS_CROSS_TRACK}
@@ -139,27 +139,13 @@ class ScenarioResult:
 
 # ---- building the batch ---------------------------------------------------------------------------------
 
-def _read_synth(path: Path, what: str) -> dict:
-    if not path.is_file():
-        raise InputError(f"synth.{what}: {path} does not exist (run 'indihinf synth' on the {what} config with "
-                         f"--out {path.parent} first)")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise InputError(f"synth.{what}: {path} is not valid JSON ({exc})") from None
-
-
-def _discrete(doc: dict, name: str, what: str, path: Path, dt: float) -> Controller:
-    entry = doc.get("controllers", {}).get(name)
-    if entry is None:
-        raise InputError(f"controllers: '{name}' is not a controller of {path} (it has "
-                         f"{sorted(doc.get('controllers', {}))})")
-    ctrl = Controller.from_dict(entry["discrete"])
+def _discrete(synth: SynthFile, name: str, what: str, dt: float) -> Controller:
+    ctrl = synth.controller(name, "discrete", where="controllers")
     if abs(ctrl.dt - dt) > 1e-12 * max(1.0, dt):
-        raise InputError(f"controllers: '{name}' of {path} is discretised at {1 / ctrl.dt:g} Hz but indi.rate_hz "
-                         f"is {1 / dt:g} Hz")
+        raise InputError(f"controllers: '{name}' of {synth.path} is discretised at {1 / ctrl.dt:g} Hz but "
+                         f"indi.rate_hz is {1 / dt:g} Hz")
     if ctrl.inputs != ("e", "rate") or ctrl.outputs != ("nu",):
-        raise InputError(f"controllers: '{name}' of {path} maps {list(ctrl.inputs)} -> {list(ctrl.outputs)}, "
+        raise InputError(f"controllers: '{name}' of {synth.path} maps {list(ctrl.inputs)} -> {list(ctrl.outputs)}, "
                          f"expected ['e', 'rate'] -> ['nu'] ({what} loop)")
     return ctrl
 
@@ -212,18 +198,17 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
     dt = 1.0 / cfg.indi.rate_hz
     n_steps = int(round(cfg.duration_s / dt))
-    att_path = resolve_relative(path, cfg.synth.attitude)
-    att_doc = _read_synth(att_path, "attitude")
-    pos_path = resolve_relative(path, cfg.synth.position) if cfg.synth.position else None
-    pos_doc = _read_synth(pos_path, "position") if pos_path else None
+    att_synth = read_synth_file(resolve_relative(path, cfg.synth.attitude), "synth.attitude")
+    pos_synth = (read_synth_file(resolve_relative(path, cfg.synth.position), "synth.position")
+                 if cfg.synth.position else None)
 
     flown = []
     for name, pair in cfg.pairs().items():
-        att = _discrete(att_doc, pair.attitude, "attitude", att_path, dt)
-        yaw = att if cfg.yaw == "same" else _discrete(att_doc, "pd", "attitude", att_path, dt)
+        att = _discrete(att_synth, pair.attitude, "attitude", dt)
+        yaw = att if cfg.yaw == "same" else _discrete(att_synth, "pd", "attitude", dt)
         pos = None
         if cfg.mode == "position":
-            pos = _discrete(pos_doc, pair.position or name, "position", pos_path, dt)
+            pos = _discrete(pos_synth, pair.position or name, "position", dt)
         if cfg.vertical == "same" and pos is not None:
             vert = pos
         else:
@@ -239,7 +224,7 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
         believed, tau_ctrl = _identified_model(resolve_relative(path, model.identified), dt)
     filt = cfg.indi.filter
     if filt is None:
-        f = att_doc.get("config", {}).get("plant", {}).get("filter", {"omega_n_rad_s": 50.0, "zeta": 0.55})
+        f = att_synth.config.get("plant", {}).get("filter", {"omega_n_rad_s": 50.0, "zeta": 0.55})
         omega_n, zeta = float(f["omega_n_rad_s"]), float(f["zeta"])
     else:
         omega_n, zeta = filt.omega_n_rad_s, filt.zeta

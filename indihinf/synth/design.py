@@ -21,8 +21,9 @@ from indihinf.lti.discretize import residualize_fast_poles, tustin
 from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.controller import Controller, cascaded_pd
+from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis
+from indihinf.synth.structured import StructuredSpec
 from indihinf.synth.structured import from_config as structured_from_config
 from indihinf.synth.structured.optimizer import OptimizerOptions
 from indihinf.synth.structured.problem import Goal
@@ -204,6 +205,37 @@ def _discretise(model: LoopModel, name: str, structure: str, K: Controller, anal
                               warnings=warnings)
 
 
+def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
+                    spec: StructuredSpec | None = None) -> StructuredResult:
+    """Tune ``controllers.structured.<name>`` of ``config`` on ``plant`` (its loop's design plant).
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The design config holding the structured controller.
+    name : str
+        Its key under ``controllers.structured``.
+    plant : GeneralizedPlant
+        The loop's design plant (``build_loop_model(config, ...).design``).
+    spec : StructuredSpec, optional
+        The structure and goals already built from the config (built here when not given).
+
+    Returns
+    -------
+    StructuredResult
+        The best start's controller, its goals recomputed independently, and every start's record.
+    """
+    cfg = config.controllers.structured[name]
+    where = f"controllers.structured.{name}"
+    if spec is None:
+        spec = structured_from_config(cfg, plant, config.residualize_above_rad_s, where=where)
+    try:
+        return tune(plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
+                    min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations))
+    except DesignError as exc:
+        raise DesignError(f"{where}: {exc}") from None
+
+
 def _structured_info(result: StructuredResult, structure_text: str) -> dict:
     info = result.summary()
     info["structure"] = structure_text
@@ -218,25 +250,41 @@ def _structures(model: LoopModel, config: DesignConfig) -> dict:
             for name, cfg in config.controllers.structured.items() if cfg.enabled}
 
 
-def _structured_controller(model: LoopModel, config: DesignConfig, name: str, built) -> DesignedController:
+def _structured_controller(model: LoopModel, config: DesignConfig, name: str,
+                           spec: StructuredSpec) -> DesignedController:
     """A structured controller of the config: tuned, recomputed, discretised like the others."""
-    cfg = config.controllers.structured[name]
-    structure, goals, text = built
-    try:
-        result = tune(model.design, structure, goals, starts=cfg.starts, seed=cfg.seed,
-                      min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations))
-    except DesignError as exc:
-        raise DesignError(f"controllers.structured.{name}: {exc}") from None
+    result = tune_structured(config, name, model.design, spec)
     K = result.controller
     analysis = analyse(model, K)
-    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, text),
+    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, spec.description),
                        tuple(result.notes))
 
 
-def synthesize_config(config: DesignConfig, config_path: Path | None = None) -> DesignResult:
-    """All controllers of a design configuration, verified and discretised."""
+def synthesize_config(config: DesignConfig, config_path: Path | None = None,
+                      inner_synth: Path | None = None) -> DesignResult:
+    """All controllers of a design configuration, verified and discretised.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        A validated design config (``indihinf.load_design_config``).
+    config_path : Path, optional
+        Its file; a position design's ``plant.inner_loop`` is relative to it.
+    inner_synth : Path, optional
+        Position designs: the attitude design's synth.json to take the inner controller from (the main job
+        passes its attitude stage's output), instead of ``plant.inner_loop.synth`` or tuning it again.
+
+    Returns
+    -------
+    DesignResult
+        Every controller (``pd``, ``full`` when enabled, the structured ones) with its analysis, discrete form
+        and the checks of its sampled loop.
+    """
+    from indihinf.synth.inner import resolve_inner_loop
+
     start = time.perf_counter()
-    model = build_loop_model(config, config_path)
+    inner = resolve_inner_loop(config, config_path, inner_synth) if config.loop == "position" else None
+    model = build_loop_model(config, inner)
     structures = _structures(model, config)
     designed: dict[str, DesignedController] = {}
 

@@ -96,7 +96,7 @@ def summary_markdown(result: DesignResult) -> str:
 
 def write_synth_outputs(result: DesignResult, out_dir: Path) -> list[Path]:
     """Write synth.json, summary.md and (for configs) the sensitivity figure into ``out_dir``."""
-    from indihinf.report.figures import sensitivity_figure
+    from indihinf.synth.figures import sensitivity_figure
 
     out_dir = Path(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)

@@ -9,6 +9,6 @@ tune.py       multi-start on the available cores, independent re-verification
 build.py      from a config section to a structure and goals
 """
 
-from indihinf.synth.structured.build import from_config
+from indihinf.synth.structured.build import StructuredSpec, from_config
 
-__all__ = ["from_config"]
+__all__ = ["StructuredSpec", "from_config"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from indihinf.config.models import StructuredConfig
@@ -11,6 +13,25 @@ from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain, TunableBlock
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import ControllerStructure
+
+
+@dataclass(frozen=True)
+class StructuredSpec:
+    """What a ``controllers.structured.<name>`` section asks for, on one plant.
+
+    Parameters
+    ----------
+    structure : ControllerStructure
+        The tunable blocks, wired by signal name.
+    goals : list of Goal
+        The active goals (``off`` ones left out), soft or hard.
+    description : str
+        One line for summaries: each block's type and input, and what drives the plant input.
+    """
+
+    structure: ControllerStructure
+    goals: list[Goal]
+    description: str
 
 
 def _block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
@@ -34,7 +55,7 @@ def _unbounded_block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
 
 
 def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf,
-                where: str = "controllers.structured") -> tuple[ControllerStructure, list[Goal], str]:
+                where: str = "controllers.structured") -> StructuredSpec:
     """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
 
     ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit);
@@ -62,7 +83,7 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
         goals.append(Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=kind == "hard", channel=f"{w}->{z}"))
     text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
                      for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"
-    return structure, goals, text
+    return StructuredSpec(structure=structure, goals=goals, description=text)
 
 
-__all__ = ["from_config"]
+__all__ = ["StructuredSpec", "from_config"]

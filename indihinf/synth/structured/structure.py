@@ -20,7 +20,7 @@ import numpy as np
 
 from indihinf.errors import DesignError, InputError
 from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.controller import Controller
+from indihinf.lti.controller import Controller
 from indihinf.synth.structured.blocks import TunableBlock
 
 _TERM = re.compile(r"\s*([+-])?\s*(?:(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?)\s*\*\s*)?"

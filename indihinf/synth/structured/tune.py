@@ -19,7 +19,7 @@ import numpy as np
 from indihinf.errors import DesignError
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.controller import Controller
+from indihinf.lti.controller import Controller
 from indihinf.synth.structured.optimizer import Certificate, LocalResult, OptimizerOptions, minimize
 from indihinf.synth.structured.problem import Goal, TuningProblem
 from indihinf.synth.structured.structure import ControllerStructure

@@ -7,13 +7,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from indihinf.report.figures import COLORS, LABELS
+from indihinf.plotting import COLORS, LABELS  # also selects the file-only backend
 from indihinf.sim.scenario import AXIS_CHANNEL
 
 

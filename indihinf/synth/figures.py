@@ -7,17 +7,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
+from indihinf.lti.analysis import SENSITIVITIES, sensitivities
 import matplotlib.pyplot as plt
 import numpy as np
 
-from indihinf.lti.analysis import SENSITIVITIES, sensitivities
-
-COLORS = {"pd": "tab:blue", "full": "tab:red", "reduced": "tab:green", "pd_tuned": "tab:purple"}
-LABELS = {"pd": "INDI/PD", "full": "full-order INDI/H$\\infty$", "reduced": "reduced-order INDI/H$\\infty$",
-          "pd_tuned": "INDI/PD tuned (H$\\infty$ goals)"}
+from indihinf.plotting import COLORS, LABELS  # also selects the file-only backend
 PANELS = [("S", "S: r $\\to$ e"), ("KS", "KS: r $\\to$ $\\nu$"), ("S_n", "S$_n$: n $\\to$ y"),
           ("S_di", "S$_{di}$: input disturbance $\\to$ e"), ("S_do", "S$_{do}$: output disturbance $\\to$ e"),
           ("T", "T: r $\\to$ angle")]

@@ -7,13 +7,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from scipy import signal
 
+import indihinf.plotting  # noqa: F401  (selects the file-only backend)
 from indihinf.identify.method import OUTPUT_UNITS, OUTPUTS
 
 LABELS = {"p_dot": "$\\Delta\\dot p_f$", "q_dot": "$\\Delta\\dot q_f$", "r_dot": "$\\Delta\\dot r_f$",
