@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup test demo bench lint clean
+.PHONY: setup test test-fast demo bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,8 +14,13 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# every test (the README's command; CI runs it)
 test: $(STAMP)
 	$(PY) -m pytest
+
+# the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not slow"
 
 # The main job: every design and flight of the paper, the identification, and the report
 # (results/paper/report.html); a second run reuses every stage whose inputs did not change.

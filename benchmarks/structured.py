@@ -86,7 +86,7 @@ def main() -> None:
         "gamma": best.gamma, "goals": {k: g.value for k, g in best.goals.items()},
         "blocks": best.blocks, "iterations": best.iterations,
         "certificate": best.certificate.to_dict(),
-        "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (REFERENCE.md)",
+        "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (docs/conventions.md)",
     }
     print(f"attitude reduced: gamma {best.gamma:.6g}, {len(best.starts)} starts, median "
           f"{report['attitude_reduced']['wall_s_median']:.2f} s on {best.workers} cores, "

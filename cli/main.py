@@ -22,8 +22,19 @@ def _fail(exc: IndihinfError) -> None:
     raise typer.Exit(code=exc.exit_code)
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from indihinf import __version__
+
+        typer.echo(f"indihinf {__version__}")
+        raise typer.Exit()
+
+
 @app.callback()
-def main() -> None:
+def main(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="print the version and exit"),
+) -> None:
     """INDI + H-infinity flight-control design and verification toolchain."""
 
 

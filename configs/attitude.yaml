@@ -1,5 +1,5 @@
 # Attitude (roll) loop of the INDI/H-infinity design, simulation set-up of the paper (Sec. IV-A, Table I).
-# Reading of the templates (REFERENCE.md section 1), chosen because it reproduces the paper's statements:
+# Reading of the templates (docs/conventions.md, section 1), chosen because it reproduces the paper's statements:
 # the PD fits the We template, Wu = 800 is not violated by the PD (a *bound* on |KS|), and Wn = 0.1 leaves
 # the noise channel "almost not penalized" (a *weight* on S_n).
 format_version: 1

@@ -92,7 +92,7 @@ claims:
     controller: full
     equals: 12
     paper_value: "12"
-    note: "the paper closes its 2nd-order H-infinity attitude loop inside G(s) (order 11, P(s) 12); ours closes the PD loop as REFERENCE.md does (G(s) order 9, P(s) 10) and adds the KS-corner state of the full-order design (11); plant.inner_loop.controller: reduced gives the paper's G(s)"
+    note: "the paper closes its 2nd-order H-infinity attitude loop inside G(s) (order 11, P(s) 12); ours closes the PD loop as docs/conventions.md does (G(s) order 9, P(s) 10) and adds the KS-corner state of the full-order design (11); plant.inner_loop.controller: reduced gives the paper's G(s)"
   - statement: "the structured attitude controller has order 2"
     quantity: controller_order
     design: simulation/attitude

@@ -3,7 +3,7 @@
 # closed attitude loop named below: order 9 with the PD attitude loop, 11 with a 2nd-order attitude
 # controller (the paper's statement).
 # Reading of the templates: We, Wd are weights as in Table I; Wu = 1.2 is a *bound* on |KS| (it is the PD's
-# own peak |KS| = 1.21, REFERENCE.md); Wn = 4 cannot be a weight on S_n (that would force gamma >= 4, since
+# own peak |KS| = 1.21, docs/conventions.md); Wn = 4 cannot be a weight on S_n (that would force gamma >= 4, since
 # |S_n| -> 1 at high frequency), so it is read as a *bound*: |S_n| <= 4 gamma, a loose robustness bound the
 # PD satisfies (peak |S_n| about 1.2).
 format_version: 1

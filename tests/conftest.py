@@ -29,12 +29,14 @@ def write_config(tmp_path):
 
 
 def _synth(tmp_path_factory, config: str, name: str) -> Path:
-    from indihinf_cli.main import app
-    from typer.testing import CliRunner
+    """The designs of a shipped config, made and written through the library (the CLI has tests of its own)."""
+    from indihinf.config import load_design_config
+    from indihinf.synth.design import synthesize_config
+    from indihinf.synth.output import write_synth_outputs
 
     out = tmp_path_factory.mktemp(name)
-    result = CliRunner().invoke(app, ["synth", str(CONFIGS / config), "--out", str(out)])
-    assert result.exit_code == 0, result.output
+    path = CONFIGS / config
+    write_synth_outputs(synthesize_config(load_design_config(path), path), out)
     return out
 
 

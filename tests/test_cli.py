@@ -76,3 +76,10 @@ def test_unstabilisable_plant_exit_3_names_the_mode(tmp_path):
     result = runner.invoke(app, ["synth", str(path), "--out", str(out)])
     _assert_clean_failure(result, 3, out=out)
     assert "controllable" in result.output or "stabilis" in result.output
+
+
+def test_version():
+    from indihinf import __version__
+
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0 and result.output.strip() == f"indihinf {__version__}"

@@ -1,4 +1,4 @@
-"""Bad configurations: one-line InputError naming the key (DEVELOPERS.md standards, issue point 8)."""
+"""Bad configurations: one-line InputError naming the key (the README's promise about bad input)."""
 
 import pytest
 

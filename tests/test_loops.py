@@ -1,4 +1,4 @@
-"""Loop models and PD baselines against the numbers measured in ../shared/REFERENCE.md section 1
+"""Loop models and PD baselines against the numbers measured in docs/conventions.md, section 1
 (python-control 0.10.2 + slycot on this project's machines) and the paper's stated model orders."""
 
 import numpy as np
@@ -22,13 +22,13 @@ def _pd_analysis(name):
 
 def test_attitude_pd_goals_match_reference():
     model, a = _pd_analysis("attitude.yaml")
-    # REFERENCE.md: ||We S|| = 1.057, peak |KS| = 464 (so ||KS||/Wu = 0.580), ||Wn S_n|| = 0.143 (+/- 1 %)
+    # docs/conventions.md: ||We S|| = 1.057, peak |KS| = 464 (so ||KS||/Wu = 0.580), ||Wn S_n|| = 0.143 (+/- 1 %)
     assert a.goals["We_S"].value == pytest.approx(1.057, rel=1e-2)
     assert a.goals["KS"].value * 800 == pytest.approx(464, rel=1e-2)
     assert a.goals["S_n"].value == pytest.approx(0.143, rel=1e-2)
     # no integral action: ||Wd S_di|| = Md We(0) |S_di(0)| = 400 * 1e4 / (K_mu K_Omega) = 13351
     assert a.goals["Wd_S_di"].value == pytest.approx(4e6 / (10.7 * 28), rel=1e-3)
-    # closed-loop poles -17.4 +/- 23.3j, -19.1 (REFERENCE.md) plus the weight's pole
+    # closed-loop poles -17.4 +/- 23.3j, -19.1 (docs/conventions.md) plus the weight's pole
     poles = sorted(a.poles, key=lambda p: p.real)
     assert min(abs(p - complex(-17.4, 23.3)) for p in poles) < 0.1
     assert min(abs(p + 19.1) for p in poles) < 0.1
@@ -38,7 +38,7 @@ def test_position_pd_goals_and_plant_order():
     model, a = _pd_analysis("position.yaml")
     # paper Sec. IV-B: G(s) of order 9 with the PD attitude loop (11 with a 2nd-order one)
     assert model.design_plant_order == 9
-    # REFERENCE.md: ||We S|| = 1.0025 (Table II We), peak |KS| = 1.212 (so Wu = 1.2 is the PD's own peak)
+    # docs/conventions.md: ||We S|| = 1.0025 (Table II We), peak |KS| = 1.212 (so Wu = 1.2 is the PD's own peak)
     assert a.goals["We_S"].value == pytest.approx(1.0025, rel=1e-3)
     assert a.goals["KS"].value * 1.2 == pytest.approx(1.212, rel=1e-2)
 

@@ -1,9 +1,9 @@
 """``indihinf synth`` on the shipped configs: the design-core acceptance numbers, read back from synth.json.
 
-Sources: REFERENCE.md section 1 (PD: ||We S|| = 1.057, peak |KS| = 464, +/- 1 %); full order: the Riccati
+Sources: docs/conventions.md section 1 (PD: ||We S|| = 1.057, peak |KS| = 464, +/- 1 %); full order: the Riccati
 solution (python-control hinfsyn, SLICOT SB10AD) of the same plant, regular since the config's Wn_rate puts a
 noise on the rate measurement; the LMI must be within the 0.5 % backoff it may spend on the sampled loop
-(REFERENCE.md's 1.4155 is the paper's plant with 1e-4 rate noise; Wn_rate = 0.1 raises it to 1.4240);
+(The 1.4155 of docs/conventions.md is the paper's plant with 1e-4 rate noise; Wn_rate = 0.1 raises it to 1.4240);
 paper Sec. IV-B (design plant order 9 with the PD inner loop).
 """
 
@@ -50,10 +50,11 @@ def test_attitude_full_order_flies_at_500_hz(attitude):
     assert full["inputs"] == ["e", "rate"]
     assert full["discrete"]["dt"] == pytest.approx(0.002)
     assert full["discrete_check"]["stable"]
-    # residualisation is reported with what it costs
+    # the LMI controller has one pole near -3.2e6 rad/s, far above the 500 Hz loop: it is residualised before
+    # sampling, and what that costs is reported (measured: gamma 1.42636 -> 1.42643)
     res = full["residualization"]
-    if res is not None:
-        assert res["gamma_after"] >= res["gamma_before"] * (1 - 1e-6)
+    assert len(res["removed_poles"]) == 1 and res["removed_poles"][0][0] < -res["max_frequency_rad_s"]
+    assert res["gamma_before"] * (1 - 1e-6) <= res["gamma_after"] <= res["gamma_before"] * 1.001
     assert (attitude[1] / "sensitivities.png").stat().st_size > 10_000
 
 
@@ -83,8 +84,8 @@ def _recomputed_goals(doc, name):
 
 
 def test_attitude_reduced_order_structured_design(attitude):
-    """Issue 3 acceptance: two first-order blocks with stable or integrating poles, max of the eq. (5)
-    goals <= 1.11 (REFERENCE.md: restarted Nelder-Mead reaches 1.1069), recomputed from synth.json."""
+    """Two first-order blocks with stable or integrating poles, max of the eq. (5)
+    goals <= 1.11 (docs/conventions.md: restarted Nelder-Mead reaches 1.1069), recomputed from synth.json."""
     doc = attitude[0]
     red = doc["controllers"]["reduced"]
     assert red["order"] == 2 and red["inputs"] == ["e", "rate"] and red["output"] == "nu"
@@ -110,7 +111,7 @@ def _peak_angle_after_unit_step(model, K, disturbance):
 
 
 def test_attitude_reduced_halves_the_peak_roll_after_an_input_disturbance_step(attitude):
-    """REFERENCE.md linear check: PD 3.34e-3 rad after a unit step on d; the structured design at least
+    """docs/conventions.md linear check: PD 3.34e-3 rad after a unit step on d; the structured design at least
     50 % lower (the 1.1069 design gives 53 %)."""
     from indihinf.config import load_design_config
     from indihinf.synth.inner import loop_model
@@ -131,7 +132,7 @@ def test_attitude_pd_tuned_keeps_ks_bound_and_improves_tracking(attitude):
 
 
 def test_position_reduced_beats_the_pd_on_disturbances_at_low_frequency(position):
-    """Issue 3 acceptance (Fig. 9): |S_di| and |S_do| of the reduced design below the PD's at low frequency."""
+    """Fig. 9: |S_di| and |S_do| of the reduced design below the PD's at low frequency."""
     from indihinf.config import load_design_config
     from indihinf.lti.analysis import sensitivities
     from indihinf.synth.inner import loop_model

@@ -1,5 +1,5 @@
 # Parrot Bebop, the vehicle of the paper's simulations (Sec. IV-A3: "a Bebop quadcopter model using the same
-# parameters as [13]"). Sources per number (REFERENCE.md section 2); SI units; frames NED / FRD.
+# parameters as [13]"). Sources per number (docs/conventions.md, section 2); SI units; frames NED / FRD.
 format_version: 1
 name: bebop-experimental
 description: the Bebop model with the motors of the paper's experimental drone (tau_m = 1/25.65 s, Sec. V-A)

@@ -93,8 +93,32 @@ def _load(path: Path, model: type[BaseModel], override: dict | None = None):
 
 
 def load_design_config(path: Path, override: dict | None = None) -> DesignConfig:
-    """Read and validate a design configuration; errors name the offending key. A ``plant.identified`` file
-    (written by ``indihinf identify``) supplies tau_m_s."""
+    """Read and validate a design configuration (``configs/attitude.yaml``, ``configs/position.yaml``, ...).
+
+    Parameters
+    ----------
+    path : path-like
+        The YAML file; files it names (``plant.identified``, ``plant.inner_loop.config``) are relative to it.
+    override : dict, optional
+        Keys merged into the file's contents before validation (nested dicts merge, other values replace).
+
+    Returns
+    -------
+    DesignConfig
+        Validated, defaults filled in; a ``plant.identified`` file (written by ``indihinf identify``) has
+        supplied ``plant.tau_m_s``.
+
+    Raises
+    ------
+    InputError
+        One line naming the file and the offending key (unknown keys are refused, with a did-you-mean hint).
+
+    Examples
+    --------
+    >>> config = load_design_config("configs/attitude.yaml", {"templates": {"Md": 300.0}})
+    >>> config.loop, config.templates.Md, config.controllers.pd.K_rate
+    ('attitude', 300.0, 28.0)
+    """
     config = _load(path, DesignConfig, override)
     if config.plant.identified is None:
         return config
@@ -111,6 +135,19 @@ def load_identified(path: Path) -> IdentifiedFile:
 
 
 def load_scenario_config(path: Path, override: dict | None = None) -> ScenarioConfig:
+    """Read and validate a scenario config (``configs/scenarios/*.yaml``): a flight of the simulator.
+
+    Parameters
+    ----------
+    path : path-like
+        The YAML file; its ``vehicle`` and ``synth`` files are relative to it.
+    override : dict, optional
+        Keys merged into the file's contents before validation (e.g. ``{"duration_s": 4.0}``).
+
+    Returns
+    -------
+    ScenarioConfig
+    """
     return _load(path, ScenarioConfig, override)
 
 
@@ -123,7 +160,17 @@ def load_vehicle_config(path: Path) -> VehicleConfig:
 
 
 def load_identify_config(path: Path | None) -> IdentifyConfig:
-    """Options of ``identify``; None gives the defaults (the paper's filter)."""
+    """Options of ``identify`` (filter, search ranges, interval level).
+
+    Parameters
+    ----------
+    path : path-like or None
+        An options file (``configs/identify.yaml``); None gives the defaults (the paper's filter).
+
+    Returns
+    -------
+    IdentifyConfig
+    """
     return DEFAULT_IDENTIFY if path is None else _load(path, IdentifyConfig)
 
 

@@ -62,7 +62,31 @@ def _closed_loop_matrices(plant: GeneralizedPlant, K: Controller):
 
 
 def analyse(model: LoopModel, K: Controller) -> ClosedLoopAnalysis:
-    """Goals, stacked gamma, poles and margins of ``K`` on the loop's design plant."""
+    """Goals, stacked gamma, poles and margins of ``K`` on the loop's design plant.
+
+    Parameters
+    ----------
+    model : LoopModel
+        The loop (``build_loop_model``).
+    K : Controller
+        A controller [e, rate] -> nu, continuous.
+
+    Returns
+    -------
+    ClosedLoopAnalysis
+        ``stable``, ``gamma_stacked`` (inf when unstable), each eq. (5) goal with its peak frequency, the
+        closed-loop poles and the margins at the plant input.
+
+    Examples
+    --------
+    >>> import indihinf as ih
+    >>> from indihinf.lti.controller import cascaded_pd
+    >>> config = ih.load_design_config("configs/attitude.yaml")
+    >>> pd = cascaded_pd(config.controllers.pd.K_angle, config.controllers.pd.K_rate)
+    >>> result = ih.analyse(ih.build_loop_model(config), pd)
+    >>> result.stable, round(result.margins.disk_margin, 3)
+    (True, 0.762)
+    """
     plant = model.design
     cl = _closed_loop_matrices(plant, K)
     poles = np.linalg.eigvals(cl.A) if cl.A.size else np.zeros(0)

@@ -14,7 +14,23 @@ from indihinf.errors import InputError
 class Controller:
     """u = K y in state space: x_k' = A x_k + B y, u = C x_k + D y (``dt`` = 0 for continuous time).
 
-    ``inputs`` are in the order of the columns of B and D (for the INDI loops: ``e`` then the rate).
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        The realisation (n x n, n x ny, nu x n, nu x ny); n = 0 for a static gain.
+    inputs : tuple of str
+        Signal names in the order of the columns of B and D (for the INDI loops: ``e`` then ``rate``).
+    outputs : tuple of str
+        Signal names of the rows of C and D (``nu``).
+    dt : float
+        Sample time in seconds; 0 for continuous time.
+
+    Examples
+    --------
+    >>> K = Controller(A=[[-10.0]], B=[[1.0, 0.0]], C=[[5.0]], D=[[2.0, -1.0]], inputs=("e", "rate"),
+    ...                outputs=("nu",))
+    >>> K.order, K.poles().real.tolist()
+    (1, [-10.0])
     """
 
     A: np.ndarray

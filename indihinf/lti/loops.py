@@ -1,7 +1,7 @@
 """Linear loop models built from a design configuration: the design plant of Figs. 2, 5 and 8, and the
 analysis plant that also carries the output disturbance INDI rejects.
 
-Signal conventions (REFERENCE.md section 1, the reading that reproduces the paper's statements):
+Signal conventions (docs/conventions.md, section 1: the reading that reproduces the paper's statements):
 
 * exogenous inputs w = [r, d, n]: reference r; input disturbance d added to nu through Md
   (so that ||Wd S_di|| = ||Md We S_di||); output noise n added to the measured output, y = angle + n;

@@ -12,8 +12,6 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-from scipy import signal
 
 from indihinf.errors import InputError
 from indihinf.runfolder import load_run
@@ -54,17 +52,11 @@ def _fmt(x, digits: int = 4) -> str:
     return str(x)
 
 
-def _discrete_transfer(d: dict) -> list[str]:
-    """K(z) per input as numerator/denominator in powers of z (the discrete Tustin form flown at 500 Hz)."""
-    A, B, C, D = (np.atleast_2d(np.array(d[k], dtype=float)) for k in "ABCD")
-    lines = []
-    for j, name in enumerate(d["inputs"]):
-        if A.size == 0:
-            lines.append(f"{name}: {D[0, j]:.6g}")
-            continue
-        num, den = signal.ss2tf(A, B[:, [j]], C, D[:, [j]])
-        lines.append(f"{name}: [{', '.join(f'{c:.6g}' for c in num[0])}] / [{', '.join(f'{c:.6g}' for c in den)}]")
-    return lines
+def _discrete_transfer(transfer: dict) -> list[str]:
+    """K(z) per input as numerator/denominator in powers of z (the discrete Tustin form flown at 500 Hz), as
+    synth.json gives it."""
+    return [f"{name}: [{', '.join(f'{c:.6g}' for c in tf['num'])}] / [{', '.join(f'{c:.6g}' for c in tf['den'])}]"
+            for name, tf in transfer.items()]
 
 
 def _check_rows(checks: list[Check]) -> list[list[str]]:
@@ -90,9 +82,9 @@ def _design_section(files: RunFiles, design: str) -> Section:
                     + [_fmt(m.get("gain_margin_db"), 3), _fmt(m.get("phase_margin_deg"), 3),
                        _fmt(m.get("disk_margin"), 3), _fmt(bw.get("omega_B_S_rad_s"), 3),
                        _fmt((c.get("discrete_check") or {}).get("stable"))])
-        if c.get("discrete"):
+        if c.get("discrete_transfer"):
             details += [f"{design} / {name} (order {c['order']}, dt = {c['discrete']['dt']} s):"] + \
-                       [f"    {line}" for line in _discrete_transfer(c["discrete"])]
+                       [f"    {line}" for line in _discrete_transfer(c["discrete_transfer"])]
     table = Table(["controller", "structure", "order", "stacked gamma", *GOALS, "GM (dB)", "PM (deg)", "disk margin",
                    "omega_B (rad/s)", "sampled loop stable"], rows)
     inner = f", attitude loop `{doc['inner_controller']}` closed inside" if doc.get("inner_controller") else ""

@@ -29,6 +29,7 @@ from indihinf.synth.structured.optimizer import OptimizerOptions
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import output_feedback_structure
 from indihinf.synth.structured.tune import StructuredResult, tune
+from indihinf.synth.tuning import tune_structured
 
 # the optimiser's and the recomputed gamma may differ by this much before we say so
 GAMMA_AGREEMENT_RTOL = 1e-2
@@ -205,37 +206,6 @@ def _discretise(model: LoopModel, name: str, structure: str, K: Controller, anal
                               warnings=warnings)
 
 
-def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
-                    spec: StructuredSpec | None = None) -> StructuredResult:
-    """Tune ``controllers.structured.<name>`` of ``config`` on ``plant`` (its loop's design plant).
-
-    Parameters
-    ----------
-    config : DesignConfig
-        The design config holding the structured controller.
-    name : str
-        Its key under ``controllers.structured``.
-    plant : GeneralizedPlant
-        The loop's design plant (``build_loop_model(config, ...).design``).
-    spec : StructuredSpec, optional
-        The structure and goals already built from the config (built here when not given).
-
-    Returns
-    -------
-    StructuredResult
-        The best start's controller, its goals recomputed independently, and every start's record.
-    """
-    cfg = config.controllers.structured[name]
-    where = f"controllers.structured.{name}"
-    if spec is None:
-        spec = structured_from_config(cfg, plant, config.residualize_above_rad_s, where=where)
-    try:
-        return tune(plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
-                    min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations))
-    except DesignError as exc:
-        raise DesignError(f"{where}: {exc}") from None
-
-
 def _structured_info(result: StructuredResult, structure_text: str) -> dict:
     info = result.summary()
     info["structure"] = structure_text
@@ -310,7 +280,26 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
                      starts: int = 10, seed: int = 0, max_iterations: int = 300) -> DesignResult:
     """``indihinf synth PLANT.npz``: u = K y against ||T_wz||_inf (COMPleib convention).
 
-    ``order="full"`` is the LMI synthesis; an integer order (0 = static output feedback) the structured one.
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The generalized plant (``GeneralizedPlant.from_file`` reads a .npz or .mat).
+    source : str
+        What to call it in the results (usually the file name).
+    order : "full" or int
+        ``"full"``: full-order synthesis by LMIs; an integer: a structured controller of that order
+        (0 = static output feedback).
+    backoff : float
+        Full order: the controller is taken at ``(1 + backoff)`` times the optimal level, where it is well
+        conditioned.
+    starts, seed, max_iterations : int
+        Structured synthesis: number of starts (the first K = 0, the others drawn from ``seed``) and
+        iterations per start.
+
+    Returns
+    -------
+    DesignResult
+        One controller ``K`` with its gamma recomputed from the closed loop by an independent norm routine.
     """
     start = time.perf_counter()
     if order == "full":
@@ -336,6 +325,20 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
     return DesignResult(source=source, plant=plant, controllers=designed, wall_time_s=time.perf_counter() - start)
 
 
+def _transfer_per_input(K: Controller) -> dict:
+    """K(z) from each input to the (single) output, numerator and denominator in descending powers of z."""
+    from scipy import signal
+
+    out = {}
+    for j, name in enumerate(K.inputs):
+        if K.order == 0:
+            out[name] = {"num": [float(K.D[0, j])], "den": [1.0]}
+            continue
+        num, den = signal.ss2tf(K.A, K.B[:, [j]], K.C[[0]], K.D[[0]][:, [j]])
+        out[name] = {"num": num[0].tolist(), "den": den.tolist()}
+    return out
+
+
 def result_to_dict(result: DesignResult) -> dict:
     """The ``synth.json`` document (schema in the README)."""
     controllers = {}
@@ -348,6 +351,7 @@ def result_to_dict(result: DesignResult) -> dict:
             "output": dc.continuous.outputs[0] if len(dc.continuous.outputs) == 1 else list(dc.continuous.outputs),
             "continuous": dc.continuous.to_dict(),
             "discrete": dc.discrete.to_dict() if dc.discrete else None,
+            "discrete_transfer": _transfer_per_input(dc.discrete) if dc.discrete else None,
             "gamma": a.gamma_stacked,
             "goals": {k: g.to_dict() for k, g in a.goals.items()},
             "goals_max": a.goals_max if a.goals else None,

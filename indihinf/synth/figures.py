@@ -8,6 +8,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from indihinf.lti.analysis import SENSITIVITIES, sensitivities
+from indihinf.lti.blocks import tracking_weight
+import control as ct
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -20,9 +22,8 @@ PANELS = [("S", "S: r $\\to$ e"), ("KS", "KS: r $\\to$ $\\nu$"), ("S_n", "S$_n$:
 def _templates(config, omega: np.ndarray) -> dict[str, np.ndarray]:
     """Template curves at gamma = 1: 1/|W| for a weight, the bound itself for a bound."""
     t = config.templates
-    s = 1j * omega
-    wb = t.We.omega_b_rad_s
-    We = np.abs((s / t.We.Ms + wb) / (s + wb * t.We.eps))
+    We = np.abs(ct.frequency_response(tracking_weight(t.We.Ms, t.We.omega_b_rad_s, t.We.eps, "e", "z"),
+                                      omega).magnitude).ravel()
     out = {"S": 1 / We, "S_di": 1 / (t.Md * We)}
     out["KS"] = np.full_like(omega, t.Wu.value if t.Wu.reading == "bound" else 1 / t.Wu.value)
     out["S_n"] = np.full_like(omega, t.Wn.value if t.Wn.reading == "bound" else 1 / t.Wn.value)

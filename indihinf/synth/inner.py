@@ -23,6 +23,7 @@ from indihinf.errors import DesignError, InputError
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.lti.loops import InnerLoop, LoopModel, attitude_closed_loop, build_loop_model
 from indihinf.synth.synthfile import read_synth_file
+from indihinf.synth.tuning import tune_structured
 
 
 def resolve_inner_loop(config: DesignConfig, config_path: Path | None,
@@ -70,8 +71,6 @@ def resolve_inner_loop(config: DesignConfig, config_path: Path | None,
 
 
 def _tuned_attitude_controller(att: DesignConfig, name: str, att_path: Path) -> Controller:
-    from indihinf.synth.design import tune_structured
-
     where = f"plant.inner_loop: attitude controller '{name}' of {att_path}"
     try:
         result = tune_structured(att, name, build_loop_model(att).design)
