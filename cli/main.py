@@ -158,6 +158,47 @@ def identify(
     typer.echo(f"wrote {out}/identified.yaml")
 
 
+@app.command("export")
+def export_command(
+    synth_json: Path = typer.Argument(..., help="a design's synth.json"),
+    controller: str = typer.Option(..., "--controller", help="the controller to export (controllers.<name>)"),
+    target: str = typer.Option(..., "--target", help="paparazzi (airframe fragment for stabilization_indi_hinf / "
+                                                     "guidance_indi_hinf), c-header (C99) or json"),
+    out: Path = typer.Option(..., "--out", "-o", help="the file to write"),
+    rate_hz: float = typer.Option(None, "--rate-hz", help="the autopilot's loop rate (default: the design's); "
+                                                          "discretised from the continuous controller"),
+    identified: Path = typer.Option(None, "--identified", help="paparazzi, attitude: identified.yaml for the "
+                                                               "STABILIZATION_INDI section (G1, G2, actuator, filter)"),
+    command_max: float = typer.Option(9600.0, "--command-max", help="full-scale motor command of the log the "
+                                                                    "identification used (Paparazzi: 9600)"),
+    vertical: str = typer.Option("pd", "--vertical", help="paparazzi, position: the controller for the vertical "
+                                                          "blocks Apz..Ddz"),
+) -> None:
+    """Write a controller for an autopilot and replay the written numbers in float32 against the design.
+
+    Exit codes: 0 success, 2 bad input (e.g. a controller the target cannot run; nothing is written).
+    """
+    from indihinf.export import export_controller, write_export
+
+    try:
+        result = export_controller(synth_json, controller, target, rate_hz=rate_hz, identified=identified,
+                                   command_max=command_max, vertical=vertical)
+        written = write_export(result, out)
+    except IndihinfError as exc:
+        _fail(exc)
+    for c in result.checks:
+        typer.echo(f"  {c.what}: float32 replay vs {c.reference}: max relative error "
+                   f"{c.max_relative_error_float32:.2e} over {c.samples} samples "
+                   f"({'within' if c.passed else 'ABOVE'} {c.tolerance:g})")
+    if result.guidance_defect is not None:
+        b = result.guidance_defect.balanced
+        typer.echo(f"  guidance x axis as written (Bd for Bp): a balanced export would overshoot "
+                   f"{b.as_written.overshoot_percent:.1f} % instead of {b.as_meant.overshoot_percent:.1f} % on a "
+                   f"{result.guidance_defect.step_m:g} m step; this export differs by "
+                   f"{result.guidance_defect.exported.max_difference_m:.2g} m")
+    typer.echo("wrote " + " and ".join(str(p) for p in written))
+
+
 class _RichProgress:
     """The pipeline's progress as a rich bar: stages done of all, the current stage and what it flies."""
 
