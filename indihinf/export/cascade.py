@@ -210,8 +210,8 @@ def read_cascade(synth: SynthFile, name: str, target: str) -> Cascade:
         pd = config.get("pd")
         if not isinstance(pd, dict) or "K_angle" not in pd or "K_rate" not in pd:
             raise InputError(f"{where}: the design config has no controllers.pd gains K_angle, K_rate")
-        cascade = Cascade(name, ScalarBlock("K_mu", 0.0, 0.0, 0.0, float(pd["K_angle"]), 0),
-                          ScalarBlock("K_Omega", 0.0, 0.0, 0.0, float(pd["K_rate"]), 0))
+        cascade = Cascade(name, ScalarBlock("K_angle", 0.0, 0.0, 0.0, float(pd["K_angle"]), 0),
+                          ScalarBlock("K_rate", 0.0, 0.0, 0.0, float(pd["K_rate"]), 0))
     elif structure == "structured" and isinstance(cfg, dict):
         blocks = cfg.get("blocks", {})
         outer = [n for n, b in blocks.items() if _expression(b.get("input")) == "e"]
