@@ -93,8 +93,11 @@ def c_header(K: Float32Controller, name: str, provenance: str, input_notes: dict
     nx, nu, ny = K.nx, K.B.shape[1], K.D.shape[0]
     u = test_inputs(nu)
     y = K.run(u)
-    inputs = "\n".join(f" *   u[{i}] = {n}: {input_notes.get(n, '')}" for i, n in enumerate(K.inputs))
-    outputs = "\n".join(f" *   y[{i}] = {n}: {input_notes.get(n, '')}" for i, n in enumerate(K.outputs))
+    def signal(kind: str, i: int, n: str) -> str:
+        return f" *   {kind}[{i}] = {n}" + (f": {input_notes[n]}" if input_notes.get(n) else "")
+
+    inputs = "\n".join(signal("u", i, n) for i, n in enumerate(K.inputs))
+    outputs = "\n".join(signal("y", i, n) for i, n in enumerate(K.outputs))
     return f"""/* {provenance}
  * Discrete controller, sample time {K.dt:.9g} s ({1 / K.dt:.9g} Hz), float32, plain C99. Call {p}_step once
  * per sample: y = C x + D u, then x = A x + B u (output first).

@@ -109,10 +109,11 @@ def reference_discrete(synth: SynthFile, name: str, rate_hz: float) -> tuple[Con
     """The design's discrete controller at ``rate_hz``: synth.json's own at its rate; otherwise Tustin of the
     continuous controller, with poles above the design's residualisation limit residualised first, as
     ``indihinf synth`` does (never a resampled discrete controller)."""
-    stored = synth.controller(name, "discrete", where="--controller")
     dt = 1.0 / rate_hz
-    if stored.dt > 0 and abs(stored.dt - dt) <= 1e-12 * dt:
-        return stored, "the discrete controller of synth.json"
+    if isinstance(synth.entry(name, "--controller").get("discrete"), dict):
+        stored = synth.controller(name, "discrete", where="--controller")
+        if stored.dt > 0 and abs(stored.dt - dt) <= 1e-12 * dt:
+            return stored, "the discrete controller of synth.json"
     K = synth.controller(name, "continuous", where="--controller")
     limit = synth.config.get("controllers", {}).get("full", {}).get("residualize_above_rad_s") or \
         10.0 * 2.0 * math.pi * rate_hz
@@ -144,10 +145,10 @@ def _default_rate(synth: SynthFile, name: str) -> float:
     rate = synth.config.get("discretization", {}).get("rate_hz")
     if rate:
         return float(rate)
-    dt = synth.controller(name, "discrete", where="--controller").dt
-    if dt <= 0:
-        raise InputError(f"--rate-hz: {synth.path} states no sampling rate; give --rate-hz")
-    return 1.0 / dt
+    if not isinstance(synth.entry(name, "--controller").get("discrete"), dict):
+        raise InputError(f"--rate-hz: {synth.path} holds controller '{name}' in continuous time only; give the "
+                         f"autopilot's rate with --rate-hz")
+    return 1.0 / synth.controller(name, "discrete", where="--controller").dt
 
 
 def _paparazzi(synth: SynthFile, name: str, rate_hz: float, identified: Path | None, command_max: float,
@@ -242,7 +243,7 @@ def export_controller(synth_path: Path, name: str, target: str, rate_hz: float |
         text = cheader.json_document(K32, name, {"source": str(synth.path), "controller": name,
                                                   "loop": synth.loop, "reference": reference}, notes)
         replay = cheader.read_json_controller(text)
-    u = check_inputs()[:, :K.D.shape[1]]
+    u = cheader.test_inputs(K.D.shape[1], CHECK_SAMPLES, CHECK_SEED).astype(float)
     y_ref = simulate(K, u)
     check = ExportCheck("all outputs", reference, len(u), _relative(replay.run(u), y_ref))
     return ExportResult(target, name, synth.path, synth.loop, rate, text, (check,))
