@@ -207,6 +207,9 @@ def test_guidance_defect_against_an_independent_closed_loop(designs):
     assert b.Bp != b.Bd
     assert b.max_difference_m > 0.05 and b.as_written.overshoot_percent > b.as_meant.overshoot_percent + 5
     assert defect.exported.max_difference_m == 0.0
+    shown = result.summary()["guidance_defect"]["balanced"]
+    assert shown["as_written"]["overshoot_percent"] == b.as_written.overshoot_percent
+    assert shown["max_difference_m"] == b.max_difference_m
     doc = json.loads(designs["position"].read_text())
     p, sig = doc["plant"], doc["plant"]["signals"]
     r, ye, yr = sig["w"].index("r"), sig["y"].index("e"), sig["y"].index("rate")

@@ -82,6 +82,7 @@ def _c_matrix(M: np.ndarray, rows: int, cols: int) -> str:
 
 
 def c_identifier(name: str) -> str:
+    """A controller name made a C identifier (the header's prefix)."""
     ident = re.sub(r"[^A-Za-z0-9_]", "_", name)
     return ident if re.match(r"[A-Za-z_]", ident) else f"k_{ident}"
 

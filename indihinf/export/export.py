@@ -73,13 +73,11 @@ class ExportResult:
     text: str
     checks: tuple[ExportCheck, ...]
     guidance_defect: paparazzi.GuidanceDefect | None = None
-    notes: tuple[str, ...] = ()
 
     def summary(self) -> dict:
         return {"target": self.target, "controller": self.controller, "source": str(self.source),
                 "loop": self.loop, "rate_hz": self.rate_hz, "checks": [c.summary() for c in self.checks],
-                "guidance_defect": self.guidance_defect.summary() if self.guidance_defect else None,
-                "notes": list(self.notes)}
+                "guidance_defect": self.guidance_defect.summary() if self.guidance_defect else None}
 
 
 def check_inputs(samples: int = CHECK_SAMPLES, seed: int = CHECK_SEED) -> np.ndarray:

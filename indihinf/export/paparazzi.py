@@ -18,7 +18,7 @@ from scipy.signal import cont2discrete
 
 from indihinf.config.identification import IdentifiedFile
 from indihinf.errors import InputError
-from indihinf.export.cascade import FirmwareCascade
+from indihinf.export.cascade import FirmwareCascade, ScalarBlock
 from indihinf.lti.controller import Controller
 from indihinf.synth.synthfile import SynthFile
 
@@ -30,6 +30,7 @@ INDI_SECTION = ("STABILIZATION_ATTITUDE_INDI", "STABILIZATION_INDI_")
 
 
 def number(value: float) -> str:
+    """A define's value: 17 significant digits, so that the double round-trips."""
     return f"{float(value):.16e}"
 
 
@@ -59,6 +60,7 @@ def _section(name: str, prefix: str, defines: list[Define], comments: list[str])
 
 
 def stabilization_section(fw: FirmwareCascade) -> str:
+    """``STABILIZATION_INDI_HINF_{Ap..Dd}`` of the attitude blocks (outer input gain already doubled)."""
     comments = [
         f"outer block {fw.outer.name}: q_x, q_y of the error quaternion (= sin(err/2), rad/2) -> rate setpoint "
         "(rad/s); its B and D carry the factor 2 of q_x ~ phi_err/2",
@@ -70,6 +72,7 @@ def stabilization_section(fw: FirmwareCascade) -> str:
 
 def guidance_section(fw: FirmwareCascade, vertical: FirmwareCascade, vertical_name: str,
                      defect_note: str) -> str:
+    """``GUIDANCE_INDI_HINF_{Ap..Dd}`` (horizontal) and ``{Apz..Ddz}`` (vertical), with the x-axis note."""
     comments = [
         f"horizontal (x and y): {fw.outer.name}: position error (m) -> speed setpoint (m/s); "
         f"{fw.inner.name}: speed error (m/s) -> acceleration setpoint (m/s^2), NED",
@@ -103,8 +106,6 @@ def read_fragment(text: str) -> dict[str, dict[str, float]]:
 
 def cascade_from_defines(values: dict, error_scale: float, dt: float, suffix: str = "") -> FirmwareCascade:
     """The blocks of a parsed fragment section (``read_fragment``), e.g. to fly or replay them."""
-    from indihinf.export.cascade import ScalarBlock
-
     def block(level: str) -> ScalarBlock:
         A, B, C, D = (float(values[f"{m}{level}{suffix}"]) for m in "ABCD")
         return ScalarBlock(level, A, B, C, D, order=int(B != 0.0 or C != 0.0 or A != 0.0), dt=dt)
