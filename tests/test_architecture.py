@@ -34,7 +34,9 @@ def _imports() -> dict[str, set[str]]:
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+                # ``from package import submodule`` depends on the submodule, not on the package's __init__
+                subs = [f"{node.module}.{a.name}" for a in node.names if f"{node.module}.{a.name}" in modules]
+                targets = subs if len(subs) == len(node.names) else [node.module] + subs
             found |= {t for t in targets if t in modules and t != name}
         graph[name] = found
     return graph
@@ -95,6 +97,7 @@ FORBIDDEN = {
     "indihinf.synth": ("indihinf.sim", "indihinf.identify", "indihinf.pipeline", "indihinf.report"),
     "indihinf.sim": ("indihinf.pipeline", "indihinf.report"),
     "indihinf.identify": ("indihinf.synth", "indihinf.pipeline", "indihinf.report"),
+    "indihinf.export": ("indihinf.pipeline", "indihinf.report"),
     "indihinf.report": ("indihinf.pipeline",),
 }
 
