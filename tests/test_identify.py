@@ -114,8 +114,27 @@ def test_measured_rotor_speeds_replace_the_actuator_model(tmp_path):
     r = _identify(path)
     assert r.actuator == "rpm"
     assert r.fit.tau_m_s == pytest.approx(gen.tau_m_s, rel=0.02)
-    assert r.fit.delay_s == pytest.approx(gen.delay_s, abs=0.3e-3)
+    # the command delay comes from the rotor model; the telemetry here is not late, so the rpm lag is ~0
+    assert r.command_delay_s == pytest.approx(gen.delay_s, abs=0.3e-3)
+    assert r.rpm_lag_s == pytest.approx(0.0, abs=0.3e-3)
     assert rel_err(r.fit.G12[:2], gen.G12[:2] / 0.1047) < 0.02
+    # both ways: the command fit runs as well, and agrees on tau_m (no disagreement warning)
+    assert r.other_way.tau_m_s == pytest.approx(gen.tau_m_s, rel=0.02)
+    assert not any("disagrees" in w for w in r.warnings)
+
+
+def test_late_rotor_speed_telemetry_is_a_lag_not_a_command_delay(tmp_path):
+    """Rotor speeds logged 4 samples (8 ms) after the IMU: the lag is estimated on its own, the command delay
+    and G12 stay those of the truth (a lag absorbed into the delay would bias both)."""
+    gen = generate(duration_s=30.0, delay_samples=2, seed=4, rpm_noise=2.0)
+    late = np.vstack([np.repeat(gen.rotor_speeds[:1], 4, axis=0), gen.rotor_speeds[:-4]])
+    import dataclasses
+    path = dataclasses.replace(gen, rotor_speeds=late).write_csv(tmp_path / "late.csv", with_rpm=True)
+    r = _identify(path)
+    assert r.rpm_lag_s == pytest.approx(4 * 0.002, abs=0.3e-3)
+    assert r.command_delay_s == pytest.approx(gen.delay_s, abs=0.3e-3)
+    assert r.fit.tau_m_s == pytest.approx(gen.tau_m_s, rel=0.02)
+    assert rel_err(r.fit.G12[:2], gen.G12[:2]) < 0.02
 
 
 def test_dropped_nan_rows_split_the_log_into_segments(tmp_path):
@@ -208,7 +227,10 @@ def test_round_trip_through_the_simulator_recovers_tau_m_and_G12(flight_log, tmp
     assert rel_err(doc["G12"], G12) < 0.05
     for row in range(3):
         assert rel_err(doc["G12"][row], G12[row]) < 0.02
-    assert doc["fit_percent"]["p_dot"] > 90 and doc["warnings"] == []
+    # the a_z row is judged like p, q, r: its fit (about 44 %, thrust nonlinearity and accelerometer noise) is
+    # below min_fit_percent, and that is the only warning
+    assert doc["fit_percent"]["p_dot"] > 90 and doc["fit_percent"]["a_z"] < 50
+    assert len(doc["warnings"]) == 1 and "a_z" in doc["warnings"][0] and "p_dot" not in doc["warnings"][0]
     import hashlib
 
     assert doc["source"]["sha256"] == hashlib.sha256(log.read_bytes()).hexdigest() and doc["sample_rate_hz"] == 500.0

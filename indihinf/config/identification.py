@@ -33,6 +33,12 @@ class IdentifyConfig(_Versioned):
     block_s: Positive = Field(0.4, description="block length of the autocorrelation-robust covariance, s")
     min_fit_percent: Annotated[float, Field(ge=0, lt=100)] = Field(
         50.0, description="fit of p_dot, q_dot or r_dot below which the log counts as poorly excited, %")
+    segments: Literal["auto", "whole"] = Field(
+        "auto", description="'auto': fit the excitation segments found in the commands (a log excited throughout "
+                            "is fitted whole); 'whole': every sample of the window")
+    actuator: Literal["auto", "model", "rpm"] = Field(
+        "auto", description="'rpm': regress on the measured rotor speeds (tau_m from rpm = k A(s) u + c, and the "
+                            "command fit for comparison); 'model': commands through A(s); 'auto': rpm where logged")
     max_condition: Positive = Field(
         100.0, description="condition number of the regression above which the log counts as poorly excited")
 

@@ -1,25 +1,21 @@
-"""Reading a flight log for ``indihinf identify``: columns, units, sampling, gaps and time windows.
+"""A flight log for ``indihinf identify``: the checks every format shares (units, sampling, gaps, body frame,
+IMU mounting, time windows), turning a reader's raw channels into a uniformly sampled ``FlightLog``.
 
-The log is a CSV file with a header: ``t`` (s), ``p q r`` (rad/s, body rates), ``az`` (m/s^2, body-z specific
-force, NED: about -9.81 in hover), ``u1..u4`` (motor commands in any consistent unit; the identified G12 is
-per that unit), optionally ``rpm1..rpm4`` (measured rotor speeds, any unit). Extra columns are ignored.
-
-Every check names the column, the row (1-based, the header is row 1) or the time stamp, and the fix.
+The readers (``indihinf.identify.readers``: CSV, Betaflight/INDIflight blackbox, PX4 ULog) only decode their
+format into ``Channels``: time in s, body rates in rad/s, specific force in m/s^2 (in the log's own body frame),
+motor commands and optionally rotor speeds, with the name each signal has in the file. Every check here names
+that field (the CSV column, the blackbox field, the ULog topic field), its row or time, and the fix.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from indihinf.errors import InputError
-
-REQUIRED = ("t", "p", "q", "r", "az", "u1", "u2", "u3", "u4")
-ROTOR_SPEEDS = ("rpm1", "rpm2", "rpm3", "rpm4")
 
 # Plausibility bounds that expose a wrong unit, not a bad flight: 35 rad/s is 2000 deg/s, the largest range
 # of common MEMS gyros, so larger rates are almost surely deg/s; a hovering NED body-z specific force is -g.
@@ -31,17 +27,51 @@ JITTER_TOLERANCE = 0.05
 GAP_FACTOR = 1.5
 # Sample periods of flight logs (10 Hz to 100 kHz): outside, the time column is not in seconds.
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-5, 0.1
+# A hovering multirotor's specific force points along its thrust axis (body -z in FRD) up to the hover tilt
+# (a few degrees in wind). An accelerometer whose hover direction is farther off is mounted rotated: its az is
+# then only a part of the thrust, and its rates are mixed between the axes.
+MAX_THRUST_AXIS_ANGLE_DEG = 15.0
+FRAMES = ("auto", "frd", "flu")
+
+
+@dataclass(frozen=True)
+class Channels:
+    """What a reader decodes, before any check: SI units, the log's own body frame, one row per sample.
+
+    ``names`` maps the signals (``t``, ``p``, ``q``, ``r``, ``ax``, ``ay``, ``az``, ``u1``.., ``rpm1``..) to
+    their names in the file; ``rows`` are the file's row (CSV line) or frame numbers of the samples.
+    """
+
+    t: np.ndarray                      # (N,) s
+    rates: np.ndarray                  # (N, 3) rad/s
+    az: np.ndarray                     # (N,) m/s^2, the log's body z
+    commands: np.ndarray               # (N, M)
+    rotor_speeds: np.ndarray | None    # (N, M) or None
+    rows: np.ndarray                   # (N,) for messages
+    names: dict[str, str]
+    fmt: str
+    source: str
+    sha256: str
+    frame: str                         # "frd", "flu", or "auto" (the reader cannot tell)
+    command_unit: str
+    rotor_speed_unit: str | None = None
+    acc_xy: np.ndarray | None = None   # (N, 2) m/s^2 where the log has the whole specific force
+    row_label: str = "row"
+    field_label: str = "column"
+    notes: tuple[str, ...] = ()
+    uniform: bool = False              # the reader already put every signal on one uniform grid
 
 
 @dataclass(frozen=True)
 class FlightLog:
-    """A uniformly sampled log, cut into contiguous segments (a dropped NaN row splits the log there)."""
+    """A uniformly sampled log in the FRD body frame, cut into contiguous segments (a dropped row or a gap
+    splits the log there). ``commands`` and ``rotor_speeds`` have one column per motor."""
 
     t: np.ndarray              # (N,) s
-    rates: np.ndarray          # (N, 3) rad/s, p q r
-    az: np.ndarray             # (N,) m/s^2
-    commands: np.ndarray       # (N, 4) command units
-    rotor_speeds: np.ndarray | None  # (N, 4) or None
+    rates: np.ndarray          # (N, 3) rad/s, p q r (FRD)
+    az: np.ndarray             # (N,) m/s^2 (FRD: about -g in hover)
+    commands: np.ndarray       # (N, M) command units
+    rotor_speeds: np.ndarray | None  # (N, M) or None
     segments: tuple[tuple[int, int], ...]  # [start, stop) row ranges of contiguous samples
     sample_time_s: float
     source: str
@@ -49,6 +79,14 @@ class FlightLog:
     rows_read: int
     rows_dropped: int
     resampled: bool
+    fmt: str = "csv"
+    frame: str = "FRD"
+    command_unit: str = "the log's motor command unit"
+    rotor_speed_unit: str | None = None
+    motor_names: tuple[str, ...] = ("u1", "u2", "u3", "u4")
+    rotor_names: tuple[str, ...] = ("rpm1", "rpm2", "rpm3", "rpm4")
+    field_names: dict = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
     @property
     def sample_rate_hz(self) -> float:
@@ -62,101 +100,61 @@ class FlightLog:
     def window_s(self) -> tuple[float, float]:
         return float(self.t[0]), float(self.t[-1])
 
+    @property
+    def n_motors(self) -> int:
+        return self.commands.shape[1]
 
-def _read_table(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, str]:
-    """The used columns (required, and rpm1..rpm4 if all four are there), their data, and the file line of each
-    data row (1-based, for messages)."""
-    if not path.is_file():
-        raise InputError(f"{path}: no such file")
-    raw = path.read_bytes()
-    lines = raw.decode("utf-8-sig", errors="replace").splitlines()  # utf-8-sig: a spreadsheet's BOM
-    if not lines or not lines[0].strip():
-        raise InputError(f"{path}: empty file (expected a header line with {', '.join(REQUIRED)})")
-    header = [h.strip().strip('"').strip("'").strip() for h in lines[0].split(",")]
-    duplicated = sorted({h for h in header if header.count(h) > 1 and h in REQUIRED + ROTOR_SPEEDS})
-    if duplicated:
-        raise InputError(f"{path}: column(s) {', '.join(duplicated)} appear more than once in the header")
-    missing = [c for c in REQUIRED if c not in header]
-    if missing:
-        raise InputError(f"{path}: missing column(s) {', '.join(missing)} (the header has {', '.join(header)}; "
-                         f"required: {', '.join(REQUIRED)})")
-    rpm = [c for c in ROTOR_SPEEDS if c in header]
-    if rpm and len(rpm) < 4:
-        raise InputError(f"{path}: {', '.join(rpm)} present but {', '.join(c for c in ROTOR_SPEEDS if c not in rpm)} "
-                         f"missing; give all four rotor speeds or none")
-    used = REQUIRED + (ROTOR_SPEEDS if rpm else ())
-    columns = [header.index(c) for c in used]
-    numbered = [(i + 1, line) for i, line in enumerate(lines) if i > 0 and line.strip()]
-    if not numbered:
-        raise InputError(f"{path}: no data rows after the header")
-    body = [line for _, line in numbered]
-    try:  # the fast path; the slow one below only finds the field to name
-        data = np.loadtxt(body, delimiter=",", ndmin=2, usecols=columns)
-    except ValueError as exc:
-        _name_bad_field(path, header, numbered, columns)
-        raise InputError(f"{path}: cannot read the numbers ({exc})") from None
-    return used, data, np.array([n for n, _ in numbered]), hashlib.sha256(raw).hexdigest()
+    def field(self, name: str) -> str:
+        """The file's name of a signal (``p``, ``az``, ``u1``..), for messages."""
+        return self.field_names.get(name, name)
 
 
-def _name_bad_field(path: Path, header: list[str], numbered: list[tuple[int, str]], columns: list[int]) -> None:
-    for lineno, line in numbered:
-        fields = line.split(",")
-        if len(fields) <= max(columns):
-            raise InputError(f"{path}: row {lineno} has {len(fields)} fields, the header has {len(header)}")
-        for j in columns:
-            try:
-                float(fields[j])
-            except ValueError:
-                raise InputError(f"{path}: row {lineno}, column '{header[j]}': {fields[j].strip()!r} is not a "
-                                 f"number") from None
+def _label(ch: Channels, name: str) -> str:
+    return f"{ch.field_label} '{ch.names.get(name, name)}'"
 
 
-def _check_units(path: Path, rates: np.ndarray, az: np.ndarray) -> None:
+def _check_units(ch: Channels, rates: np.ndarray, az: np.ndarray) -> None:
     for k, name in enumerate("pqr"):
         peak = float(np.max(np.abs(rates[:, k])))
         if peak > MAX_RATE_RAD_S:
-            raise InputError(f"{path}: column '{name}' reaches {peak:.4g}, beyond any body rate in rad/s "
+            raise InputError(f"{ch.source}: {_label(ch, name)} reaches {peak:.4g}, beyond any body rate in rad/s "
                              f"({MAX_RATE_RAD_S:g} rad/s = 2000 deg/s); is it in deg/s? Multiply by pi/180")
     median = float(np.median(az))
     lo, hi = HOVER_AZ_RANGE_M_S2
     if lo <= median <= hi:
         return
     if -hi <= median <= -lo:
-        hint = "positive up: negate it (NED body z points down, so az is about -9.81 in hover)"
+        hint = ("positive up: negate it (NED body z points down, so az is about -9.81 in hover), or pass "
+                "--frame flu if the whole log is FLU")
     elif 0.3 < abs(median) < 2.0:
         hint = "in g? multiply by -9.81 (or 9.81) for m/s^2, NED"
     else:
         hint = "expected m/s^2, NED (about -9.81 in hover)"
-    raise InputError(f"{path}: column 'az' has median {median:.4g}; {hint}")
+    raise InputError(f"{ch.source}: {_label(ch, 'az')} has median {median:.4g}; {hint}")
 
 
 def _segments_without(bad: np.ndarray) -> list[tuple[int, int]]:
     """[start, stop) ranges of the rows that are not ``bad``."""
-    segments, start = [], None
-    for i, is_bad in enumerate(np.append(bad, True)):
-        if not is_bad and start is None:
-            start = i
-        elif is_bad and start is not None:
-            segments.append((start, i))
-            start = None
-    return segments
+    edges = np.flatnonzero(np.diff(np.concatenate([[1], bad.astype(np.int8), [1]])))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
-def _check_sampling(path: Path, t: np.ndarray, rows: np.ndarray, resample: bool):
+def _check_sampling(ch: Channels, t: np.ndarray, rows: np.ndarray, resample: bool):
     """The uniform time grid of the log: the log's own, or (``resample``) a grid at the mean period of its regular
     steps, with the grid points inside a gap (a step over GAP_FACTOR periods) marked as missing."""
+    path, tname, rl = ch.source, _label(ch, "t"), ch.row_label
     if t.size < 3:
         raise InputError(f"{path}: {t.size} samples, far too short to identify anything")
     dt = np.diff(t)
     backwards = np.flatnonzero(dt <= 0)
     if backwards.size:
         i = backwards[0]
-        raise InputError(f"{path}: column 't' must increase; row {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
-                         f"t = {t[i]:.6g} s (row {rows[i]})")
+        raise InputError(f"{path}: {tname} must increase; {rl} {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
+                         f"t = {t[i]:.6g} s ({rl} {rows[i]})")
     period = float(np.median(dt))
     if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
         hint = "is t in ms or us? it must be in s" if period > MAX_PERIOD_S else "is t in s?"
-        raise InputError(f"{path}: column 't' steps by {period:.6g} (median), not a flight log's sample period in s "
+        raise InputError(f"{path}: {tname} steps by {period:.6g} (median), not a flight log's sample period in s "
                          f"({MIN_PERIOD_S:g} to {MAX_PERIOD_S:g} s); {hint}")
     irregular = np.flatnonzero(np.abs(dt - period) > JITTER_TOLERANCE * period)
     if irregular.size == 0:
@@ -176,18 +174,82 @@ def _check_sampling(path: Path, t: np.ndarray, rows: np.ndarray, resample: bool)
     return grid, period, in_gap
 
 
-def read_log(path: Path, t_from: float | None = None, t_to: float | None = None, *, drop_nan: bool = False,
-             resample: bool = False) -> FlightLog:
-    """Read, check and window a flight log. ``drop_nan`` drops non-finite rows and splits the log there;
-    ``resample`` interpolates a jittered log onto a uniform grid at its mean period (gaps are split, not
-    bridged)."""
-    path = Path(path)
-    used, table, rows, digest = _read_table(path)
-    rows_read = table.shape[0]
+def rotation_matrix(roll_pitch_yaw_deg: tuple[float, float, float]) -> np.ndarray:
+    """Body-from-IMU rotation of Z-Y-X Euler angles (yaw, then pitch, then roll), degrees."""
+    r, p, y = np.radians(roll_pitch_yaw_deg)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _to_frd(ch: Channels, table: np.ndarray, good: np.ndarray, frame: str,
+            imu_rotation: tuple[float, float, float] | None) -> tuple[np.ndarray, str, list[str]]:
+    """Rotate the IMU columns of ``table`` (t, p, q, r, ax, ay, az, ...) into FRD; returns the frame's
+    description and notes. FLU (INDIflight's older logs) differs from FRD by negating y and z."""
+    notes = []
+    has_xy = ch.acc_xy is not None
+    chosen = frame if frame != "auto" else ch.frame
+    if chosen == "auto":  # the hover specific force points up the thrust axis: -z in FRD, +z in FLU
+        chosen = "flu" if np.median(table[good, 6]) > 0 else "frd"
+        notes.append(f"body frame {chosen.upper()} detected from the hover specific force (median "
+                     f"{np.median(table[good, 6]):.3g} m/s^2 along the log's z)")
+    if chosen == "flu":
+        table[:, [2, 3, 5, 6]] *= -1
+    described = "FRD" if chosen == "frd" else "FRD (converted from the log's FLU: y and z negated)"
+    if imu_rotation is not None:
+        if not has_xy:
+            raise InputError(f"{ch.source}: --imu-rotation needs the whole specific force; the log has only "
+                             f"{_label(ch, 'az')} (add ax and ay)")
+        R = rotation_matrix(imu_rotation)
+        table[:, 1:4] = table[:, 1:4] @ R.T
+        table[:, 4:7] = table[:, 4:7] @ R.T
+        described += f", IMU rotated by roll/pitch/yaw {', '.join(f'{a:g}' for a in imu_rotation)} deg"
+    if has_xy:
+        f = np.median(table[good, 4:7], axis=0)
+        angle = math.degrees(math.acos(min(1.0, max(-1.0, -f[2] / (np.linalg.norm(f) + 1e-300)))))
+        if angle > MAX_THRUST_AXIS_ANGLE_DEG:
+            raise InputError(f"{ch.source}: the accelerometer's hover specific force ({', '.join(f'{v:.3g}' for v in f)} "
+                             f"m/s^2, FRD) is {angle:.1f} deg from the thrust axis (body z; at most "
+                             f"{MAX_THRUST_AXIS_ANGLE_DEG:g} deg allowed): the IMU is mounted rotated; pass "
+                             f"--imu-rotation ROLL,PITCH,YAW (deg, body from IMU) or fix the log")
+        notes.append(f"hover specific force {angle:.1f} deg from the thrust axis")
+    return table, described, notes
+
+
+def build_log(ch: Channels, t_from: float | None = None, t_to: float | None = None, *, drop_nan: bool = False,
+              resample: bool = False, frame: str = "auto",
+              imu_rotation: tuple[float, float, float] | None = None, rows_read: int | None = None) -> FlightLog:
+    """Check and window decoded channels into a FlightLog (FRD, uniform time grid, segments).
+
+    Parameters
+    ----------
+    ch : the reader's channels.
+    t_from, t_to : time window, s (None: the log's ends).
+    drop_nan : drop non-finite rows and split the log there (else they are an error).
+    resample : interpolate a jittered log onto a uniform grid at its mean period (gaps are split, not bridged).
+    frame : ``auto`` (the reader's frame, or detected from the hover specific force), ``frd`` or ``flu``.
+    imu_rotation : body-from-IMU roll, pitch, yaw in degrees, applied after the frame conversion.
+
+    Returns
+    -------
+    FlightLog
+    """
+    if frame not in FRAMES:
+        raise InputError(f"--frame {frame!r}: give one of {', '.join(FRAMES)}")
+    M = ch.commands.shape[1]
+    has_rpm = ch.rotor_speeds is not None
+    acc_xy = ch.acc_xy if ch.acc_xy is not None else np.zeros((ch.t.size, 2))
+    table = np.column_stack([ch.t, ch.rates, acc_xy, ch.az, ch.commands] + ([ch.rotor_speeds] if has_rpm else []))
+    used = (["t", "p", "q", "r", "ax", "ay", "az"] + [f"u{j + 1}" for j in range(M)]
+            + ([f"rpm{j + 1}" for j in range(M)] if has_rpm else []))
+    rows = ch.rows
+    rows_read = table.shape[0] if rows_read is None else rows_read
     t = table[:, 0]
     if not np.all(np.isfinite(t)):
         i = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise InputError(f"{path}: column 't' is not finite at row {rows[i]}; time stamps cannot be dropped")
+        raise InputError(f"{ch.source}: {_label(ch, 't')} is not finite at {ch.row_label} {rows[i]}; time stamps "
+                         f"cannot be dropped")
 
     if t_from is not None and t_to is not None and t_to <= t_from:
         raise InputError(f"--from {t_from:g} s must be before --to {t_to:g} s")
@@ -195,7 +257,7 @@ def read_log(path: Path, t_from: float | None = None, t_to: float | None = None,
     hi = t[-1] if t_to is None else t_to
     inside = (t >= lo) & (t <= hi)
     if not inside.any():
-        raise InputError(f"{path}: no samples between {lo:g} s and {hi:g} s (the log covers {t[0]:.6g} s to "
+        raise InputError(f"{ch.source}: no samples between {lo:g} s and {hi:g} s (the log covers {t[0]:.6g} s to "
                          f"{t[-1]:.6g} s)")
     table, rows = table[inside], rows[inside]
 
@@ -203,27 +265,58 @@ def read_log(path: Path, t_from: float | None = None, t_to: float | None = None,
     bad = ~finite.all(axis=1)
     if bad.any() and not drop_nan:
         i = int(np.flatnonzero(bad)[0])
-        cols = [used[j] for j in np.flatnonzero(~finite[i])]
-        raise InputError(f"{path}: NaN or inf in {bad.sum()} row(s), first at row {rows[i]} (t = {table[i, 0]:.6g} "
-                         f"s, column {', '.join(cols)}); pass --drop-nan to drop those rows and split the log there")
+        cols = [ch.names.get(used[j], used[j]) for j in np.flatnonzero(~finite[i])]
+        raise InputError(f"{ch.source}: NaN or inf in {bad.sum()} {ch.row_label}(s), first at {ch.row_label} "
+                         f"{rows[i]} (t = {table[i, 0]:.6g} s, {ch.field_label} {', '.join(cols)}); pass --drop-nan "
+                         f"to drop those {ch.row_label}s and split the log there")
     if bad.all():
-        empty = [used[j] for j in range(len(used)) if not finite[:, j].any()]
-        raise InputError(f"{path}: no finite rows left to fit" + (f" (column {', '.join(empty)} is NaN or inf in "
-                                                                   f"every row)" if empty else ""))
+        empty = [ch.names.get(used[j], used[j]) for j in range(len(used)) if not finite[:, j].any()]
+        raise InputError(f"{ch.source}: no finite {ch.row_label}s left to fit" + (
+            f" ({ch.field_label} {', '.join(empty)} is NaN or inf in every {ch.row_label})" if empty else ""))
 
     t = table[:, 0]
-    grid, period, in_gap = _check_sampling(path, t, rows, resample)
+    if ch.uniform:
+        grid, period, in_gap = t, float(np.mean(np.diff(t))), None
+    else:
+        grid, period, in_gap = _check_sampling(ch, t, rows, resample)
     resampled = in_gap is not None
     if resampled:
         keep = ~bad
         table = np.column_stack([grid] + [np.interp(grid, t[keep], table[keep, j]) for j in range(1, len(used))])
         # neither a dropped row nor a gap is bridged by interpolation: the grid points there stay missing
         bad = (np.interp(grid, t, bad.astype(float)) > 0) | in_gap
-    segments = tuple(_segments_without(bad))
     good = ~bad
-    _check_units(path, table[good, 1:4], table[good, 4])
-    has_rpm = len(used) > len(REQUIRED)
+    table, frame_text, notes = _to_frd(ch, table, good, frame, imu_rotation)
+    _check_units(ch, table[good, 1:4], table[good, 6])
+    segments = tuple(_segments_without(bad))
     return FlightLog(
-        t=table[:, 0], rates=table[:, 1:4], az=table[:, 4], commands=table[:, 5:9],
-        rotor_speeds=table[:, 9:13] if has_rpm else None, segments=segments, sample_time_s=period,
-        source=path.name, sha256=digest, rows_read=rows_read, rows_dropped=int(bad.sum()), resampled=resampled)
+        t=table[:, 0], rates=table[:, 1:4], az=table[:, 6], commands=table[:, 7:7 + M],
+        rotor_speeds=table[:, 7 + M:7 + 2 * M] if has_rpm else None, segments=segments, sample_time_s=period,
+        source=ch.source, sha256=ch.sha256, rows_read=rows_read, rows_dropped=int(bad.sum()), resampled=resampled,
+        fmt=ch.fmt, frame=frame_text, command_unit=ch.command_unit, rotor_speed_unit=ch.rotor_speed_unit,
+        motor_names=tuple(ch.names.get(f"u{j + 1}", f"u{j + 1}") for j in range(M)),
+        rotor_names=tuple(ch.names.get(f"rpm{j + 1}", f"rpm{j + 1}") for j in range(M)),
+        field_names=dict(ch.names), notes=ch.notes + tuple(notes))
+
+
+def read_log(path: Path, t_from: float | None = None, t_to: float | None = None, *, drop_nan: bool = False,
+             resample: bool = False, fmt: str | None = None, frame: str = "auto",
+             imu_rotation: tuple[float, float, float] | None = None, min_rate_hz: float = 0.0) -> FlightLog:
+    """Read, check and window a flight log of any supported format (chosen from the file, or ``fmt``).
+
+    Parameters
+    ----------
+    path : the log file (.csv, blackbox .BFL/.BBL, PX4 .ulg).
+    t_from, t_to, drop_nan, resample, frame, imu_rotation : see ``build_log``.
+    fmt : ``csv``, ``blackbox`` or ``ulog`` (None: from the suffix and the first bytes).
+    min_rate_hz : topics of multi-rate formats (ULog) logged slower than this are refused.
+
+    Returns
+    -------
+    FlightLog
+    """
+    from indihinf.identify.readers import read_channels
+
+    ch = read_channels(Path(path), fmt, min_rate_hz=min_rate_hz)
+    return build_log(ch, t_from, t_to, drop_nan=drop_nan, resample=resample, frame=frame,
+                     imu_rotation=imu_rotation)

@@ -1,8 +1,8 @@
 """Control effectiveness G12 and actuator time constant tau_m from a flight log (paper Sec. V-A, eqs. 22-24).
 
-The model (eq. 22 with the actuator model of eq. 23), at the log's sample time T:
+The model (eq. 22 with the actuator model of eq. 23), at the log's sample time T, for M motors:
 
-    y_k = G1 dw_k + G2 T dw'_k,    G12 = G1 + G2,
+    y_k = G1 dw_k + G2 T dw'_k,    G12 = G1 + G2  (4 x M),
     y   = increments of [p_dot_f, q_dot_f, r_dot_f, az_f],  dw = increments of H(s) A(s) u  (or H(s) rpm),
     dw' = increments of s H(s) A(s) u  (T dw' is eq. (22)'s dw_k - dw_{k-1} without its half-sample lag),
 
@@ -17,18 +17,26 @@ Method, better than a generic fmincon over 17 variables:
   squares and only (tau_m, D) are searched: a grid over the bounds (the global optimum up to the grid), then
   Nelder-Mead from the best grid point. The objective is the concentrated Gaussian likelihood sum_i log RSS_i,
   which does not depend on the outputs' units (the paper's ||y - y_hat|| would weight rad/s^2 against m/s^2).
-* The LTI operations commute, so H(s) and the increments are applied to the commands once, and each trial
-  (tau_m, D) costs one first-order recursion.
+* The LTI operations commute, so H(s) and the increments are applied to the commands once; each trial tau_m
+  costs one first-order recursion, and every delay of the grid at that tau_m is a shift of it (the fractional
+  part of the delay blends two neighbouring shifts, which is exact for held commands).
 * Each segment's filters start at the steady state of its first sample, and its first ``startup_s`` are left
-  out of the fit, so the filter transients do not bias it.
-* Standard errors from the sandwich covariance of the whole parameter vector (tau_m, D, G1, G2), with the
-  score summed over blocks of ``block_s``, since filtered residuals are strongly autocorrelated.
+  out of the fit, so the filter transients do not bias it. Only the excitation segments are fitted (see
+  ``indihinf.identify.segments``); the filters run through the whole log.
+* With measured rotor speeds the regressor is H(s) rpm advanced by the telemetry lag (the rotor-speed
+  telemetry reaches the log later than the IMU), searched like the command delay; tau_m and the command delay
+  come from the rotor model rpm = k A(s) u + c, and the command fit is run as well for comparison.
+* Two kinds of interval: statistical (the sandwich covariance with the score summed over blocks of
+  ``block_s``, since filtered residuals are strongly autocorrelated), and between-parts (a leave-one-part-out
+  jackknife over the excitation segments or contiguous parts of the fit, which sees what changes from one part
+  of the flight to another). The reported interval is the wider of the two, per parameter.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -37,6 +45,7 @@ from scipy import linalg, optimize, signal, stats
 from indihinf.config.identification import IdentifyConfig
 from indihinf.errors import InputError
 from indihinf.identify.log import FlightLog
+from indihinf.identify.segments import excitation_segments, fit_parts
 
 OUTPUTS = ("p_dot", "q_dot", "r_dot", "a_z")
 OUTPUT_UNITS = ("rad/s^2", "rad/s^2", "rad/s^2", "m/s^2")
@@ -50,7 +59,8 @@ UNEXCITED_CONDITION = 1e6
 
 @dataclass(frozen=True)
 class Fit:
-    """The least-squares fit at one (tau_m, delay); rows of ``G1`` and ``G2`` are ``OUTPUTS``."""
+    """The least-squares fit at one (tau_m, delay); rows of ``G1`` and ``G2`` are ``OUTPUTS``, columns motors.
+    ``delay_s`` is the command delay (command mode) or the rotor-speed telemetry lag (rpm mode)."""
 
     tau_m_s: float
     delay_s: float
@@ -62,6 +72,27 @@ class Fit:
     @property
     def G12(self) -> np.ndarray:
         return self.G1 + self.G2
+
+
+@dataclass(frozen=True)
+class Spread:
+    """Leave-one-part-out jackknife standard errors (``None`` where too few parts could be left out)."""
+
+    kind: str                 # what the parts are
+    parts: int
+    tau_m_s: float | None
+    G12: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class OtherWay:
+    """The command-mode fit of a log with rotor speeds, for the comparison of tau_m."""
+
+    tau_m_s: float
+    tau_m_interval_s: tuple[float, float]
+    delay_s: float
+    G12: np.ndarray
+    fit_percent: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -86,10 +117,31 @@ class Identification:
     evaluations: int
     warnings: tuple[str, ...]
     config: IdentifyConfig
+    segments_s: tuple[tuple[float, float], ...] = ()   # the time ranges fitted
+    spread: Spread | None = None
+    command_delay_s: float = 0.0                       # command -> rotor delay (both modes)
+    rpm_lag_s: float | None = None                     # rotor-speed telemetry lag behind the IMU (rpm mode)
+    rotor_tau_m_se_s: float | None = None              # rpm mode: jackknife s.e. of the rotor model's tau_m
+    other_way: OtherWay | None = None
+    motor_names: tuple[str, ...] = field(default=("u1", "u2", "u3", "u4"))
 
     def interval(self, value, se):
         z = stats.norm.ppf(0.5 + self.interval_level / 2)
         return np.asarray(value) - z * np.asarray(se), np.asarray(value) + z * np.asarray(se)
+
+    @property
+    def tau_m_interval_se_s(self) -> float:
+        """The s.e. behind the reported tau_m interval: the wider of the statistical and the between-parts."""
+        if self.actuator == "rpm":
+            return math.nan if self.rotor_tau_m_se_s is None else self.rotor_tau_m_se_s
+        jack = self.spread.tau_m_s if self.spread is not None and self.spread.tau_m_s is not None else 0.0
+        return max(self.tau_m_se_s, jack)
+
+    @property
+    def G12_interval_se(self) -> np.ndarray:
+        if self.spread is None or self.spread.G12 is None:
+            return self.G12_se
+        return np.maximum(self.G12_se, self.spread.G12)
 
 
 def _filter_matrices(cfg: IdentifyConfig, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -130,21 +182,36 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
     return shifted
 
 
-class _Problem:
-    """The fit rows of a log and the command increments, prepared once for the search over (tau_m, delay)."""
+def _split(delay_s: float, T: float) -> tuple[int, float]:
+    m = int(math.floor(delay_s / T + 1e-9))
+    return m, min(max(delay_s / T - m, 0.0), 1.0)
 
-    def __init__(self, log: FlightLog, cfg: IdentifyConfig):
+
+class _Problem:
+    """The fit rows of a log and the drive increments, prepared once for the search over (tau_m, delay).
+
+    ``actuator`` is "model" (commands through A(s) with a command delay) or "rpm" (rotor speeds advanced by the
+    telemetry lag); ``select`` marks the log rows to fit (the excitation segments), None for all."""
+
+    def __init__(self, log: FlightLog, cfg: IdentifyConfig, actuator: str, select: np.ndarray | None = None):
         T = log.sample_time_s
-        self.T, self.cfg = T, cfg
+        self.T, self.cfg, self.actuator = T, cfg, actuator
+        self.M = log.n_motors
+        self.names = log.rotor_names if actuator == "rpm" else log.motor_names
         h_y, h_ydot, den = _filter_matrices(cfg, T)
         wn, zeta = cfg.filter.omega_n_rad_s, cfg.filter.zeta
         startup = cfg.startup_s or 5 * max(1 / (zeta * wn), cfg.tau_m_bounds_s[1])
         self.startup_samples = int(math.ceil(startup / T))
-        self.actuator = "rpm" if log.rotor_speeds is not None else "model"
-        drive = log.rotor_speeds if log.rotor_speeds is not None else log.commands
+        # in rpm mode the regressor looks ahead by the lag: the last samples of a segment have no future
+        self.lookahead = int(math.ceil(cfg.delay_max_s / T)) + 2 if actuator == "rpm" else 0
+        drive = log.rotor_speeds if actuator == "rpm" else log.commands
         self.segments, ys, ts = [], [], []
         for start, stop in log.segments:
-            if stop - start <= self.startup_samples + 2:
+            n_inc = stop - start - 1
+            idx = np.arange(self.startup_samples, n_inc - self.lookahead)
+            if select is not None:
+                idx = idx[select[start + 1 + idx]]  # increment k ends at sample k + 1
+            if idx.size < 3:
                 continue
             sl = slice(start, stop)
             # eq. (22): increments between consecutive samples of the filtered signals
@@ -155,12 +222,13 @@ class _Problem:
             # signals (contiguous along time, where lfilter is fastest)
             filtered = np.hstack([_lfilter_steady(h_y, den, drive[sl]), T * _lfilter_steady(h_ydot, den, drive[sl])])
             du = np.ascontiguousarray(np.diff(filtered, axis=0).T)
-            keep = slice(self.startup_samples, None)
+            contiguous = idx[-1] - idx[0] + 1 == idx.size
+            keep = slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx
             self.segments.append((du, keep))
             ys.append(np.diff(outputs, axis=0)[keep])
             ts.append(log.t[sl][1:][keep])
-        if not ys or sum(len(y) for y in ys) * T < cfg.min_duration_s:
-            usable = sum(len(y) for y in ys) * T
+        usable = sum(len(y) for y in ys) * T
+        if not ys or usable < cfg.min_duration_s:
             raise InputError(f"{log.source}: too short: {usable:.3g} s usable after the filter start-up "
                              f"({self.startup_samples * T:.3g} s per segment), need at least "
                              f"{cfg.min_duration_s:g} s (min_duration_s)")
@@ -171,12 +239,13 @@ class _Problem:
         self.yy = np.sum(self.Y ** 2, axis=0)
         self._check_excited(log)
         self.evaluations = 0
+        self._cache: tuple[float, list[np.ndarray]] | None = None
 
     def _check_finite(self, log: FlightLog, drive: np.ndarray) -> None:
         """An absurd value (1e200 in one row) overflows the regression: name its column, time and value."""
-        signals = {"p": log.rates[:, 0], "q": log.rates[:, 1], "r": log.rates[:, 2], "az": log.az}
-        names = ROTOR_NAMES if self.actuator == "rpm" else COMMAND_NAMES
-        signals.update({n: drive[:, j] for j, n in enumerate(names)})
+        signals = {log.field(n): log.rates[:, k] for k, n in enumerate("pqr")}
+        signals[log.field("az")] = log.az
+        signals.update({n: drive[:, j] for j, n in enumerate(self.names)})
         with np.errstate(over="ignore", invalid="ignore"):  # the regression squares the signals
             finite = np.isfinite(np.sum(self.Y ** 2)) and all(np.isfinite(np.sum(d ** 2)) for d, _ in self.segments)
         if finite:
@@ -189,46 +258,70 @@ class _Problem:
     def _check_excited(self, log: FlightLog) -> None:
         for i, name in enumerate(("p", "q", "r", "az")):
             if not np.any(self.Y[:, i]):
-                raise InputError(f"{log.source}: column '{name}' does not change; nothing to identify from it")
-        du = np.hstack([d[:4, keep] for d, keep in self.segments]).T
-        names = ROTOR_NAMES if self.actuator == "rpm" else COMMAND_NAMES
-        for j in range(4):
+                raise InputError(f"{log.source}: column '{log.field(name)}' does not change; nothing to identify "
+                                 f"from it")
+        du = np.hstack([d[:self.M, keep] for d, keep in self.segments]).T
+        for j in range(self.M):
             if not np.any(du[:, j]):
-                raise InputError(f"{log.source}: column '{names[j]}' does not change; the log is not excited")
+                raise InputError(f"{log.source}: column '{self.names[j]}' does not change; the log is not excited")
+
+    def _recursions(self, tau_m_s: float) -> list[np.ndarray]:
+        """w = du / (1 - phi z^-1) per segment; every delay at this tau_m is a blend of two shifts of it."""
+        if self._cache is None or self._cache[0] != tau_m_s:
+            phi = math.exp(-self.T / tau_m_s)
+            self._cache = (tau_m_s, [signal.lfilter([1.0], [1.0, -phi], du, axis=-1) for du, _ in self.segments])
+        return self._cache[1]
+
+    @staticmethod
+    def _rows(keep, shift: int) -> slice | np.ndarray:
+        return slice(keep.start + shift, keep.stop + shift) if isinstance(keep, slice) else keep + shift
 
     def regressors_t(self, tau_m_s: float, delay_s: float) -> np.ndarray:
-        """(8, n) on the fit rows: the increments dw of the filtered actuator state (rows 0-3) and T times those
-        of its derivative (rows 4-7, the regressor of G2)."""
+        """(2M, n) on the fit rows: the increments dw of the filtered actuator state (rows 0..M-1) and T times
+        those of its derivative (rows M..2M-1, the regressor of G2)."""
+        m, lam = _split(delay_s, self.T)
         parts = []
-        for du, keep in self.segments:
-            if self.actuator == "rpm":
-                x = du
-            else:
-                x = _apply_actuator(du, tau_m_s, delay_s, self.T)
-            parts.append(x[:, keep])
+        if self.actuator == "rpm":  # advanced by the lag: x_k = (1 - lam) du_{k+m} + lam du_{k+m+1}
+            for du, keep in self.segments:
+                x = du[:, self._rows(keep, m)]
+                if lam > 0:
+                    x = (1 - lam) * x + lam * du[:, self._rows(keep, m + 1)]
+                parts.append(x)
+        else:  # x_k = (1 - rest) w_{k-m-1} + (rest - phi) w_{k-m-2}, w = du / (1 - phi z^-1); see _actuator
+            phi = math.exp(-self.T / tau_m_s)
+            rest = math.exp(-(1 - lam) * self.T / tau_m_s)
+            for w, (_, keep) in zip(self._recursions(tau_m_s), self.segments):
+                parts.append((1 - rest) * w[:, self._rows(keep, -m - 1)] + (rest - phi) * w[:, self._rows(keep, -m - 2)])
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
     def regressors(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """dw and T dw' (the regressors of G1 and G2) on the fit rows, each (n, 4)."""
+        """dw and T dw' (the regressors of G1 and G2) on the fit rows, each (n, M)."""
         z = self.regressors_t(tau_m_s, delay_s)
-        return z[:4].T, z[4:].T
+        return z[:self.M].T, z[self.M:].T
 
-    def _coefficients(self, Zt: np.ndarray, g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Least squares of each output on its regressors ``Zt`` (8, n), from the normal equations (columns
-        scaled to unit norm first); returns G1, G2 and the residual sums of squares."""
-        gram, cross = Zt @ Zt.T, Zt @ self.Y
+    def coefficients_from(self, gram: np.ndarray, cross: np.ndarray, yy: np.ndarray,
+                          g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Least squares of each output on its regressors from the normal equations (columns scaled to unit
+        norm first); returns G1, G2 and the residual sums of squares."""
+        M = self.M
         scale = 1 / np.sqrt(np.diag(gram) + 1e-300)
         gram_s, cross_s = gram * np.outer(scale, scale), cross * scale[:, None]
-        G1, G2, rss = np.zeros((4, 4)), np.zeros((4, 4)), np.empty(4)
+        G1, G2, rss = np.zeros((4, M)), np.zeros((4, M)), np.empty(4)
+        beta4 = np.linalg.solve(gram_s[:M, :M], cross_s[:M])
         for i in range(4):
-            k = 8 if (g2 and i == YAW) else 4
-            beta = np.linalg.solve(gram_s[:k, :k], cross_s[:k, i])
-            rss[i] = self.yy[i] - cross_s[:k, i] @ beta
-            beta = beta * scale[:k]
-            G1[i] = beta[:4]
-            if k == 8:
-                G2[i] = beta[4:]
+            if g2 and i == YAW:
+                beta = np.linalg.solve(gram_s, cross_s[:, i])
+            else:
+                beta = beta4[:, i]
+            rss[i] = yy[i] - cross_s[:len(beta), i] @ beta
+            beta = beta * scale[:len(beta)]
+            G1[i] = beta[:M]
+            if len(beta) > M:
+                G2[i] = beta[M:]
         return G1, G2, rss
+
+    def _coefficients(self, Zt: np.ndarray, g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.coefficients_from(Zt @ Zt.T, Zt @ self.Y, self.yy, g2)
 
     def solve(self, tau_m_s: float, delay_s: float, g2: bool | None = None) -> Fit:
         g2 = self.cfg.g2 == "yaw" if g2 is None else g2
@@ -237,6 +330,9 @@ class _Problem:
         predicted = X @ G1.T + dX @ G2.T
         return Fit(tau_m_s, delay_s, G1, G2, predicted, np.sum((self.Y - predicted) ** 2, axis=0))
 
+    def likelihood(self, rss: np.ndarray, yy: np.ndarray) -> float:
+        return float(np.sum(np.log(np.maximum(rss, 1e-300 + 1e-12 * yy))))
+
     def objective(self, tau_m_s: float, delay_s: float) -> float:
         """Concentrated Gaussian log-likelihood (up to constants): sum over the outputs of log RSS."""
         self.evaluations += 1
@@ -244,19 +340,17 @@ class _Problem:
             rss = self._coefficients(self.regressors_t(tau_m_s, delay_s), self.cfg.g2 == "yaw")[2]
         except np.linalg.LinAlgError:
             return math.inf
-        return float(np.sum(np.log(np.maximum(rss, 1e-300 + 1e-12 * self.yy))))
+        return self.likelihood(rss, self.yy)
 
 
-COMMAND_NAMES = ("u1", "u2", "u3", "u4")
-ROTOR_NAMES = ("rpm1", "rpm2", "rpm3", "rpm4")
-
-
-def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: float,
-            source: str) -> tuple[float, float]:
-    """Global grid over (log tau_m, delay), then Nelder-Mead from its best point, inside the bounds."""
+def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: float, source: str,
+            tau_free: bool = True, order_by_tau: bool = True) -> tuple[float, float]:
+    """Global grid over (log tau_m, delay), then Nelder-Mead from its best point, inside the bounds. Without
+    ``tau_free`` only the delay (or lag) is searched."""
     lo, hi = (math.log(b) for b in cfg.tau_m_bounds_s)
     delays = np.arange(0.0, cfg.delay_max_s + 1e-12, T) if cfg.delay_max_s > 0 else np.array([0.0])
-    grid = [(lt, d) for lt in np.linspace(lo, hi, TAU_GRID) for d in delays]
+    taus = np.linspace(lo, hi, TAU_GRID) if tau_free else np.array([lo])
+    grid = [(lt, d) for lt in taus for d in delays]  # tau outermost: one recursion per tau_m (see _Problem)
     values = [objective(math.exp(lt), d) for lt, d in grid]
     best = grid[int(np.argmin(values))]
     if not np.isfinite(min(values)):
@@ -269,6 +363,13 @@ def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: 
             return math.inf
         return objective(math.exp(lt), d)
 
+    if not tau_free:
+        if cfg.delay_max_s == 0:
+            return math.exp(lo), 0.0
+        k = best[1] / T
+        res = optimize.minimize_scalar(lambda d: cost(np.array([lo, d])), bounds=(max(k - 1, 0),
+                                       min(k + 1, cfg.delay_max_s / T)), method="bounded", options={"xatol": 1e-3})
+        return math.exp(lo), float(res.x) * T
     if cfg.delay_max_s > 0:
         start = np.array([best[0], best[1] / T])
         simplex = np.array([start, start + [0.15, 0.0], start + [0.0, 0.5]])
@@ -284,22 +385,41 @@ def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: 
     return math.exp(lt), d
 
 
-def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig) -> tuple[float, float, int]:
-    """With measured rotor speeds, tau_m and the delay come from rpm_j = k_j A(s) u_j + c_j (eq. 23)."""
+def _rotor_pieces(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None):
     T = log.sample_time_s
     skip = int(math.ceil(5 * cfg.tau_m_bounds_s[1] / T))
-    pieces = [(log.commands[a:b], log.rotor_speeds[a:b]) for a, b in log.segments if b - a > skip + 2]
+    pieces = []
+    for a, b in log.segments:
+        if b - a <= skip + 2:
+            continue
+        rows = np.arange(skip, b - a)
+        if select is not None:
+            rows = rows[select[a + rows]]
+        if rows.size > 2:
+            pieces.append((log.commands[a:b], log.rotor_speeds[a:b], rows))
+    return pieces
+
+
+def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None,
+                     pieces=None) -> tuple[float, float, int]:
+    """With measured rotor speeds, tau_m and the command-to-rpm delay come from rpm_j = k_j A(s) u_j + c_j
+    (eq. 23), per motor, on the fitted rows."""
+    T = log.sample_time_s
+    pieces = _rotor_pieces(log, cfg, select) if pieces is None else pieces
+    if not pieces:
+        raise InputError(f"{log.source}: no stretch long enough to fit the rotor model (rpm = k A(s) u + c)")
     evaluations = 0
 
     def objective(tau: float, delay: float) -> float:
         nonlocal evaluations
         evaluations += 1
-        total = np.zeros(4)
-        for u, w in pieces:
-            x = _apply_actuator((u - u[0]).T, tau, delay, T).T[skip:] + u[0]
-            for j in range(4):
-                A = np.column_stack([x[:, j], np.ones(len(x))])
-                total[j] += np.linalg.lstsq(A, w[skip:, j], rcond=None)[1].sum()
+        total = np.zeros(log.n_motors)
+        for u, w, rows in pieces:
+            x = _apply_actuator((u - u[0]).T, tau, delay, T).T[rows]
+            y = w[rows]
+            xm, ym = x - x.mean(axis=0), y - y.mean(axis=0)
+            # the affine fit per motor in closed form: rss = |ym|^2 - (xm.ym)^2 / |xm|^2
+            total += np.sum(ym ** 2, axis=0) - np.sum(xm * ym, axis=0) ** 2 / (np.sum(xm ** 2, axis=0) + 1e-300)
         return float(np.sum(np.log(np.maximum(total, 1e-300))))
 
     tau, delay = _search(objective, cfg, T, log.source)
@@ -326,8 +446,8 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     nonlinear = []
     if problem.actuator == "model":
         nonlinear.append(sensitivity(1e-4 * fit.tau_m_s, 0.0))
-        if free_delay:
-            nonlinear.append(sensitivity(0.0, 0.05 * problem.T))
+    if free_delay:
+        nonlinear.append(sensitivity(0.0, 0.05 * problem.T))
     n_nl = len(nonlinear)
     sizes = [len(c) for c in coef]
     p = n_nl + sum(sizes)
@@ -353,8 +473,6 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     meat = sums.T @ sums * (G / max(G - 1, 1))
     inv = linalg.pinvh(bread)
     return inv @ meat @ inv, n_nl, sizes
-
-
 def _condition(Z: np.ndarray) -> float:
     s = np.linalg.svd(Z / (np.sqrt(np.sum(Z ** 2, axis=0)) + 1e-300), compute_uv=False)
     return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
@@ -365,21 +483,21 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
     return 100 * (1 - np.linalg.norm(y - y_hat, axis=0) / np.linalg.norm(y - y.mean(axis=0), axis=0))
 
 
-def _excitation_warnings(cond: float, fits: np.ndarray, cfg: IdentifyConfig) -> list[str]:
+def _excitation_warnings(cond: float, fits: np.ndarray, cfg: IdentifyConfig, judged: str) -> list[str]:
     warnings = []
     if cond > cfg.max_condition:
-        warnings.append(f"poorly excited log: condition number {cond:.3g} of the regression exceeds "
+        warnings.append(f"poorly excited log: condition number {cond:.3g} of the regression on {judged} exceeds "
                         f"{cfg.max_condition:g} (max_condition); G12 is uncertain, see its intervals")
-    weak = [f"{OUTPUTS[i]} {fits[i]:.0f} %" for i in range(3) if fits[i] < cfg.min_fit_percent]
+    weak = [f"{OUTPUTS[i]} {fits[i]:.0f} %" for i in range(4) if fits[i] < cfg.min_fit_percent]
     if weak:
-        warnings.append(f"poorly excited log: the motor commands explain little of the angular accelerations "
-                        f"({', '.join(weak)}, below min_fit_percent {cfg.min_fit_percent:g} %), as in hover; the "
-                        f"commands then mostly answer sensor noise, which biases a closed-loop fit. Fly steps on "
-                        f"roll, pitch, yaw and thrust (configs/scenarios/identification-flight.yaml)")
+        warnings.append(f"poorly excited log: on {judged} the motor commands explain little of the measured "
+                        f"accelerations ({', '.join(weak)}, below min_fit_percent {cfg.min_fit_percent:g} %), as "
+                        f"in hover; the commands then mostly answer sensor noise, which biases a closed-loop fit. "
+                        f"Fly steps on roll, pitch, yaw and thrust (configs/scenarios/identification-flight.yaml)")
     return warnings
 
 
-def _bound_warnings(tau: float, delay: float, cfg: IdentifyConfig) -> list[str]:
+def _bound_warnings(tau: float, delay: float, cfg: IdentifyConfig, what: str = "delay") -> list[str]:
     """A result on a search bound is a bound, not an estimate (a delay of 0 is a real answer)."""
     warnings = []
     lo, hi = cfg.tau_m_bounds_s
@@ -387,14 +505,14 @@ def _bound_warnings(tau: float, delay: float, cfg: IdentifyConfig) -> list[str]:
     if not lo + margin < tau < hi - margin:
         warnings.append(f"tau_m = {tau:.4g} s sits at its search bound [{lo:g}, {hi:g}] s; widen tau_m_bounds_s")
     if cfg.delay_max_s > 0 and delay > (1 - 1e-3) * cfg.delay_max_s:
-        warnings.append(f"delay = {delay:.4g} s sits at delay_max_s = {cfg.delay_max_s:g} s; raise it")
+        warnings.append(f"{what} = {delay:.4g} s sits at delay_max_s = {cfg.delay_max_s:g} s; raise it")
     return warnings
 
 
 @dataclass(frozen=True)
 class _Errors:
     tau_m_s: float          # NaN where tau_m came from the rotor speeds
-    delay_s: float | None   # None where the delay is not a free parameter
+    delay_s: float | None   # None where the delay (or lag) is not a free parameter
     G12: np.ndarray
     G2: np.ndarray
 
@@ -402,30 +520,120 @@ class _Errors:
 def _standard_errors(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_delay: bool) -> _Errors:
     cov, n_nl, sizes = _covariance(problem, fit, cfg, free_delay)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    G12_se, G2_se = np.zeros((4, 4)), np.zeros((4, 4))
+    M = problem.M
+    G12_se, G2_se = np.zeros((4, M)), np.zeros((4, M))
     offset = n_nl
     for i, k in enumerate(sizes):
         block = cov[offset:offset + k, offset:offset + k]
-        if k == 8:
+        if k == 2 * M:
             # var(G1 + G2) per motor, with their (strong, negative) correlation
-            G12_se[i] = np.sqrt(np.maximum([block[j, j] + block[j + 4, j + 4] + 2 * block[j, j + 4]
-                                            for j in range(4)], 0.0))
-            G2_se[i] = se[offset + 4:offset + 8]
+            G12_se[i] = np.sqrt(np.maximum([block[j, j] + block[j + M, j + M] + 2 * block[j, j + M]
+                                            for j in range(M)], 0.0))
+            G2_se[i] = se[offset + M:offset + 2 * M]
         else:
-            G12_se[i] = se[offset:offset + 4]
+            G12_se[i] = se[offset:offset + M]
         offset += k
-    return _Errors(tau_m_s=float(se[0]) if problem.actuator == "model" else math.nan,
-                   delay_s=float(se[1]) if free_delay else None, G12=G12_se, G2=G2_se)
+    model = problem.actuator == "model"
+    return _Errors(tau_m_s=float(se[0]) if model else math.nan,
+                   delay_s=float(se[n_nl - 1]) if free_delay else None, G12=G12_se, G2=G2_se)
 
 
-def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
-    """Fit tau_m, the command delay, G1 and G2 of eqs. (22)-(24) to a log, with their uncertainty."""
-    problem = _Problem(log, cfg)
-    rotor_evaluations = 0
-    if problem.actuator == "rpm":
-        tau, delay, rotor_evaluations = _fit_rotor_model(log, cfg)
+def _part_sums(problem: _Problem, labels: np.ndarray, K: int, tau: float, delay: float):
+    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), y'y (K, 4)."""
+    Zt = problem.regressors_t(tau, delay)
+    grams = np.stack([Zt[:, labels == k] @ Zt[:, labels == k].T for k in range(K)])
+    cross = np.stack([Zt[:, labels == k] @ problem.Y[labels == k] for k in range(K)])
+    yy = np.stack([np.sum(problem.Y[labels == k] ** 2, axis=0) for k in range(K)])
+    problem.evaluations += 1
+    return grams, cross, yy
+
+
+def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: str) -> Spread:
+    """Leave-one-part-out jackknife of tau_m and G12. Each leave-out's tau_m is one Newton step on its own
+    concentrated likelihood from the full fit (three evaluations in log tau_m shared by all leave-outs; the
+    delay stays at the full fit's), then its G12 is re-solved there exactly."""
+    if K < 3:
+        return Spread(kind=kind, parts=K, tau_m_s=None, G12=None)
+    g2 = problem.cfg.g2 == "yaw"
+    h = 0.05
+    taus = [fit.tau_m_s * math.exp(s * h) for s in (-1, 0, 1)] if problem.actuator == "model" else [fit.tau_m_s]
+    sums = [_part_sums(problem, labels, K, t, fit.delay_s) for t in taus]
+    lo, hi = (math.log(b) for b in problem.cfg.tau_m_bounds_s)
+    tau_k, G12_k = np.empty(K), np.empty((K, 4, problem.M))
+    for k in range(K):
+        others = np.arange(K) != k
+        try:
+            if len(taus) == 3:
+                f = [problem.likelihood(problem.coefficients_from(g[others].sum(0), c[others].sum(0),
+                                                                  y[others].sum(0), g2)[2], y[others].sum(0))
+                     for g, c, y in sums]
+                curvature = f[0] - 2 * f[1] + f[2]
+                step = -h * (f[2] - f[0]) / (2 * curvature) if curvature > 0 else 0.0
+                lt = min(max(math.log(fit.tau_m_s) + max(min(step, 3 * h), -3 * h), lo), hi)
+                tau_k[k] = math.exp(lt)
+                g, c, y = _part_sums(problem, labels, K, tau_k[k], fit.delay_s)
+            else:
+                tau_k[k] = fit.tau_m_s
+                g, c, y = sums[0]
+            G1, G2, _ = problem.coefficients_from(g[others].sum(0), c[others].sum(0), y[others].sum(0), g2)
+        except np.linalg.LinAlgError:  # a part that alone excites a motor: leaving it out is singular
+            return Spread(kind=kind, parts=K, tau_m_s=math.inf, G12=np.full((4, problem.M), math.inf))
+        G12_k[k] = G1 + G2
+    factor = (K - 1) / K
+    tau_se = math.sqrt(factor * np.sum((tau_k - tau_k.mean()) ** 2)) if problem.actuator == "model" else None
+    G12_se = np.sqrt(factor * np.sum((G12_k - G12_k.mean(axis=0)) ** 2, axis=0))
+    return Spread(kind=kind, parts=K, tau_m_s=tau_se, G12=G12_se)
+
+
+def _rotor_jackknife(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None, parts_rows: np.ndarray,
+                     K: int, tau: float) -> float | None:
+    """Leave-one-part-out spread of the rotor model's tau_m (each leave-out re-fitted from scratch)."""
+    if K < 3:
+        return None
+    taus = []
+    for k in range(K):
+        keep = parts_rows != k if select is None else select & (parts_rows != k)
+        taus.append(_fit_rotor_model(log, cfg, keep)[0])
+    taus = np.array(taus)
+    return float(math.sqrt((K - 1) / K * np.sum((taus - taus.mean()) ** 2)))
+
+
+def identify(log: FlightLog, cfg: IdentifyConfig, *, use_segments: bool | None = None) -> Identification:
+    """Fit tau_m, the command delay (or the rotor-speed lag), G1 and G2 of eqs. (22)-(24) to a log.
+
+    Parameters
+    ----------
+    log : the checked log.
+    cfg : the identification options.
+    use_segments : fit only the excitation segments (None: ``cfg.segments``; ``auto`` finds them, and a log
+        excited throughout is fitted whole).
+
+    Returns
+    -------
+    Identification, with statistical and between-parts standard errors.
+    """
+    mode = cfg.segments if use_segments is None else ("auto" if use_segments else "whole")
+    found = excitation_segments(log, cfg) if mode == "auto" else None
+    select = None if found is None else found.mask
+    actuator = "rpm" if log.rotor_speeds is not None and cfg.actuator in ("auto", "rpm") else "model"
+    if cfg.actuator == "rpm" and log.rotor_speeds is None:
+        raise InputError(f"{log.source}: actuator 'rpm' asked for, but the log has no rotor speeds (format "
+                         f"{log.fmt})")
+    problem = _Problem(log, cfg, actuator, select)
+    T = log.sample_time_s
+    rotor_evaluations, rpm_lag, command_delay, rotor_se = 0, None, 0.0, None
+    labels, K, kind = fit_parts(problem.t, found, T)
+    if actuator == "rpm":
+        _, lag = _search(problem.objective, cfg, T, problem.source, tau_free=False)
+        tau, total_delay, rotor_evaluations = _fit_rotor_model(log, cfg, select)
+        rpm_lag, command_delay = lag, max(total_delay - lag, 0.0)
+        delay = lag
+        part_of_row = np.full(len(log.t), -1)
+        part_of_row[np.searchsorted(log.t, problem.t)] = labels
+        rotor_se = _rotor_jackknife(log, cfg, select, part_of_row, K, tau)
     else:
-        tau, delay = _search(problem.objective, cfg, problem.T, problem.source)
+        tau, delay = _search(problem.objective, cfg, T, problem.source)
+        command_delay = delay
     fit = problem.solve(tau, delay)
     X, dX = problem.regressors(tau, delay)
     cond = _condition(X)
@@ -435,27 +643,61 @@ def identify(log: FlightLog, cfg: IdentifyConfig) -> Identification:
                          f"{cond:.3g}); fly steps on roll, pitch, yaw and thrust, e.g. "
                          f"configs/scenarios/identification-flight.yaml")
     fits = fit_percent(problem.Y, fit.predicted)
-    warnings = _excitation_warnings(cond, fits, cfg) + _bound_warnings(tau, delay, cfg)
+    judged = (f"the {len(found.ranges)} excitation segment(s) fitted ({len(problem.t) * T:.3g} s)"
+              if found is not None and not found.whole else "the whole log")
+    warnings = _excitation_warnings(cond, fits, cfg, judged) + list(found.notes if found is not None else ())
+    warnings += _bound_warnings(tau, delay, cfg, "rpm lag" if actuator == "rpm" else "delay")
     if cond_g2 is not None and cond_g2 > cfg.max_condition:
         warnings.append(f"the yaw row's regression with G2 has condition number {cond_g2:.3g} (above "
                         f"{cfg.max_condition:g}): G1 and G2 of the yaw row are poorly separated; fly yaw steps")
-    if delay > 0.2 * tau:
-        warnings.append(f"the command delay ({delay * 1e3:.3g} ms) is not small against tau_m ({tau * 1e3:.3g} ms): "
-                        f"design configs take tau_m only (A(s) has no delay), so a design from it is optimistic")
-    T = log.sample_time_s
-    free_delay = problem.actuator == "model" and 0.05 * T < delay < cfg.delay_max_s - 0.05 * T
+    if command_delay > 0.2 * tau:
+        warnings.append(f"the command delay ({command_delay * 1e3:.3g} ms) is not small against tau_m "
+                        f"({tau * 1e3:.3g} ms): design configs take tau_m only (A(s) has no delay), so a design "
+                        f"from it is optimistic")
+    free_delay = 0.05 * T < delay < cfg.delay_max_s - 0.05 * T
     errors = _standard_errors(problem, fit, cfg, free_delay)
+    spread = _jackknife(problem, fit, labels, K, kind)
     blocks = math.ceil(len(problem.t) / max(1, round(cfg.block_s / T)))
-    parameters = 2 + 16 + (4 if cfg.g2 == "yaw" else 0)
+    parameters = 2 + 4 * log.n_motors + (log.n_motors if cfg.g2 == "yaw" else 0)
     if blocks < 3 * parameters:
-        warnings.append(f"short log: {blocks} blocks of {cfg.block_s:g} s for {parameters} parameters; the intervals "
-                        f"are too narrow below about {3 * parameters} blocks ({3 * parameters * cfg.block_s:g} s)")
-    initial = problem.solve(cfg.tau_m_initial_s, 0.0, g2=False) if problem.actuator == "model" else \
+        warnings.append(f"short fit: {blocks} blocks of {cfg.block_s:g} s for {parameters} parameters; the "
+                        f"statistical intervals are too narrow below about {3 * parameters} blocks "
+                        f"({3 * parameters * cfg.block_s:g} s); the between-parts intervals are wider")
+    initial = problem.solve(cfg.tau_m_initial_s, 0.0, g2=False) if actuator == "model" else \
         problem.solve(tau, delay, g2=False)
+    other = None
+    if actuator == "rpm":
+        other, note = _other_way(log, cfg, select, tau, rotor_se)
+        warnings += note
     return Identification(
         fit=fit, tau_m_se_s=errors.tau_m_s, delay_se_s=errors.delay_s, G12_se=errors.G12, G2_se=errors.G2,
         interval_level=cfg.interval_level, fit_percent=fits,
         condition_number=cond, condition_number_g2=cond_g2, initial=initial,
         initial_fit_percent=fit_percent(problem.Y, initial.predicted), measured=problem.Y, t=problem.t,
-        sample_time_s=T, actuator=problem.actuator, evaluations=problem.evaluations + rotor_evaluations,
-        warnings=tuple(warnings), config=cfg)
+        sample_time_s=T, actuator=actuator, evaluations=problem.evaluations + rotor_evaluations,
+        warnings=tuple(warnings), config=cfg,
+        segments_s=tuple(found.ranges_s) if found is not None and not found.whole else
+        ((float(problem.t[0]), float(problem.t[-1])),),
+        spread=spread, command_delay_s=command_delay, rpm_lag_s=rpm_lag, rotor_tau_m_se_s=rotor_se,
+        other_way=other, motor_names=problem.names)
+
+
+def _other_way(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None, tau_rpm: float,
+               tau_rpm_se: float | None) -> tuple[OtherWay, list[str]]:
+    """The command-mode fit of a log with rotor speeds, and a warning where its tau_m disagrees with the rotor
+    model's beyond both intervals."""
+    cmd_cfg = cfg.model_copy(update={"actuator": "model"})
+    result = identify(dataclasses.replace(log, rotor_speeds=None), cmd_cfg,
+                      use_segments=select is not None)
+    lo, hi = result.interval(result.fit.tau_m_s, result.tau_m_interval_se_s)
+    other = OtherWay(tau_m_s=result.fit.tau_m_s, tau_m_interval_s=(float(lo), float(hi)),
+                     delay_s=result.fit.delay_s, G12=result.fit.G12, fit_percent=result.fit_percent)
+    z = stats.norm.ppf(0.5 + cfg.interval_level / 2)
+    half_rpm = z * tau_rpm_se if tau_rpm_se is not None else 0.0
+    if abs(result.fit.tau_m_s - tau_rpm) > (hi - lo) / 2 + half_rpm:
+        return other, [f"tau_m disagrees between the rotor-speed fit ({tau_rpm * 1e3:.3g} ms"
+                       + (f" +/- {half_rpm * 1e3:.2g}" if tau_rpm_se is not None else "")
+                       + f") and the command fit ({result.fit.tau_m_s * 1e3:.3g} ms, interval {lo * 1e3:.3g} to "
+                       f"{hi * 1e3:.3g} ms) beyond their intervals: the motor response is not one first-order lag "
+                       f"(nonlinear rotor speed, saturation), or the telemetry is filtered"]
+    return other, []
