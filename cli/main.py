@@ -115,7 +115,8 @@ def simulate(
 
 @app.command()
 def identify(
-    log: Path = typer.Argument(..., help="flight log (.csv) with columns t, p, q, r, az, u1..u4 [, rpm1..rpm4]"),
+    log: Path = typer.Argument(..., help="flight log: indihinf CSV (t, p, q, r, az, u1..uN [, rpm1..rpmN]), "
+                                         "Betaflight/INDIflight blackbox (.BFL/.BBL) or PX4 ULog (.ulg)"),
     out: Path = typer.Option(..., "--out", "-o", help="output folder: identified.yaml, fit.png, "
                                                       "residual_spectrum.png"),
     config: Path = typer.Option(None, "--config", help="identification options (.yaml, see "
@@ -125,34 +126,41 @@ def identify(
     drop_nan: bool = typer.Option(False, "--drop-nan", help="drop rows with NaN or inf and split the log there"),
     resample: bool = typer.Option(False, "--resample", help="interpolate an irregularly sampled log onto a "
                                                             "uniform grid at its mean period"),
+    fmt: str = typer.Option(None, "--format", help="csv, blackbox or ulog (default: from the file)"),
+    frame: str = typer.Option("auto", "--frame", help="body frame of the log's IMU: auto (from the hover "
+                                                      "specific force), frd or flu"),
+    imu_rotation: str = typer.Option(None, "--imu-rotation", help="ROLL,PITCH,YAW in deg: the body-from-IMU "
+                                                                  "rotation of a rotated IMU mounting"),
+    whole: bool = typer.Option(False, "--whole", help="fit every sample of the window, not only the "
+                                                      "excitation segments"),
 ) -> None:
     """Estimate the control effectiveness G12 and the actuator time constant tau_m from a flight log.
 
     Exit codes: 0 success, 2 bad input (the message names the column, row or option; nothing is written).
     """
-    import numpy as np
-
     from indihinf.config import load_identify_config
     from indihinf.identify.log import read_log
-    from indihinf.identify.method import OUTPUTS, identify as fit_log
-    from indihinf.identify.output import write_identification_outputs
+    from indihinf.identify.method import identify as fit_log
+    from indihinf.identify.output import summary_lines, write_identification_outputs
 
     try:
+        rotation = None
+        if imu_rotation is not None:
+            try:
+                rotation = tuple(float(v) for v in imu_rotation.split(","))
+            except ValueError:
+                rotation = ()
+            if len(rotation) != 3:
+                raise InputError(f"--imu-rotation {imu_rotation!r}: give ROLL,PITCH,YAW in degrees, e.g. 0,0,45")
         options = load_identify_config(config)
-        flight = read_log(log, t_from, t_to, drop_nan=drop_nan, resample=resample)
-        result = fit_log(flight, options)
+        flight = read_log(log, t_from, t_to, drop_nan=drop_nan, resample=resample, fmt=fmt, frame=frame,
+                          imu_rotation=rotation, min_rate_hz=options.min_topic_rate_hz)
+        result = fit_log(flight, options, use_segments=False if whole else None)
         write_identification_outputs(result, flight, out)
     except IndihinfError as exc:
         _fail(exc)
-    fit = result.fit
-    lo, hi = result.interval(fit.tau_m_s, result.tau_m_se_s)
-    interval = "no interval: from the rotor speeds" if np.isnan(result.tau_m_se_s) else \
-        f"{result.interval_level:.0%}: {lo * 1e3:.3f} to {hi * 1e3:.3f} ms"
-    typer.echo(f"{flight.source}: {flight.duration_s:.1f} s at {flight.sample_rate_hz:.0f} Hz, actuator "
-               f"{result.actuator}")
-    typer.echo(f"  tau_m = {fit.tau_m_s * 1e3:.3f} ms ({interval}), delay = {fit.delay_s * 1e3:.2f} ms")
-    typer.echo("  fit: " + ", ".join(f"{n} {v:.1f} %" for n, v in zip(OUTPUTS, result.fit_percent))
-               + f"; condition number {result.condition_number:.3g}")
+    for line in summary_lines(result, flight):
+        typer.echo(line)
     for w in result.warnings:
         typer.echo(f"warning: {w}", err=True)
     typer.echo(f"wrote {out}/identified.yaml")

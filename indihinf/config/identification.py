@@ -39,6 +39,9 @@ class IdentifyConfig(_Versioned):
     actuator: Literal["auto", "model", "rpm"] = Field(
         "auto", description="'rpm': regress on the measured rotor speeds (tau_m from rpm = k A(s) u + c, and the "
                             "command fit for comparison); 'model': commands through A(s); 'auto': rpm where logged")
+    min_topic_rate_hz: Positive = Field(
+        100.0, description="multi-rate logs (ULog): a topic logged slower than this is refused, Hz; tau_m of small "
+                           "drones is 15-50 ms, and a first-order lag needs several samples per time constant")
     max_condition: Positive = Field(
         100.0, description="condition number of the regression above which the log counts as poorly excited")
 

@@ -209,8 +209,8 @@ def _to_frd(ch: Channels, table: np.ndarray, good: np.ndarray, frame: str,
         f = np.median(table[good, 4:7], axis=0)
         angle = math.degrees(math.acos(min(1.0, max(-1.0, -f[2] / (np.linalg.norm(f) + 1e-300)))))
         if angle > MAX_THRUST_AXIS_ANGLE_DEG:
-            raise InputError(f"{ch.source}: the accelerometer's hover specific force ({', '.join(f'{v:.3g}' for v in f)} "
-                             f"m/s^2, FRD) is {angle:.1f} deg from the thrust axis (body z; at most "
+            shown = ", ".join(f"{v:.3g}" for v in f)
+            raise InputError(f"{ch.source}: the accelerometer's hover specific force ({shown} m/s^2, FRD) is {angle:.1f} deg from the thrust axis (body z; at most "
                              f"{MAX_THRUST_AXIS_ANGLE_DEG:g} deg allowed): the IMU is mounted rotated; pass "
                              f"--imu-rotation ROLL,PITCH,YAW (deg, body from IMU) or fix the log")
         notes.append(f"hover specific force {angle:.1f} deg from the thrust axis")

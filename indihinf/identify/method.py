@@ -291,7 +291,8 @@ class _Problem:
             phi = math.exp(-self.T / tau_m_s)
             rest = math.exp(-(1 - lam) * self.T / tau_m_s)
             for w, (_, keep) in zip(self._recursions(tau_m_s), self.segments):
-                parts.append((1 - rest) * w[:, self._rows(keep, -m - 1)] + (rest - phi) * w[:, self._rows(keep, -m - 2)])
+                parts.append((1 - rest) * w[:, self._rows(keep, -m - 1)]
+                             + (rest - phi) * w[:, self._rows(keep, -m - 2)])
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
     def regressors(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:

@@ -44,11 +44,12 @@ class SyntheticLog:
         return self.G1 + self.G2
 
     def write_csv(self, path: Path, *, with_rpm: bool = False, rpm_gain: float = 1.0, rpm_offset: float = 0.0):
+        N = self.commands.shape[1]
         columns = [self.t, *self.rates.T, self.az, *self.commands.T]
-        header = ["t", "p", "q", "r", "az", "u1", "u2", "u3", "u4"]
+        header = ["t", "p", "q", "r", "az"] + [f"u{j + 1}" for j in range(N)]
         if with_rpm:
             columns += list((rpm_offset + rpm_gain * self.rotor_speeds).T)
-            header += ["rpm1", "rpm2", "rpm3", "rpm4"]
+            header += [f"rpm{j + 1}" for j in range(N)]
         np.savetxt(path, np.column_stack(columns), delimiter=",", header=",".join(header), comments="",
                    fmt="%.10g")
         return Path(path)
@@ -59,42 +60,48 @@ def generate(duration_s: float = 60.0, rate_hz: float = 500.0, *, tau_m_s: float
              mean_hold_s: float = 0.25, gyro_noise_rad_s: float = 0.003, accel_noise_m_s2: float = 0.05,
              rpm_noise: float = 0.0, G1: np.ndarray = G1_BEBOP, G2c_yaw: np.ndarray = G2C_YAW_BEBOP,
              hover_command: float = 4148.0, rate_damping_1_s: float = 5.0, seed: int = 0,
-             gravity_m_s2: float = 9.81) -> SyntheticLog:
+             gravity_m_s2: float = 9.81, excited_s: tuple[float, float] | None = None) -> SyntheticLog:
     """Random steps (exponential hold times around ``mean_hold_s``) of ``step_amplitude`` command units on
-    each motor about ``hover_command``; ``command_scale`` multiplies the commands (a unit change)."""
+    each motor about ``hover_command``; ``command_scale`` multiplies the commands (a unit change). ``G1`` may
+    have any number of motor columns. With ``excited_s`` the steps are only inside that window."""
     rng = np.random.default_rng(seed)
     T = 1.0 / rate_hz
     n = int(round(duration_s * rate_hz))
-    du = np.zeros((n, 4))
-    for j in range(4):
+    N = G1.shape[1]  # motors
+    du = np.zeros((n, N))
+    for j in range(N):
         k = 0
         while k < n:
             hold = max(1, int(rng.exponential(mean_hold_s) * rate_hz))
             du[k:k + hold, j] = step_amplitude * rng.uniform(-1, 1)
             k += hold
-    # exact ZOH discretisation of x = [w - w0 (4), Omega (3)]: x' = A x + B du
-    A = np.zeros((7, 7))
-    B = np.zeros((7, 4))
-    A[:4, :4] = -np.eye(4) / tau_m_s
-    B[:4] = np.eye(4) / tau_m_s
-    G2c = np.zeros((3, 4))
+    if excited_s is not None:  # steps only inside the window; outside, hover with a small dither
+        t = np.arange(n) * T
+        outside = (t < excited_s[0]) | (t > excited_s[1])
+        du[outside] *= 0.01
+    # exact ZOH discretisation of x = [w - w0 (N), Omega (3)]: x' = A x + B du
+    A = np.zeros((N + 3, N + 3))
+    B = np.zeros((N + 3, N))
+    A[:N, :N] = -np.eye(N) / tau_m_s
+    B[:N] = np.eye(N) / tau_m_s
+    G2c = np.zeros((3, N))
     G2c[2] = G2c_yaw
-    A[4:, :4] = G1[:3] - G2c / tau_m_s
-    B[4:] = G2c / tau_m_s
-    M = expm(np.block([[A, B], [np.zeros((4, 11))]]) * T)
-    Ad, Bd = M[:7, :7], M[:7, 7:]
+    A[N:, :N] = G1[:3] - G2c / tau_m_s
+    B[N:] = G2c / tau_m_s
+    M = expm(np.block([[A, B], [np.zeros((N, 2 * N + 3))]]) * T)
+    Ad, Bd = M[:N + 3, :N + 3], M[:N + 3, N + 3:]
     damper = -np.linalg.pinv(G1[:3]) * rate_damping_1_s   # commands that decelerate the body rates
-    applied = np.zeros((n + delay_samples, 4))
-    x = np.zeros((n, 7))
+    applied = np.zeros((n + delay_samples, N))
+    x = np.zeros((n, N + 3))
     for k in range(n - 1):
-        du[k] += damper @ x[k, 4:]
+        du[k] += damper @ x[k, N:]
         applied[k + delay_samples] = du[k]
         x[k + 1] = Ad @ x[k] + Bd @ applied[k]
-    rates = x[:, 4:] + gyro_noise_rad_s * rng.standard_normal((n, 3))
-    az = -gravity_m_s2 + x[:, :4] @ G1[3] + accel_noise_m_s2 * rng.standard_normal(n)
+    rates = x[:, N:] + gyro_noise_rad_s * rng.standard_normal((n, 3))
+    az = -gravity_m_s2 + x[:, :N] @ G1[3] + accel_noise_m_s2 * rng.standard_normal(n)
     commands = (hover_command + du) * command_scale
-    rotor = (hover_command + x[:, :4]) * command_scale + rpm_noise * rng.standard_normal((n, 4))
-    G2 = np.zeros((4, 4))
+    rotor = (hover_command + x[:, :N]) * command_scale + rpm_noise * rng.standard_normal((n, N))
+    G2 = np.zeros((4, N))
     G2[2] = G2c_yaw / T
     return SyntheticLog(t=np.arange(n) * T, rates=rates, az=az, commands=commands, rotor_speeds=rotor,
                         G1=G1 / command_scale, G2=G2 / command_scale, tau_m_s=tau_m_s, delay_s=delay_samples * T)
