@@ -208,9 +208,14 @@ def _to_frd(ch: Channels, table: np.ndarray, good: np.ndarray, frame: str,
     if has_xy:
         f = np.median(table[good, 4:7], axis=0)
         angle = math.degrees(math.acos(min(1.0, max(-1.0, -f[2] / (np.linalg.norm(f) + 1e-300)))))
+        if angle > 180 - MAX_THRUST_AXIS_ANGLE_DEG:
+            raise InputError(f"{ch.source}: {_label(ch, 'az')} is positive up in hover ({f[2]:.3g} m/s^2, "
+                             f"{angle:.1f} deg from FRD's thrust axis): the log is FLU, not {chosen.upper()}; "
+                             f"pass --frame flu (or --frame auto)")
         if angle > MAX_THRUST_AXIS_ANGLE_DEG:
             shown = ", ".join(f"{v:.3g}" for v in f)
-            raise InputError(f"{ch.source}: the accelerometer's hover specific force ({shown} m/s^2, FRD) is {angle:.1f} deg from the thrust axis (body z; at most "
+            raise InputError(f"{ch.source}: the accelerometer's hover specific force ({shown} m/s^2, "
+                             f"FRD) is {angle:.1f} deg from the thrust axis (body z; at most "
                              f"{MAX_THRUST_AXIS_ANGLE_DEG:g} deg allowed): the IMU is mounted rotated; pass "
                              f"--imu-rotation ROLL,PITCH,YAW (deg, body from IMU) or fix the log")
         notes.append(f"hover specific force {angle:.1f} deg from the thrust axis")

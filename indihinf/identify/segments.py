@@ -4,7 +4,8 @@ the motor commands, and the parts of the fit that the between-parts (leave-one-p
 A command is excited where it moves away from its own slow trend. Per motor, the deviation from a centred
 moving mean over ``TREND_S`` is scaled by the spread of the command over the log, summed over the motors and
 smoothed over ``SMOOTH_S``; the quiet level is a low percentile of it (hover, where only sensor noise moves the
-commands). Samples above ``THRESHOLD`` times the quiet level are excited; each run is widened by ``BEFORE_S``
+commands), the excited level a high one. Samples above the geometric mean of the two (halfway on a log scale,
+so neither a hover blip nor a small step decides) are excited; each run is widened by ``BEFORE_S``
 and ``AFTER_S`` (a few actuator time constants, so the response to the last step is in), runs closer than
 ``MERGE_S`` are merged and runs shorter than ``MIN_S`` dropped. A log without a quiet part (its 90th percentile
 of the measure below ``QUIET_RATIO`` times the quiet level: a random-step identification flight) or excited over
@@ -23,7 +24,7 @@ from indihinf.identify.log import FlightLog
 TREND_S = 1.0
 SMOOTH_S = 0.1
 QUIET_PERCENTILE = 10
-THRESHOLD = 4.0
+EXCITED_PERCENTILE = 95
 BEFORE_S, AFTER_S = 0.05, 0.2
 MERGE_S = 0.2
 MIN_S = 0.1
@@ -67,7 +68,8 @@ def excitation_segments(log: FlightLog, cfg: IdentifyConfig) -> Excitation:
     T = log.sample_time_s
     a = activity(log)
     quiet = float(np.percentile(a, QUIET_PERCENTILE))
-    excited = a > THRESHOLD * max(quiet, 1e-12)
+    loud = float(np.percentile(a, EXCITED_PERCENTILE))
+    excited = a > np.sqrt(max(quiet, 1e-12) * max(loud, 1e-12))
     n = len(a)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], excited.astype(np.int8), [0]])))
     runs = [[max(int(s) - int(BEFORE_S / T), 0), min(int(e) + int(AFTER_S / T), n)] for s, e in zip(edges[::2],
