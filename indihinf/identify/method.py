@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+from numba import njit
 from scipy import linalg, optimize, signal, stats
 
 from indihinf.config.identification import IdentifyConfig
@@ -182,6 +183,29 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
     return shifted
 
 
+@njit(cache=True)
+def _first_order(du: np.ndarray, phi: float) -> np.ndarray:  # pragma: no cover - compiled
+    """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample). Why numba: this
+    sequential recursion is most of the search's time, and compiled it runs 10-20x faster than lfilter."""
+    w = np.empty_like(du)
+    for i in range(du.shape[0]):
+        acc = 0.0
+        for k in range(du.shape[1]):
+            acc = phi * acc + du[i, k]
+            w[i, k] = acc
+    return w
+
+
+@njit(cache=True)
+def _blend(w: np.ndarray, a: float, b: float, start: int, stop: int) -> np.ndarray:  # pragma: no cover
+    """a w[:, start:stop] + b w[:, start - 1:stop - 1] in one pass (numpy makes three temporaries)."""
+    out = np.empty((w.shape[0], stop - start))
+    for i in range(w.shape[0]):
+        for k in range(stop - start):
+            out[i, k] = a * w[i, start + k] + b * w[i, start + k - 1]
+    return out
+
+
 def _split(delay_s: float, T: float) -> tuple[int, float]:
     m = int(math.floor(delay_s / T + 1e-9))
     return m, min(max(delay_s / T - m, 0.0), 1.0)
@@ -269,7 +293,7 @@ class _Problem:
         """w = du / (1 - phi z^-1) per segment; every delay at this tau_m is a blend of two shifts of it."""
         if self._cache is None or self._cache[0] != tau_m_s:
             phi = math.exp(-self.T / tau_m_s)
-            self._cache = (tau_m_s, [signal.lfilter([1.0], [1.0, -phi], du, axis=-1) for du, _ in self.segments])
+            self._cache = (tau_m_s, [_first_order(du, phi) for du, _ in self.segments])
         return self._cache[1]
 
     @staticmethod
@@ -291,8 +315,10 @@ class _Problem:
             phi = math.exp(-self.T / tau_m_s)
             rest = math.exp(-(1 - lam) * self.T / tau_m_s)
             for w, (_, keep) in zip(self._recursions(tau_m_s), self.segments):
-                parts.append((1 - rest) * w[:, self._rows(keep, -m - 1)]
-                             + (rest - phi) * w[:, self._rows(keep, -m - 2)])
+                if isinstance(keep, slice):
+                    parts.append(_blend(w, 1 - rest, rest - phi, keep.start - m - 1, keep.stop - m - 1))
+                else:
+                    parts.append((1 - rest) * w[:, keep - m - 1] + (rest - phi) * w[:, keep - m - 2])
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
     def regressors(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -322,7 +348,11 @@ class _Problem:
         return G1, G2, rss
 
     def _coefficients(self, Zt: np.ndarray, g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.coefficients_from(Zt @ Zt.T, Zt @ self.Y, self.yy, g2)
+        # the Gram matrix by a symmetric rank-k update (half the flops of Zt @ Zt.T; Zt.T is Fortran-ordered,
+        # so BLAS reads it without a copy)
+        upper = linalg.blas.dsyrk(1.0, Zt.T, trans=1)
+        gram = np.triu(upper) + np.triu(upper, 1).T
+        return self.coefficients_from(gram, Zt @ self.Y, self.yy, g2)
 
     def solve(self, tau_m_s: float, delay_s: float, g2: bool | None = None) -> Fit:
         g2 = self.cfg.g2 == "yaw" if g2 is None else g2
@@ -475,8 +505,12 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     inv = linalg.pinvh(bread)
     return inv @ meat @ inv, n_nl, sizes
 def _condition(Z: np.ndarray) -> float:
-    s = np.linalg.svd(Z / (np.sqrt(np.sum(Z ** 2, axis=0)) + 1e-300), compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 0 else math.inf
+    """Condition number of Z with unit-norm columns, from the eigenvalues of its Gram matrix (an SVD of the
+    n x M matrix costs 50x more; the square root keeps ratios to 1e6 exact to about 1e-4)."""
+    gram = Z.T @ Z
+    scale = 1 / (np.sqrt(np.diag(gram)) + 1e-300)
+    ev = np.linalg.eigvalsh(gram * np.outer(scale, scale))
+    return float(math.sqrt(ev[-1] / ev[0])) if ev[0] > 0 else math.inf
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
@@ -540,11 +574,14 @@ def _standard_errors(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_dela
 
 
 def _part_sums(problem: _Problem, labels: np.ndarray, K: int, tau: float, delay: float):
-    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), y'y (K, 4)."""
+    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), y'y (K, 4). The parts
+    are contiguous runs of the fit rows (labels never decrease), so each is a slice."""
     Zt = problem.regressors_t(tau, delay)
-    grams = np.stack([Zt[:, labels == k] @ Zt[:, labels == k].T for k in range(K)])
-    cross = np.stack([Zt[:, labels == k] @ problem.Y[labels == k] for k in range(K)])
-    yy = np.stack([np.sum(problem.Y[labels == k] ** 2, axis=0) for k in range(K)])
+    edges = np.searchsorted(labels, np.arange(K + 1))
+    parts = [slice(edges[k], edges[k + 1]) for k in range(K)]
+    grams = np.stack([Zt[:, p] @ Zt[:, p].T for p in parts])
+    cross = np.stack([Zt[:, p] @ problem.Y[p] for p in parts])
+    yy = np.stack([np.sum(problem.Y[p] ** 2, axis=0) for p in parts])
     problem.evaluations += 1
     return grams, cross, yy
 
@@ -614,7 +651,10 @@ def identify(log: FlightLog, cfg: IdentifyConfig, *, use_segments: bool | None =
     Identification, with statistical and between-parts standard errors.
     """
     mode = cfg.segments if use_segments is None else ("auto" if use_segments else "whole")
-    found = excitation_segments(log, cfg) if mode == "auto" else None
+    with np.errstate(over="ignore", invalid="ignore"):
+        # an absurd command (1e200) is named by the problem's own check below, on the whole log
+        sane = bool(np.isfinite(np.sum(log.commands ** 2)))
+    found = excitation_segments(log, cfg) if mode == "auto" and sane else None
     select = None if found is None else found.mask
     actuator = "rpm" if log.rotor_speeds is not None and cfg.actuator in ("auto", "rpm") else "model"
     if cfg.actuator == "rpm" and log.rotor_speeds is None:

@@ -104,7 +104,9 @@ def fit_parts(t_fit: np.ndarray, found: Excitation | None, T: float) -> tuple[np
         K = len(starts)
         if K > MAX_PARTS:
             seg = seg * MAX_PARTS // K
-            K = MAX_PARTS
+        # a segment whose rows all fell in a filter start-up has no rows: number the parts that have some
+        used, seg = np.unique(seg, return_inverse=True)
+        K = len(used)
         return seg, K, f"leave-one-segment-out over {K} excitation segment(s)"
     labels = np.minimum(np.arange(n) * DEFAULT_PARTS // max(n, 1), DEFAULT_PARTS - 1)
     return labels, DEFAULT_PARTS, f"leave-one-part-out over {DEFAULT_PARTS} contiguous parts of the fitted rows"

@@ -68,21 +68,29 @@ def read_csv(path: Path) -> Channels:
         raise InputError(f"{path}: column {xy[0]} without {'ay' if xy[0] == 'ax' else 'ax'}; give both or neither")
     used = required + (rotors if rpm else ()) + (("ax", "ay") if xy else ())
     columns = [header.index(c) for c in used]
-    numbered = [(i + 1, line) for i, line in enumerate(lines) if i > 0 and line.strip()]
-    if not numbered:
-        raise InputError(f"{path}: no data rows after the header")
-    body = [line for _, line in numbered]
-    try:  # the fast path; the slow one below only finds the field to name
-        data = np.loadtxt(body, delimiter=",", ndmin=2, usecols=columns)
-    except ValueError as exc:
-        _name_bad_field(path, header, numbered, columns)
-        raise InputError(f"{path}: cannot read the numbers ({exc})") from None
+    rows, data = None, None
+    if len(lines) > 1 and all(line.strip() for line in lines[1:]):
+        try:  # the fast path: no blank lines, so row i is file line i + 2
+            data = np.loadtxt(lines[1:], delimiter=",", ndmin=2, usecols=columns)
+            rows = np.arange(2, len(lines) + 1)
+        except ValueError:
+            data = None
+    if data is None:
+        numbered = [(i + 1, line) for i, line in enumerate(lines) if i > 0 and line.strip()]
+        if not numbered:
+            raise InputError(f"{path}: no data rows after the header")
+        try:
+            data = np.loadtxt([line for _, line in numbered], delimiter=",", ndmin=2, usecols=columns)
+        except ValueError as exc:  # only to find the field to name
+            _name_bad_field(path, header, numbered, columns)
+            raise InputError(f"{path}: cannot read the numbers ({exc})") from None
+        rows = np.array([n for n, _ in numbered])
     col = {c: data[:, k] for k, c in enumerate(used)}
     return Channels(
         t=col["t"], rates=np.column_stack([col["p"], col["q"], col["r"]]), az=col["az"],
         commands=np.column_stack([col[c] for c in motors]),
         rotor_speeds=np.column_stack([col[c] for c in rotors]) if rpm else None,
-        rows=np.array([n for n, _ in numbered]), names={c: c for c in used}, fmt="csv", source=path.name,
+        rows=rows, names={c: c for c in used}, fmt="csv", source=path.name,
         sha256=hashlib.sha256(raw).hexdigest(), frame="frd", command_unit="the log's motor command unit",
         rotor_speed_unit="the log's rotor speed unit" if rpm else None,
         acc_xy=np.column_stack([col["ax"], col["ay"]]) if xy else None)
