@@ -31,6 +31,10 @@ MIN_PERIOD_S, MAX_PERIOD_S = 1e-5, 0.1
 # (a few degrees in wind). An accelerometer whose hover direction is farther off is mounted rotated: its az is
 # then only a part of the thrust, and its rates are mixed between the axes.
 MAX_THRUST_AXIS_ANGLE_DEG = 15.0
+# hover samples, where the specific force shows the thrust axis: slow rotation and a specific force near g (a
+# throw, free fall or a flip says nothing about the mounting)
+HOVER_MAX_RATE_RAD_S = 1.0
+HOVER_FORCE_RANGE_M_S2 = (7.0, 12.5)
 FRAMES = ("auto", "frd", "flu")
 
 
@@ -189,11 +193,17 @@ def _to_frd(ch: Channels, table: np.ndarray, good: np.ndarray, frame: str,
     description and notes. FLU (INDIflight's older logs) differs from FRD by negating y and z."""
     notes = []
     has_xy = ch.acc_xy is not None
+    with np.errstate(invalid="ignore"):
+        norm = np.linalg.norm(table[:, 4:7], axis=1) if has_xy else np.abs(table[:, 6])
+        hover = good & (np.max(np.abs(table[:, 1:4]), axis=1) < HOVER_MAX_RATE_RAD_S) & \
+            (norm > HOVER_FORCE_RANGE_M_S2[0]) & (norm < HOVER_FORCE_RANGE_M_S2[1])
+    if hover.sum() < 50:  # no hover in the log: judge on every sample
+        hover = good
     chosen = frame if frame != "auto" else ch.frame
     if chosen == "auto":  # the hover specific force points up the thrust axis: -z in FRD, +z in FLU
-        chosen = "flu" if np.median(table[good, 6]) > 0 else "frd"
+        chosen = "flu" if np.median(table[hover, 6]) > 0 else "frd"
         notes.append(f"body frame {chosen.upper()} detected from the hover specific force (median "
-                     f"{np.median(table[good, 6]):.3g} m/s^2 along the log's z)")
+                     f"{np.median(table[hover, 6]):.3g} m/s^2 along the log's z)")
     if chosen == "flu":
         table[:, [2, 3, 5, 6]] *= -1
     described = "FRD" if chosen == "frd" else "FRD (converted from the log's FLU: y and z negated)"
@@ -206,7 +216,7 @@ def _to_frd(ch: Channels, table: np.ndarray, good: np.ndarray, frame: str,
         table[:, 4:7] = table[:, 4:7] @ R.T
         described += f", IMU rotated by roll/pitch/yaw {', '.join(f'{a:g}' for a in imu_rotation)} deg"
     if has_xy:
-        f = np.median(table[good, 4:7], axis=0)
+        f = np.median(table[hover, 4:7], axis=0)
         angle = math.degrees(math.acos(min(1.0, max(-1.0, -f[2] / (np.linalg.norm(f) + 1e-300)))))
         if angle > 180 - MAX_THRUST_AXIS_ANGLE_DEG:
             raise InputError(f"{ch.source}: {_label(ch, 'az')} is positive up in hover ({f[2]:.3g} m/s^2, "
@@ -264,6 +274,9 @@ def build_log(ch: Channels, t_from: float | None = None, t_to: float | None = No
     if not inside.any():
         raise InputError(f"{ch.source}: no samples between {lo:g} s and {hi:g} s (the log covers {t[0]:.6g} s to "
                          f"{t[-1]:.6g} s)")
+    # the body frame and the IMU's mounting are the whole log's (a window may hold no hover at all)
+    table, frame_text, notes = _to_frd(ch, table, np.isfinite(table).all(axis=1), frame, imu_rotation)
+    whole_az = table[np.isfinite(table).all(axis=1), 6]
     table, rows = table[inside], rows[inside]
 
     finite = np.isfinite(table)
@@ -291,8 +304,7 @@ def build_log(ch: Channels, t_from: float | None = None, t_to: float | None = No
         # neither a dropped row nor a gap is bridged by interpolation: the grid points there stay missing
         bad = (np.interp(grid, t, bad.astype(float)) > 0) | in_gap
     good = ~bad
-    table, frame_text, notes = _to_frd(ch, table, good, frame, imu_rotation)
-    _check_units(ch, table[good, 1:4], table[good, 6])
+    _check_units(ch, table[good, 1:4], whole_az if whole_az.size else table[good, 6])
     segments = tuple(_segments_without(bad))
     return FlightLog(
         t=table[:, 0], rates=table[:, 1:4], az=table[:, 6], commands=table[:, 7:7 + M],
