@@ -4,7 +4,6 @@ own on-board estimates quoted below)."""
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -148,8 +147,7 @@ def test_an_flu_log_is_converted_to_frd(gen, tmp_path):
 
 
 def test_six_motors_give_a_4_by_6_G12(tmp_path):
-    G1 = np.hstack([G1_BEBOP, G1_BEBOP[:, :2] * np.array([[0.0, -1.0]]).T.repeat(2, 1).T
-                    if False else G1_BEBOP[:, [1, 2]] * 0.8])
+    G1 = np.hstack([G1_BEBOP, 0.8 * G1_BEBOP[:, [1, 2]]])   # two more motors, 80 % as effective
     g = generate(duration_s=20.0, seed=5, G1=G1, G2c_yaw=np.array([5.42e-4, -5.42e-4, 5.42e-4, -5.42e-4,
                                                                    5.42e-4, -5.42e-4]))
     r = identify(read_log(g.write_csv(tmp_path / "hex.csv")), DEFAULT)
@@ -259,4 +257,24 @@ def test_the_real_log_as_csv_gives_the_same_numbers(real257, tmp_path):
     assert b.rpm_lag_s == pytest.approx(a.rpm_lag_s, abs=1e-7)
     assert rel_err(b.fit.G12, a.fit.G12) < 1e-6
     assert [w.split(":")[0] for w in b.warnings] == [w.split(":")[0] for w in a.warnings]
-    assert dataclasses.replace  # the CSV route needs no conversion step beyond the columns
+
+
+# the vehicle's on-board B1 rows p_dot and q_dot (x1e-6, per (rad/s)^2, FRD signs; README of tests/data/reallogs)
+ONBOARD_B1_PQ = {"LOG00257": [[-28.54, -28.28, 32.92, 26.07], [-19.83, 23.58, -14.25, 18.93]],
+                 "LOG00258": [[-31.06, -29.70, 30.44, 26.54], [-16.89, 19.52, -15.45, 19.29]]}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["LOG00257", "LOG00258"])
+def test_real_logs_squared_rotor_speeds_give_the_vehicles_B1_within_the_intervals(name):
+    """Regressed on omega^2 (the thrust model, no linearisation), G12's roll and pitch rows are the vehicle's
+    own B1 to 12 % (measured 11.7 % and 8.2 %), and the reported intervals (the wider of statistical and
+    leave-one-segment-out) cover all eight on-board values, where the statistical ones alone miss some."""
+    log = read_log(REAL / f"{name}.BFL")
+    r = identify(log, DEFAULT.model_copy(update={"rotor_speed_regressor": "speed_squared"}))
+    B1 = np.array(ONBOARD_B1_PQ[name]) * 1e-6
+    assert rel_err(r.fit.G12[:2], B1) < 0.12
+    lo, hi = r.interval(r.fit.G12, r.G12_interval_se)
+    assert np.all((lo[:2] <= B1) & (B1 <= hi[:2]))
+    s_lo, s_hi = r.interval(r.fit.G12, r.G12_se)
+    assert not np.all((s_lo[:2] <= B1) & (B1 <= s_hi[:2]))

@@ -660,7 +660,10 @@ def identify(log: FlightLog, cfg: IdentifyConfig, *, use_segments: bool | None =
     if cfg.actuator == "rpm" and log.rotor_speeds is None:
         raise InputError(f"{log.source}: actuator 'rpm' asked for, but the log has no rotor speeds (format "
                          f"{log.fmt})")
-    problem = _Problem(log, cfg, actuator, select)
+    squared = actuator == "rpm" and cfg.rotor_speed_regressor == "speed_squared"
+    # the regression may take the squared speeds; the rotor model (tau_m, delay) is always on the speeds
+    problem = _Problem(dataclasses.replace(log, rotor_speeds=log.rotor_speeds ** 2) if squared else log, cfg,
+                       actuator, select)
     T = log.sample_time_s
     rotor_evaluations, rpm_lag, command_delay, rotor_se = 0, None, 0.0, None
     labels, K, kind = fit_parts(problem.t, found, T)

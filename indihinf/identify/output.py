@@ -88,6 +88,7 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
         "actuator": result.actuator,
         "command_unit": log.command_unit,
         "rotor_speed_unit": log.rotor_speed_unit if rpm else None,
+        "rotor_speed_regressor": cfg.rotor_speed_regressor if rpm else None,
         "fit_percent": {name: round(float(v), 2) for name, v in zip(OUTPUTS, result.fit_percent)},
         "segments_s": [[_num(a, 8), _num(b, 8)] for a, b in result.segments_s],
         "pseudo_inverse": {
