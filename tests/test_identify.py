@@ -7,6 +7,7 @@ of configs/vehicles/bebop.yaml (gyro 0.003 rad/s, accelerometer 0.05 m/s^2 per 5
 hover G12 and tau_m are in metrics.json (controller_model). Errors of G12 are relative Frobenius norms.
 """
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -123,12 +124,12 @@ def test_measured_rotor_speeds_replace_the_actuator_model(tmp_path):
     assert not any("disagrees" in w for w in r.warnings)
 
 
+@pytest.mark.slow
 def test_late_rotor_speed_telemetry_is_a_lag_not_a_command_delay(tmp_path):
     """Rotor speeds logged 4 samples (8 ms) after the IMU: the lag is estimated on its own, the command delay
     and G12 stay those of the truth (a lag absorbed into the delay would bias both)."""
     gen = generate(duration_s=30.0, delay_samples=2, seed=4, rpm_noise=2.0)
     late = np.vstack([np.repeat(gen.rotor_speeds[:1], 4, axis=0), gen.rotor_speeds[:-4]])
-    import dataclasses
     path = dataclasses.replace(gen, rotor_speeds=late).write_csv(tmp_path / "late.csv", with_rpm=True)
     r = _identify(path)
     assert r.rpm_lag_s == pytest.approx(4 * 0.002, abs=0.3e-3)

@@ -173,6 +173,7 @@ def test_the_excitation_segment_is_found_and_judged_alone(tmp_path):
     assert whole.fit_percent[0] < r.fit_percent[0]
 
 
+@pytest.mark.slow
 def test_identified_yaml_states_the_kind_of_each_interval(gen, tmp_path):
     out = tmp_path / "id"
     result = runner.invoke(app, ["identify", str(gen.write_csv(tmp_path / "log.csv")), "--out", str(out)])

@@ -375,13 +375,16 @@ class _Problem:
 
 
 def _search(objective: Callable[[float, float], float], cfg: IdentifyConfig, T: float, source: str,
-            tau_free: bool = True, order_by_tau: bool = True) -> tuple[float, float]:
+            tau_free: bool = True, start: tuple[float, float] | None = None) -> tuple[float, float]:
     """Global grid over (log tau_m, delay), then Nelder-Mead from its best point, inside the bounds. Without
-    ``tau_free`` only the delay (or lag) is searched."""
+    ``tau_free`` only the delay (or lag) is searched; from a known ``start`` (tau_m, delay) the grid is skipped."""
     lo, hi = (math.log(b) for b in cfg.tau_m_bounds_s)
     delays = np.arange(0.0, cfg.delay_max_s + 1e-12, T) if cfg.delay_max_s > 0 else np.array([0.0])
     taus = np.linspace(lo, hi, TAU_GRID) if tau_free else np.array([lo])
-    grid = [(lt, d) for lt in taus for d in delays]  # tau outermost: one recursion per tau_m (see _Problem)
+    if start is not None:
+        grid = [(math.log(start[0]), min(start[1], cfg.delay_max_s))]
+    else:  # tau outermost: one recursion per tau_m (see _Problem)
+        grid = [(lt, d) for lt in taus for d in delays]
     values = [objective(math.exp(lt), d) for lt, d in grid]
     best = grid[int(np.argmin(values))]
     if not np.isfinite(min(values)):
@@ -432,11 +435,11 @@ def _rotor_pieces(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None
 
 
 def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None,
-                     pieces=None) -> tuple[float, float, int]:
+                     start: tuple[float, float] | None = None) -> tuple[float, float, int]:
     """With measured rotor speeds, tau_m and the command-to-rpm delay come from rpm_j = k_j A(s) u_j + c_j
     (eq. 23), per motor, on the fitted rows."""
     T = log.sample_time_s
-    pieces = _rotor_pieces(log, cfg, select) if pieces is None else pieces
+    pieces = _rotor_pieces(log, cfg, select)
     if not pieces:
         raise InputError(f"{log.source}: no stretch long enough to fit the rotor model (rpm = k A(s) u + c)")
     evaluations = 0
@@ -453,7 +456,7 @@ def _fit_rotor_model(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | N
             total += np.sum(ym ** 2, axis=0) - np.sum(xm * ym, axis=0) ** 2 / (np.sum(xm ** 2, axis=0) + 1e-300)
         return float(np.sum(np.log(np.maximum(total, 1e-300))))
 
-    tau, delay = _search(objective, cfg, T, log.source)
+    tau, delay = _search(objective, cfg, T, log.source, start=start)
     return tau, delay, evaluations
 
 
@@ -624,14 +627,15 @@ def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: st
 
 
 def _rotor_jackknife(log: FlightLog, cfg: IdentifyConfig, select: np.ndarray | None, parts_rows: np.ndarray,
-                     K: int, tau: float) -> float | None:
-    """Leave-one-part-out spread of the rotor model's tau_m (each leave-out re-fitted from scratch)."""
+                     K: int, tau: float, delay: float) -> float | None:
+    """Leave-one-part-out spread of the rotor model's tau_m (each leave-out re-fitted by the local search from
+    the full fit)."""
     if K < 3:
         return None
     taus = []
     for k in range(K):
         keep = parts_rows != k if select is None else select & (parts_rows != k)
-        taus.append(_fit_rotor_model(log, cfg, keep)[0])
+        taus.append(_fit_rotor_model(log, cfg, keep, start=(tau, delay))[0])
     taus = np.array(taus)
     return float(math.sqrt((K - 1) / K * np.sum((taus - taus.mean()) ** 2)))
 
@@ -674,7 +678,7 @@ def identify(log: FlightLog, cfg: IdentifyConfig, *, use_segments: bool | None =
         delay = lag
         part_of_row = np.full(len(log.t), -1)
         part_of_row[np.searchsorted(log.t, problem.t)] = labels
-        rotor_se = _rotor_jackknife(log, cfg, select, part_of_row, K, tau)
+        rotor_se = _rotor_jackknife(log, cfg, select, part_of_row, K, tau, total_delay)
     else:
         tau, delay = _search(problem.objective, cfg, T, problem.source)
         command_delay = delay
