@@ -470,3 +470,18 @@ def test_a_missing_identified_file_is_named(write_config, tmp_path):
     result = runner.invoke(app, ["synth", str(path), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "nowhere/identified.yaml: no such file" in result.output
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_rotor_speeds_and_commands_disagreeing_on_tau_m_are_warned_about(tmp_path):
+    """Rotor-speed telemetry through an extra 15 ms low-pass (an on-board filter): the rotor model sees a slower
+    motor than the commands do; both tau_m are reported and the disagreement is a warning."""
+    from scipy.signal import lfilter
+
+    gen = generate(duration_s=30.0, seed=4, rpm_noise=2.0)
+    a = np.exp(-0.002 / 0.015)
+    slow = lfilter([1 - a], [1, -a], gen.rotor_speeds - gen.rotor_speeds[0], axis=0) + gen.rotor_speeds[0]
+    r = _identify(dataclasses.replace(gen, rotor_speeds=slow).write_csv(tmp_path / "filtered.csv", with_rpm=True))
+    assert r.other_way.tau_m_s == pytest.approx(gen.tau_m_s, rel=0.02)
+    assert r.fit.tau_m_s > 1.3 * gen.tau_m_s
+    assert any("tau_m disagrees between the rotor-speed fit" in w for w in r.warnings)
