@@ -131,18 +131,32 @@ class Identification:
         return np.asarray(value) - z * np.asarray(se), np.asarray(value) + z * np.asarray(se)
 
     @property
+    def jackknife_factor(self) -> float:
+        """A jackknife over K parts has K - 1 degrees of freedom: its interval takes Student's t quantile,
+        written here as a factor on its standard error so that every interval is value +/- z se."""
+        return _t_factor(self.spread.parts if self.spread is not None else 0, self.interval_level)
+
+    @property
     def tau_m_interval_se_s(self) -> float:
-        """The s.e. behind the reported tau_m interval: the wider of the statistical and the between-parts."""
+        """The s.e. behind the reported tau_m interval: the wider of the statistical and the between-parts
+        (the latter scaled by ``jackknife_factor``)."""
         if self.actuator == "rpm":
-            return math.nan if self.rotor_tau_m_se_s is None else self.rotor_tau_m_se_s
+            return math.nan if self.rotor_tau_m_se_s is None else self.rotor_tau_m_se_s * self.jackknife_factor
         jack = self.spread.tau_m_s if self.spread is not None and self.spread.tau_m_s is not None else 0.0
-        return max(self.tau_m_se_s, jack)
+        return max(self.tau_m_se_s, jack * self.jackknife_factor)
 
     @property
     def G12_interval_se(self) -> np.ndarray:
         if self.spread is None or self.spread.G12 is None:
             return self.G12_se
-        return np.maximum(self.G12_se, self.spread.G12)
+        return np.maximum(self.G12_se, self.spread.G12 * self.jackknife_factor)
+
+
+def _t_factor(parts: int, level: float) -> float:
+    if parts < 2:
+        return 1.0
+    q = 0.5 + level / 2
+    return float(stats.t.ppf(q, parts - 1) / stats.norm.ppf(q))
 
 
 def _filter_matrices(cfg: IdentifyConfig, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -715,7 +729,8 @@ def identify(log: FlightLog, cfg: IdentifyConfig, *, use_segments: bool | None =
         problem.solve(tau, delay, g2=False)
     other = None
     if actuator == "rpm":
-        other, note = _other_way(log, cfg, select, tau, rotor_se)
+        other, note = _other_way(log, cfg, select, tau,
+                                 None if rotor_se is None else rotor_se * _t_factor(K, cfg.interval_level))
         warnings += note
     return Identification(
         fit=fit, tau_m_se_s=errors.tau_m_s, delay_se_s=errors.delay_s, G12_se=errors.G12, G2_se=errors.G2,

@@ -73,6 +73,7 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
         "G12_statistical_standard_error": _matrix(result.G12_se, 3),
         "G12_between_parts_standard_error": None if spread is None or spread.G12 is None else
         _matrix(spread.G12, 3),
+        "between_parts_parts": None if spread is None else spread.parts,
         "G2": _matrix(fit.G2),
         "G2_standard_error": _matrix(result.G2_se, 3),
         "interval_level": cfg.interval_level,
@@ -81,7 +82,10 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
             "G12": "the wider of statistical and between-parts, per entry",
             "delay": "statistical" if not rpm else "none (command delay = rotor-model delay - rpm lag)",
             "rpm_lag": "statistical" if rpm else "not fitted",
-            "between_parts": None if spread is None else f"{spread.kind} (jackknife, {spread.parts} parts)",
+            "between_parts": None if spread is None else
+            f"{spread.kind} (jackknife, {spread.parts} parts; its interval takes Student's t with "
+            f"{spread.parts - 1} degrees of freedom, so its standard error is reported times "
+            f"{result.jackknife_factor:.3g})",
         },
         "rows": list(OUTPUTS),
         "columns": [f"motor {j + 1} ({name})" for j, name in enumerate(result.motor_names)],
