@@ -279,3 +279,19 @@ def test_real_logs_squared_rotor_speeds_give_the_vehicles_B1_within_the_interval
     assert np.all((lo[:2] <= B1) & (B1 <= hi[:2]))
     s_lo, s_hi = r.interval(r.fit.G12, r.G12_se)
     assert not np.all((s_lo[:2] <= B1) & (B1 <= s_hi[:2]))
+
+
+def test_a_ulog_with_actuator_outputs_uses_the_outputs_that_move(gen, tmp_path):
+    """PX4 logs without actuator_motors: actuator_outputs in PWM units, eight outputs of which four drive the
+    motors (the others stay at their disarmed value); G12 is then per PWM unit."""
+    n = len(gen.t)
+    stamps = (1_000_000 + gen.t * 1e6).round().astype(np.uint64)
+    pwm = np.column_stack([1000 + gen.commands / 8.0, np.full((n, 4), 900.0)])
+    path = write_ulog(tmp_path / "pwm.ulg", {
+        "sensor_combined": {"timestamp": ("uint64_t", stamps), "gyro_rad": ("float", gen.rates),
+                            "accelerometer_m_s2": ("float", np.column_stack([np.zeros((n, 2)), gen.az]))},
+        "actuator_outputs": {"timestamp": ("uint64_t", stamps), "output": ("float", pwm)}})
+    log = read_log(path)
+    assert log.n_motors == 4 and log.motor_names[0] == "actuator_outputs.output[0]"
+    r = identify(log, DEFAULT)
+    assert rel_err(r.fit.G12[:3] / 8.0, gen.G12[:3]) < 0.02
