@@ -14,7 +14,7 @@ from indihinf.errors import InputError
 from indihinf.identify.log import Channels
 
 FORMATS = ("csv", "blackbox", "ulog")
-_SUFFIXES = {".csv": "csv", ".bfl": "blackbox", ".bbl": "blackbox", ".txt": "blackbox", ".ulg": "ulog"}
+_SUFFIXES = {".csv": "csv", ".bfl": "blackbox", ".bbl": "blackbox", ".ulg": "ulog"}  # a blackbox .TXT: by its header
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 BLACKBOX_MAGIC = b"H Product:Blackbox flight data recorder"
 
