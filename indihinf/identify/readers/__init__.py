@@ -1,5 +1,5 @@
 """Readers of flight logs for ``indihinf identify``, chosen by the file (suffix, then its first bytes) or by
-``--format``. Each decodes its format into ``indihinf.identify.log.Channels``; the checks are shared.
+``--format``. Each decodes its format into ``indihinf.identify.channels.Channels``; the checks are shared.
 
 * ``csv``: indihinf's own table (``t, p, q, r, az, u1..uN[, rpm1..rpmN][, ax, ay]``);
 * ``blackbox``: Betaflight / INDIflight blackbox logs (.BFL, .BBL), decoded with ``orangebox``;
@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from indihinf.errors import InputError
-from indihinf.identify.log import Channels
+from indihinf.identify.channels import Channels
 
 FORMATS = ("csv", "blackbox", "ulog")
 _SUFFIXES = {".csv": "csv", ".bfl": "blackbox", ".bbl": "blackbox", ".ulg": "ulog"}  # a blackbox .TXT: by its header

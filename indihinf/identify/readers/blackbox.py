@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.errors import InputError
-from indihinf.identify.log import Channels
+from indihinf.identify.channels import Channels
 
 G0_M_S2 = 9.80665
 GYROS = ("gyroADCafterRpm", "gyroADC")

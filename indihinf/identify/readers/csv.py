@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.errors import InputError
-from indihinf.identify.log import Channels
+from indihinf.identify.channels import Channels
 
 BASE = ("t", "p", "q", "r", "az")
 

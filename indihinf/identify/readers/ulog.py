@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.errors import InputError
-from indihinf.identify.log import Channels
+from indihinf.identify.channels import Channels
 
 TOPICS = ["sensor_combined", "vehicle_angular_velocity", "vehicle_acceleration", "actuator_motors",
           "actuator_outputs", "esc_status"]
