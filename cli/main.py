@@ -17,6 +17,9 @@ app = typer.Typer(
 )
 
 
+MAX_ORDER = 20  # the largest structured order, as a config's state_space block allows
+
+
 def _fail(exc: IndihinfError) -> None:
     typer.echo(f"error: {exc}", err=True)
     raise typer.Exit(code=exc.exit_code)
@@ -34,11 +37,12 @@ def synth(
     out: Path = typer.Option(..., "--out", "-o", help="output folder for synth.json, summary.md and figures"),
     order: str = typer.Option("full", help="plant files: 'full' (full-order LMI synthesis) or an integer order "
                                            "for the structured synthesis (0 = static output feedback u = K y)"),
-    starts: int = typer.Option(10, min=1, help="plant files, structured synthesis: number of starts (the first "
-                                               "is K = 0, the others random)"),
+    starts: int = typer.Option(10, min=1, max=1000, help="plant files, structured synthesis: number of starts "
+                                                         "(the first is K = 0, the others random)"),
     seed: int = typer.Option(0, min=0, help="plant files, structured synthesis: seed of the random starts"),
-    max_iterations: int = typer.Option(300, min=1, help="plant files, structured synthesis: iterations per start "
-                                                        "(full-order controllers with many parameters need more)"),
+    max_iterations: int = typer.Option(300, min=1, max=100000, help="plant files, structured synthesis: iterations "
+                                                                    "per start (full-order controllers with many "
+                                                                    "parameters need more)"),
 ) -> None:
     """Synthesise and verify the controllers of a design config, or an H-infinity controller for a plant file.
 
@@ -47,12 +51,15 @@ def synth(
     """
     from indihinf.config import load_design_config
     from indihinf.lti.plant import load_plant_file
+    from indihinf.outdir import check_out_folder
     from indihinf.synth.design import synthesize_config, synthesize_plant
     from indihinf.synth.output import summary_markdown, write_synth_outputs
 
     try:
-        if order != "full" and not re.fullmatch(r"[0-9]+", order):
-            raise InputError(f"--order {order!r}: give 'full' or a non-negative integer")
+        check_out_folder(out)
+        if order != "full" and not (re.fullmatch(r"[0-9]{1,3}", order) and int(order) <= MAX_ORDER):
+            raise InputError(f"--order {order[:20]!r}: give 'full' or an integer from 0 to {MAX_ORDER} (the "
+                             f"structured controller's order; 'full' for the plant's order)")
         if source.suffix not in (".npz", ".mat") and (order != "full" or starts != 10 or seed != 0
                                                       or max_iterations != 300):
             raise InputError("--order, --starts, --seed and --max-iterations are for plant files; a config sets "
@@ -87,9 +94,11 @@ def simulate(
     """
     from indihinf.config import load_scenario_config
     from indihinf.sim.output import check_log_request, write_simulation_outputs
+    from indihinf.outdir import check_out_folder
     from indihinf.sim.scenario import run_scenario
 
     try:
+        check_out_folder(out)
         cfg = load_scenario_config(scenario)
         if g12_scale is not None or tau_m_scale is not None:
             model = cfg.indi.model.model_copy(update={k: v for k, v in (("G12_scale", g12_scale),
@@ -136,8 +145,10 @@ def identify(
     from indihinf.identify.log import read_log
     from indihinf.identify.method import OUTPUTS, identify as fit_log
     from indihinf.identify.output import write_identification_outputs
+    from indihinf.outdir import check_out_folder
 
     try:
+        check_out_folder(out)
         options = load_identify_config(config)
         flight = read_log(log, t_from, t_to, drop_nan=drop_nan, resample=resample)
         result = fit_log(flight, options)
@@ -193,10 +204,12 @@ def run_command(
 
     from indihinf.config import load_pipeline_config
     from indihinf.errors import CheckFailed
+    from indihinf.outdir import check_out_folder
     from indihinf.pipeline import run_pipeline
     from indihinf.report.render import write_report
 
     try:
+        check_out_folder(out)
         cfg = load_pipeline_config(config)
         columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
         with Progress(*columns, transient=True) as bar:

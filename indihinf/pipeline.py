@@ -14,7 +14,11 @@ The layout of a run folder and its bookkeeping files are in ``indihinf.runfolder
 
 from __future__ import annotations
 
+import json
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -24,9 +28,12 @@ from indihinf.config import (canonical_dump, load_design_config, load_identified
 from indihinf.config.models import resolve_relative
 from indihinf.config.pipeline import PipelineConfig, ScenarioStage
 from indihinf.errors import IndihinfError, InputError
+from indihinf.outdir import atomic_folder
 from indihinf.runfolder import (PIPELINE_FILE, MANIFEST_FILE, STAGE_FILE, StageRecord, code_version, content_key,
                                 is_cached, now, output_hashes, synth_hash, write_json_atomic, write_manifest,
                                 write_stage_record)
+
+LOCK_FILE = ".indihinf-run.lock"  # held (flock) by the run writing the folder
 
 @dataclass(frozen=True)
 class PipelineResult:
@@ -60,7 +67,7 @@ class Stage:
     folder: Path
     detail: str
     inputs: Callable[[], dict[str, str]]
-    work: Callable[[], None]
+    work: Callable[[Path], None]  # writes the stage's files into the (empty) folder it is given
     seeds: dict[str, int]
 
 
@@ -69,20 +76,33 @@ def _execute(stage: Stage, out: Path, code: str, force: bool) -> StageRecord:
     inputs = stage.inputs()
     key = content_key(code, inputs)
     reused = not force and is_cached(stage.folder, key)
-    if not reused:
-        stale = stage.folder / STAGE_FILE
-        if stale.exists():
-            stale.unlink()  # a half-rerun stage must not look complete
+
+    def record(folder: Path) -> StageRecord:
+        return StageRecord(name=stage.name, folder=str(stage.folder.relative_to(out)), key=key, reused=reused,
+                           wall_time_s=time.perf_counter() - t0, started=started, ended=now(), inputs=inputs,
+                           seeds=stage.seeds, outputs=output_hashes(folder))
+
+    if reused:
+        return record(stage.folder)
+    # the stage is written into a scratch folder that replaces its folder in one step, stage.json included: a
+    # failed or killed stage leaves the previous one whole
+    with atomic_folder(stage.folder, owned=_stage_entries(stage.folder), option=f"stage {stage.name}") as tmp:
         try:
-            stage.work()
+            stage.work(tmp)
         except IndihinfError as exc:
             raise type(exc)(f"stage {stage.name}: {exc}") from None
-    record = StageRecord(name=stage.name, folder=str(stage.folder.relative_to(out)), key=key, reused=reused,
-                         wall_time_s=time.perf_counter() - t0, started=started, ended=now(), inputs=inputs,
-                         seeds=stage.seeds, outputs=output_hashes(stage.folder))
-    if not reused:
-        write_stage_record(stage.folder, record)
-    return record
+        done = record(tmp)
+        write_stage_record(tmp, done)
+    return done
+
+
+def _stage_entries(folder: Path) -> set[str]:
+    """The entries of a stage folder that the pipeline wrote (its stage.json lists them); others are kept."""
+    try:
+        outputs = json.loads((folder / STAGE_FILE).read_text()).get("outputs", {})
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        outputs = {}
+    return {STAGE_FILE} | {Path(name).parts[0] for name in outputs if isinstance(name, str) and name}
 
 
 def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
@@ -110,7 +130,7 @@ def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Pat
 
     controllers = ["pd"] + (["full"] if design.controllers.full.enabled else []) + list(design.controllers.structured)
     return Stage(f"design:{key}", folder, ", ".join(controllers), inputs,
-                 lambda: write_synth_outputs(synthesize_config(design, config_path, inner_synth), folder),
+                 lambda into: write_synth_outputs(synthesize_config(design, config_path, inner_synth), into),
                  {name: s.seed for name, s in design.controllers.structured.items()})
 
 
@@ -153,7 +173,7 @@ def _flight_stage(name: str, stage: ScenarioStage, path: Path, out: Path, design
     cfg, scenario_path = _scenario_config(name, stage, path, designs)
     folder = out / "scenarios" / name
     return Stage(f"scenario:{name}", folder, ", ".join(cfg.pairs()), _scenario_inputs(cfg, scenario_path),
-                 lambda: write_simulation_outputs(run_scenario(cfg, scenario_path), folder), {"seed": cfg.seed})
+                 lambda into: write_simulation_outputs(run_scenario(cfg, scenario_path), into), {"seed": cfg.seed})
 
 
 def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
@@ -166,27 +186,16 @@ def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: d
     def inputs() -> dict[str, str]:
         return {**flight_inputs(), "options": content_key(canonical_dump(options))}
 
-    def work() -> None:
-        import shutil
-        import tempfile
-
+    def work(into: Path) -> None:
         from indihinf.identify.log import read_log
         from indihinf.identify.method import identify
         from indihinf.identify.output import write_identification_outputs
         from indihinf.sim.output import write_simulation_outputs
         from indihinf.sim.scenario import run_scenario
 
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder.parent, prefix=".identification.") as tmp:
-            tmp = Path(tmp)
-            write_simulation_outputs(run_scenario(scenario, scenario_path), tmp / "flight", log=tmp / "flight-log.csv")
-            log = read_log(tmp / "flight-log.csv")
-            write_identification_outputs(identify(log, options), log, tmp / "identified")
-            shutil.move(str(tmp / "flight"), tmp / "identified" / "flight")
-            shutil.move(str(tmp / "flight-log.csv"), tmp / "identified" / "flight-log.csv")
-            if folder.exists():
-                shutil.rmtree(folder)
-            shutil.move(str(tmp / "identified"), folder)
+        write_simulation_outputs(run_scenario(scenario, scenario_path), into / "flight", log=into / "flight-log.csv")
+        log = read_log(into / "flight-log.csv")
+        write_identification_outputs(identify(log, options), log, into)
 
     return Stage("identification", folder, f"{scenario.name} -> identify", inputs, work, {"seed": scenario.seed})
 
@@ -235,20 +244,60 @@ def run_pipeline(cfg: PipelineConfig, path: Path, out: Path, *, force: bool = Fa
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder")
     stages = plan(cfg, path, out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / MANIFEST_FILE).unlink(missing_ok=True)  # until this run is complete, the folder holds no run
-    code = code_version()
-    started, t0 = now(), time.perf_counter()
-    progress.start(len(stages))
-    records = []
-    for stage in stages:
-        progress.stage(stage.name.replace(":", " "), stage.detail)
-        records.append(_execute(stage, out, code, force))
-        progress.done(records[-1])
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    with lock_run_folder(out):
+        (out / MANIFEST_FILE).unlink(missing_ok=True)  # until this run is complete, the folder holds no run
+        code = code_version()
+        started, t0 = now(), time.perf_counter()
+        progress.start(len(stages))
+        records = []
+        for stage in stages:
+            progress.stage(stage.name.replace(":", " "), stage.detail)
+            records.append(_execute(stage, out, code, force))
+            progress.done(records[-1])
 
-    write_json_atomic(out / PIPELINE_FILE, {"source": str(path), **canonical_dump(cfg)})
-    result = PipelineResult(out=out, stages=records, started=started, ended=now(),
-                            wall_time_s=time.perf_counter() - t0)
-    write_manifest(out, pipeline=cfg.name, source=path, started=result.started, ended=result.ended,
-                   wall_time_s=result.wall_time_s, code=code, stages=records)
+        write_json_atomic(out / PIPELINE_FILE, {"source": str(path), **canonical_dump(cfg)})
+        result = PipelineResult(out=out, stages=records, started=started, ended=now(),
+                                wall_time_s=time.perf_counter() - t0)
+        write_manifest(out, pipeline=cfg.name, source=path, started=result.started, ended=result.ended,
+                       wall_time_s=result.wall_time_s, code=code, stages=records)
     return result
+
+
+@contextmanager
+def lock_run_folder(out: Path) -> Iterator[None]:
+    """Hold the run folder ``out`` for this process: a second run into it is refused at once, naming the pid
+    that holds it. The lock is the operating system's (``flock`` on ``LOCK_FILE``), so it ends with its
+    process, a killed one included.
+
+    Raises
+    ------
+    InputError
+        Another process holds the folder.
+    """
+    import fcntl
+
+    lock = out / LOCK_FILE
+    try:
+        handle = open(lock, "a+")  # noqa: SIM115 - held until the block ends
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "unknown"
+            raise InputError(f"--out {out}: another 'indihinf run' (pid {holder}) is writing this run folder; "
+                             f"wait for it to end or give another --out") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"{os.getpid()}\n")
+        handle.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

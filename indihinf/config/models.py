@@ -20,10 +20,27 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator, model_valida
 FORMAT_VERSION = 1
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+# Plausible ranges that catch a wrong unit or a typo before it gives nonsense with exit 0. Multirotor motors
+# with their propellers respond in milliseconds to a few hundred milliseconds; flight controllers run their
+# loops at tens of Hz to tens of kHz; a weight or bound beyond 1e6 overflows the LMIs' scaling.
+TAU_M_RANGE_S = (1e-4, 1.0)
+RATE_RANGE_HZ = (10.0, 100_000.0)
+Weight = Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)]
+Rate = Annotated[float, Field(ge=RATE_RANGE_HZ[0], le=RATE_RANGE_HZ[1], allow_inf_nan=False)]
+
+
+def check_tau_m(v: float | None) -> float | None:
+    """A motor time constant in ``TAU_M_RANGE_S`` (shared by the design plant and the vehicle)."""
+    lo, hi = TAU_M_RANGE_S
+    if v is not None and not lo <= v <= hi:
+        raise ValueError(f"tau_m_s = {v:g} s is not a motor time constant (expected {lo:g} s to {hi:g} s; is the "
+                         f"unit seconds?)")
+    return v
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: YAML's true is not the number 1.0 and "1" is not the integer 1 (pydantic would convert both)
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class _Versioned(_Strict):
@@ -69,12 +86,7 @@ class PlantConfig(_Strict):
     gravity_m_s2: Positive = 9.81
     inner_loop: InnerLoopConfig | None = None
 
-    @field_validator("tau_m_s")
-    @classmethod
-    def _plausible_tau(cls, v: float | None) -> float | None:
-        if v is not None and v > 10.0:
-            raise ValueError(f"tau_m_s = {v} s is not a motor time constant (expected milliseconds to 1 s)")
-        return v
+    _plausible_tau = field_validator("tau_m_s")(staticmethod(check_tau_m))
 
     @model_validator(mode="after")
     def _an_actuator_source(self) -> PlantConfig:
@@ -92,22 +104,33 @@ class TrackingTemplate(_Strict):
     omega_b_hz: Positive = Field(description="wb / (2 pi): tracking bandwidth, Hz")
     eps: Annotated[float, Field(gt=0, lt=1)] = Field(description="steady-state error allowed, << 1")
 
+    @field_validator("Ms")
+    @classmethod
+    def _attainable_peak(cls, v: float) -> float:
+        # |S| -> 1 at high frequency for a strictly proper loop, so no controller has a peak |S| below 1
+        if v < 1.0:
+            raise ValueError(f"Ms = {v:g} is below 1: the peak sensitivity of any loop with a strictly proper "
+                             f"plant is at least 1 (S -> 1 at high frequency); use Ms >= 1 (typically 1.5-2)")
+        if v > 1e6:
+            raise ValueError(f"Ms = {v:g} allows any sensitivity peak; use Ms of about 1.5-2 (modulus margin 1/Ms)")
+        return v
+
     @property
     def omega_b_rad_s(self) -> float:
         return 2 * math.pi * self.omega_b_hz
 
 
 class ScalarTemplate(_Strict):
-    value: Positive
+    value: Weight
     reading: Literal["weight", "bound"]
 
 
 class TemplatesConfig(_Strict):
     We: TrackingTemplate
-    Md: Positive = Field(description="W_d = Md W_e: weight on the input-disturbance sensitivity S_di")
+    Md: Weight = Field(description="W_d = Md W_e: weight on the input-disturbance sensitivity S_di")
     Wu: ScalarTemplate = Field(description="on KS, the control sensitivity r -> nu")
     Wn: ScalarTemplate = Field(description="on S_n, the output-noise sensitivity n -> y")
-    Wn_rate: Positive | None = Field(
+    Wn_rate: Weight | None = Field(
         None, description="weight of a noise on the rate measurement (gyro, velocity), an extra exogenous input "
                           "n_rate; not in the paper. The problem becomes regular (D21 full rank) and the "
                           "controller's rate gain is bounded where it meets the KS channel: |K_rate| <= Wu gamma "
@@ -173,7 +196,7 @@ class BlockConfig(_Strict):
     input: str
     start: dict[str, float] = Field(default_factory=dict)
     fixed: list[str] = Field(default_factory=list)
-    bounds: dict[str, tuple[float | None, float | None]] = Field(default_factory=dict)
+    bounds: dict[str, Annotated[list[float | None], Field(min_length=2, max_length=2)]] = Field(default_factory=dict)
     poles: Literal["stable_or_integrating", "any"] = "stable_or_integrating"
     order: Annotated[int, Field(ge=1, le=20)] | None = None
 
@@ -247,7 +270,7 @@ class ControllersConfig(_Strict):
 
 
 class DiscretizationConfig(_Strict):
-    rate_hz: Positive = 500.0
+    rate_hz: Rate = 500.0
     method: Literal["tustin"] = "tustin"
 
 
@@ -278,6 +301,11 @@ class DesignConfig(_Versioned):
             raise ValueError("plant.inner_loop is required for a position design (the attitude loop of Fig. 8)")
         if self.loop == "attitude" and self.plant.inner_loop is not None:
             raise ValueError("plant.inner_loop is only for loop: position")
+        nyquist_hz = self.discretization.rate_hz / 2
+        if self.templates.We.omega_b_hz >= nyquist_hz:
+            raise ValueError(f"templates.We.omega_b_hz = {self.templates.We.omega_b_hz:g} Hz is above the Nyquist "
+                             f"frequency {nyquist_hz:g} Hz of discretization.rate_hz: a controller sampled at "
+                             f"{self.discretization.rate_hz:g} Hz cannot track that fast; lower the bandwidth")
         return self
 
     @property

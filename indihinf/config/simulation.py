@@ -10,11 +10,13 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from indihinf.config.models import FilterConfig, Positive, _Strict, _Versioned
+from indihinf.config.models import FilterConfig, Positive, Rate, _Strict, _Versioned, check_tau_m
 
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+# a flight of 2e7 integration steps (an hour at 5.5 kHz) takes minutes; more is a typo, not a scenario
+MAX_STEPS = 2e7
 
 
 class BodyConfig(_Strict):
@@ -38,6 +40,8 @@ class MotorConfig(_Strict):
     speed_min_rad_s: NonNegative
     speed_max_rad_s: Positive
     command_max: Positive = Field(9600.0, description="commands 0..command_max map linearly to min..max speed")
+
+    _plausible_tau = field_validator("tau_m_s")(staticmethod(check_tau_m))
 
     @model_validator(mode="after")
     def _ordered(self) -> MotorConfig:
@@ -100,7 +104,7 @@ class ModelErrorConfig(_Strict):
 class IndiConfig(_Strict):
     """The discrete INDI laws at the control rate (eqs. 10-20)."""
 
-    rate_hz: Positive = 500.0
+    rate_hz: Rate = 500.0
     filter: FilterConfig | None = Field(None, description="H(s); default: the filter of the attitude design")
     actuator_feedback: Literal["model", "rpm"] = "model"
     use_G2: bool = True
@@ -232,6 +236,16 @@ class ScenarioConfig(_Versioned):
     def _consistent(self) -> ScenarioConfig:
         if not self.controllers:
             raise ValueError("controllers: name at least one controller of the synth.json files")
+        if isinstance(self.controllers, list) and len(set(self.controllers)) < len(self.controllers):
+            twice = sorted({c for c in self.controllers if self.controllers.count(c) > 1})
+            raise ValueError(f"controllers: {', '.join(twice)} listed more than once (each flies once)")
+        if self.record_rate_hz > self.indi.rate_hz:
+            raise ValueError(f"record_rate_hz ({self.record_rate_hz:g}) cannot exceed the control rate indi.rate_hz "
+                             f"({self.indi.rate_hz:g}): the flight is recorded at control steps")
+        steps = self.duration_s * self.indi.rate_hz * self.substeps
+        if steps > MAX_STEPS:
+            raise ValueError(f"duration_s x indi.rate_hz x substeps = {steps:.3g} integration steps, more than "
+                             f"{MAX_STEPS:.0e}; shorten the flight or lower the rate")
         if self.mode == "position" and self.synth.position is None:
             raise ValueError("synth.position is required in position mode (the guidance controllers)")
         for what, items in (("disturbance", self.disturbances), ("wind", self.wind)):

@@ -31,6 +31,9 @@ JITTER_TOLERANCE = 0.05
 GAP_FACTOR = 1.5
 # Sample periods of flight logs (10 Hz to 100 kHz): outside, the time column is not in seconds.
 MIN_PERIOD_S, MAX_PERIOD_S = 1e-5, 0.1
+# Motor commands (PWM us, DShot, Paparazzi's 0..9600, normalised) and rotor speeds (rad/s, rpm) stay far below
+# this: a larger column is scaled wrongly, and the fit's numbers would lose their digits.
+MAX_ACTUATOR_VALUE = 1e9
 
 
 @dataclass(frozen=True)
@@ -66,9 +69,14 @@ class FlightLog:
 def _read_table(path: Path) -> tuple[tuple[str, ...], np.ndarray, np.ndarray, str]:
     """The used columns (required, and rpm1..rpm4 if all four are there), their data, and the file line of each
     data row (1-based, for messages)."""
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a flight log")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read ({exc.strerror or exc})") from None
     lines = raw.decode("utf-8-sig", errors="replace").splitlines()  # utf-8-sig: a spreadsheet's BOM
     if not lines or not lines[0].strip():
         raise InputError(f"{path}: empty file (expected a header line with {', '.join(REQUIRED)})")
@@ -111,7 +119,12 @@ def _name_bad_field(path: Path, header: list[str], numbered: list[tuple[int, str
                                  f"number") from None
 
 
-def _check_units(path: Path, rates: np.ndarray, az: np.ndarray) -> None:
+def _check_units(path: Path, rates: np.ndarray, az: np.ndarray, actuators: dict[str, np.ndarray]) -> None:
+    for name, column in actuators.items():
+        peak = float(np.max(np.abs(column))) if column.size else 0.0
+        if peak > MAX_ACTUATOR_VALUE:
+            raise InputError(f"{path}: column '{name}' reaches {peak:.4g}, beyond any motor command or rotor speed "
+                             f"(at most {MAX_ACTUATOR_VALUE:g}); is the column scaled wrongly?")
     for k, name in enumerate("pqr"):
         peak = float(np.max(np.abs(rates[:, k])))
         if peak > MAX_RATE_RAD_S:
@@ -142,17 +155,26 @@ def _segments_without(bad: np.ndarray) -> list[tuple[int, int]]:
     return segments
 
 
+def _check_increasing(path: Path, t: np.ndarray, rows: np.ndarray) -> None:
+    """Time stamps that increase, checked before any window is cut (a reversed log has no window)."""
+    dt = np.diff(t)
+    backwards = np.flatnonzero(dt <= 0)
+    if not backwards.size:
+        return
+    if t.size > 2 and np.all(dt < 0):
+        raise InputError(f"{path}: column 't' decreases from {t[0]:.6g} s to {t[-1]:.6g} s: the log is in reverse "
+                         f"time order (newest first); sort its rows by t")
+    i = backwards[0]
+    raise InputError(f"{path}: column 't' must increase; row {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
+                     f"t = {t[i]:.6g} s (row {rows[i]})")
+
+
 def _check_sampling(path: Path, t: np.ndarray, rows: np.ndarray, resample: bool):
     """The uniform time grid of the log: the log's own, or (``resample``) a grid at the mean period of its regular
     steps, with the grid points inside a gap (a step over GAP_FACTOR periods) marked as missing."""
     if t.size < 3:
         raise InputError(f"{path}: {t.size} samples, far too short to identify anything")
     dt = np.diff(t)
-    backwards = np.flatnonzero(dt <= 0)
-    if backwards.size:
-        i = backwards[0]
-        raise InputError(f"{path}: column 't' must increase; row {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
-                         f"t = {t[i]:.6g} s (row {rows[i]})")
     period = float(np.median(dt))
     if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
         hint = "is t in ms or us? it must be in s" if period > MAX_PERIOD_S else "is t in s?"
@@ -189,6 +211,7 @@ def read_log(path: Path, t_from: float | None = None, t_to: float | None = None,
         i = int(np.flatnonzero(~np.isfinite(t))[0])
         raise InputError(f"{path}: column 't' is not finite at row {rows[i]}; time stamps cannot be dropped")
 
+    _check_increasing(path, t, rows)
     if t_from is not None and t_to is not None and t_to <= t_from:
         raise InputError(f"--from {t_from:g} s must be before --to {t_to:g} s")
     lo = t[0] if t_from is None else t_from
@@ -221,8 +244,9 @@ def read_log(path: Path, t_from: float | None = None, t_to: float | None = None,
         bad = (np.interp(grid, t, bad.astype(float)) > 0) | in_gap
     segments = tuple(_segments_without(bad))
     good = ~bad
-    _check_units(path, table[good, 1:4], table[good, 4])
     has_rpm = len(used) > len(REQUIRED)
+    _check_units(path, table[good, 1:4], table[good, 4],
+                 {name: table[good, j] for j, name in enumerate(used) if j >= 5})
     return FlightLog(
         t=table[:, 0], rates=table[:, 1:4], az=table[:, 4], commands=table[:, 5:9],
         rotor_speeds=table[:, 9:13] if has_rpm else None, segments=segments, sample_time_s=period,

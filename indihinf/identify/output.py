@@ -1,10 +1,8 @@
 """Writing the results of ``indihinf identify``: identified.yaml (read back by design and scenario configs)
-and the figures. Everything goes to a scratch folder first and is moved in only when complete."""
+and the figures. Everything goes to a scratch folder that replaces the output folder in one step."""
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
@@ -16,6 +14,7 @@ from indihinf.config.models import FORMAT_VERSION
 from indihinf.errors import InputError
 from indihinf.identify.log import FlightLog
 from indihinf.identify.method import OUTPUTS, Identification
+from indihinf.outdir import atomic_folder
 
 HEADER = """\
 # Written by `indihinf identify` (paper Sec. V-A, eqs. 22-24); reference it from a design config
@@ -91,27 +90,20 @@ def identified_document(result: Identification, log: FlightLog) -> dict:
     return doc
 
 
+IDENTIFY_FILES = ("identified.yaml", "fit.png", "residual_spectrum.png")
+
+
 def write_identification_outputs(result: Identification, log: FlightLog, out: Path) -> None:
-    out = Path(out)
-    try:
-        _write(result, log, out)
-    except OSError as exc:
-        raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
-
-
-def _write(result: Identification, log: FlightLog, out: Path) -> None:
+    """Write identified.yaml and the two figures into ``out`` in one step (``indihinf.outdir.atomic_folder``):
+    a failure or a kill leaves the previous result; other files in ``out`` are kept."""
     from indihinf.identify.figures import plot_fit, plot_residual_spectrum
 
+    out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out.parent, prefix=f".{out.name}.") as tmp:
-        tmp = Path(tmp)
+    with atomic_folder(out, owned=IDENTIFY_FILES) as tmp:
         text = HEADER + yaml.safe_dump(identified_document(result, log), sort_keys=False, width=120,
                                        default_flow_style=None)
         (tmp / "identified.yaml").write_text(text)
         plot_fit(result, tmp / "fit.png")
         plot_residual_spectrum(result, tmp / "residual_spectrum.png")
-        out.mkdir(exist_ok=True)
-        for f in tmp.iterdir():
-            shutil.move(str(f), out / f.name)

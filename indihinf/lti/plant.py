@@ -99,33 +99,95 @@ class GeneralizedPlant:
                    w=tuple(w), u=tuple(u), z=tuple(z), y=tuple(y))
 
 
+# A plant file's size on disk and unpacked: 64 MB holds the matrices of a plant with a few thousand states, far
+# beyond what the synthesis can solve; a compressed archive that unpacks to more is refused before it is read.
+MAX_PLANT_FILE_BYTES = 64_000_000
+_KINDS = {"b": "boolean", "c": "complex", "O": "object (a MATLAB cell or struct)", "U": "text", "S": "text",
+          "V": "record", "M": "date", "m": "time-interval"}
+
+
+def _npz_members(path: Path) -> dict[str, np.ndarray]:
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        unpacked = sum(info.file_size for info in archive.infolist())
+    if unpacked > MAX_PLANT_FILE_BYTES:
+        raise InputError(f"{path}: unpacks to {unpacked} bytes, more than the {MAX_PLANT_FILE_BYTES} bytes a plant "
+                         f"file may hold")
+    with np.load(path, allow_pickle=False) as data:
+        return {k: np.array(data[k]) for k in data.files}
+
+
+def _real_matrix(path: Path, name: str, value) -> np.ndarray:
+    """``value`` as a real 2-D float matrix, or an ``InputError`` naming the matrix and what it holds."""
+    value = np.asarray(value)
+    kind = value.dtype.kind
+    if kind == "c":
+        imag = float(np.max(np.abs(value.imag))) if value.size else 0.0
+        if imag != 0.0:
+            raise InputError(f"{path}: matrix {name} is complex (largest imaginary part {imag:.3g}); a plant's "
+                             f"state-space matrices are real")
+        value = value.real
+    elif kind not in "iuf":
+        raise InputError(f"{path}: matrix {name} holds {_KINDS.get(kind, kind)} values, not numbers")
+    if value.ndim > 2:
+        raise InputError(f"{path}: matrix {name} has {value.ndim} dimensions {value.shape}; a matrix has 2")
+    return np.atleast_2d(value.astype(float))
+
+
 def load_plant_file(path: Path) -> GeneralizedPlant:
-    """Read a plant from ``.npz`` or ``.mat`` holding A, B1, B2, C1, C2, D11, D12, D21 and optionally D22."""
+    """Read a plant from ``.npz`` or ``.mat`` holding A, B1, B2, C1, C2, D11, D12, D21 and optionally D22.
+
+    Parameters
+    ----------
+    path : Path
+        The file (at most ``MAX_PLANT_FILE_BYTES``, also once unpacked; no pickled objects).
+
+    Returns
+    -------
+    GeneralizedPlant
+
+    Raises
+    ------
+    InputError
+        One line naming the file and, where it applies, the matrix: missing, a folder, too large, corrupt,
+        a matrix that is complex, text or an object, of the wrong shape, or not finite.
+    """
     path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a plant file")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
+    if path.suffix not in (".npz", ".mat"):
+        raise InputError(f"{path}: plant files must be .npz or .mat")
     try:
+        size = path.stat().st_size
+        if size > MAX_PLANT_FILE_BYTES:
+            raise InputError(f"{path}: {size} bytes, more than the {MAX_PLANT_FILE_BYTES} bytes a plant file may "
+                             f"hold")
         if path.suffix == ".npz":
-            with np.load(path, allow_pickle=False) as data:
-                raw = {k: np.array(data[k]) for k in data.files}
-        elif path.suffix == ".mat":
+            raw = _npz_members(path)
+        else:
             from scipy.io import loadmat
 
             raw = {k: v for k, v in loadmat(path).items() if not k.startswith("__")}
-        else:
-            raise InputError(f"{path}: plant files must be .npz or .mat")
     except InputError:
         raise
+    except MemoryError:
+        raise InputError(f"{path}: its matrices do not fit in memory") from None
     except Exception as exc:  # a corrupt archive: say so in one line
-        raise InputError(f"{path}: cannot read plant file ({exc})") from None
+        raise InputError(f"{path}: cannot read plant file ({type(exc).__name__}: {str(exc)[:120]})") from None
     missing = [m for m in _MATRICES[:-1] if m not in raw]
     if missing:
         raise InputError(f"{path}: missing matrix {', '.join(missing)} (need A, B1, B2, C1, C2, D11, D12, D21)")
-    mats = {m: np.atleast_2d(np.asarray(raw[m], dtype=float)) for m in _MATRICES[:-1]}
+    mats = {m: _real_matrix(path, m, raw[m]) for m in _MATRICES[:-1]}
     # empty matrices stored by MATLAB as 0x0 still need their partition sizes
     nw, nu, nz, ny = mats["B1"].shape[1], mats["B2"].shape[1], mats["C1"].shape[0], mats["C2"].shape[0]
     for name, shape in {"D11": (nz, nw), "D12": (nz, nu), "D21": (ny, nw)}.items():
         if mats[name].size == 0 and 0 in shape:
             mats[name] = np.zeros(shape)
-    mats["D22"] = np.atleast_2d(np.asarray(raw["D22"], dtype=float)) if "D22" in raw else np.zeros((ny, nu))
-    return GeneralizedPlant(**mats)
+    mats["D22"] = _real_matrix(path, "D22", raw["D22"]) if "D22" in raw else np.zeros((ny, nu))
+    try:
+        return GeneralizedPlant(**mats)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None

@@ -172,8 +172,8 @@ def _check_stabilisable_detectable(A, B2, C2, tol):
             if sv[n - 1] <= tol * max(scale, np.linalg.norm(M, 1)):
                 j = int(np.argmax(np.abs(vec)))
                 raise DesignError(
-                    f"the {kind} plant mode s = {s.real:.4g}{s.imag:+.4g}j "
-                    f"(frequency {abs(s.imag):.4g} rad/s, mostly state x[{j}]) cannot be "
+                    f"the plant mode s = {s.real:.4g}{s.imag:+.4g}j ({kind}, "
+                    f"frequency {abs(s.imag):.4g} rad/s, mostly state x[{j}]) cannot be "
                     f"stabilised: no controller can move it: it is not {what}. "
                     f"Add an actuator/sensor that reaches this mode or remove it from the plant "
                     f"(e.g. make a weight stable)."

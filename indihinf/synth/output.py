@@ -1,17 +1,16 @@
 """Writing the results of ``indihinf synth``: synth.json, figures and a Markdown summary.
 
-Everything is written to a scratch folder beside ``out_dir`` first and moved in only when complete, so a
-failure never leaves partial files.
+Everything is written to a scratch folder beside ``out_dir`` that replaces it in one step when complete, so
+a failure or a kill never leaves partial files.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import shutil
-import tempfile
 from pathlib import Path
 
+from indihinf.outdir import atomic_folder
 from indihinf.synth.design import DesignResult, result_to_dict
 
 
@@ -94,22 +93,23 @@ def summary_markdown(result: DesignResult) -> str:
     return "\n".join(lines) + "\n"
 
 
+SYNTH_FILES = ("synth.json", "summary.md", "sensitivities.png")
+
+
 def write_synth_outputs(result: DesignResult, out_dir: Path) -> list[Path]:
-    """Write synth.json, summary.md and (for configs) the sensitivity figure into ``out_dir``."""
+    """Write synth.json, summary.md and (for configs) the sensitivity figure into ``out_dir``.
+
+    The files are written to a scratch folder that then replaces ``out_dir`` in one step
+    (``indihinf.outdir.atomic_folder``): a failure or a kill leaves the previous result; other files in
+    ``out_dir`` are kept.
+    """
     from indihinf.synth.figures import sensitivity_figure
 
     out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=out_dir.parent, prefix=f".{out_dir.name}.tmp") as tmp:
-        tmp = Path(tmp)
+    with atomic_folder(out_dir, owned=SYNTH_FILES) as tmp:
         (tmp / "synth.json").write_text(json.dumps(_jsonable(result_to_dict(result)), indent=1) + "\n")
         (tmp / "summary.md").write_text(summary_markdown(result))
         if result.config is not None:
             sensitivity_figure(result, tmp / "sensitivities.png")
-        out_dir.mkdir(exist_ok=True)
-        written = []
-        for f in sorted(tmp.iterdir()):
-            target = out_dir / f.name
-            shutil.move(str(f), target)
-            written.append(target)
+        written = sorted(out_dir / f.name for f in tmp.iterdir())
     return written
