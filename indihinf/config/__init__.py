@@ -173,11 +173,15 @@ def load_yaml(path: Path) -> dict:
         data = yaml.load(text, Loader=_ConfigLoader)  # noqa: S506 - a SafeLoader subclass
     except _Refused as exc:
         raise InputError(f"{path}: line {exc.line}: {exc}") from None
+    except yaml.reader.ReaderError as exc:  # a control character: YAML allows none outside quotes
+        line = text[:exc.position].count("\n") + 1
+        raise InputError(f"{path}: character #x{ord(exc.character) if isinstance(exc.character, str) else 0:04x} "
+                         f"at line {line} is not allowed in YAML") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise InputError(f"{path}: malformed YAML{where}: {problem}") from None
+        raise InputError(f"{path}: malformed YAML{where}: {quote(' '.join(str(problem).split()))[1:-1]}") from None
     except RecursionError:
         raise InputError(f"{path}: nested too deeply to be a config") from None
     if not isinstance(data, dict):
