@@ -21,7 +21,8 @@ MAX_ORDER = 20  # the largest structured order, as a config's state_space block 
 
 
 def _fail(exc: IndihinfError) -> None:
-    typer.echo(f"error: {exc}", err=True)
+    # one line whatever the message holds (a solver's multi-line diagnostic included)
+    typer.echo(f"error: {' '.join(str(exc).split())}", err=True)
     raise typer.Exit(code=exc.exit_code)
 
 

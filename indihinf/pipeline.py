@@ -248,6 +248,14 @@ def run_pipeline(cfg: PipelineConfig, path: Path, out: Path, *, force: bool = Fa
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        return _run_locked(cfg, path, out, stages, force, progress)
+    except OSError as exc:  # a read-only or full run folder, met while writing its bookkeeping files
+        raise InputError(f"--out {out}: cannot write {exc.filename or out} ({exc.strerror or exc})") from None
+
+
+def _run_locked(cfg: PipelineConfig, path: Path, out: Path, stages: list[Stage], force: bool,
+                progress: Progress) -> PipelineResult:
     with lock_run_folder(out):
         (out / MANIFEST_FILE).unlink(missing_ok=True)  # until this run is complete, the folder holds no run
         code = code_version()

@@ -449,3 +449,34 @@ def test_the_identification_stage_and_stage_folders_are_replaced_whole(tmp_path)
         _execute(stage, out, "code", force=True)
     assert {p.name: p.read_text() for p in folder.iterdir()} == first
     assert sorted(p.name for p in folder.parent.iterdir()) == ["x"]
+
+
+def test_a_full_disk_in_a_stage_names_the_stage_and_keeps_the_previous_one(tmp_path):
+    from indihinf.pipeline import Stage, _execute
+
+    out = tmp_path / "run"
+    folder = out / "designs" / "a" / "b"
+    folder.mkdir(parents=True)
+    (folder / "synth.json").write_text("previous")
+
+    def work(into: Path) -> None:
+        raise OSError(28, "No space left on device", str(into / "synth.json"))
+
+    stage = Stage("design:a/b", folder, "pd", lambda: {}, work, {})
+    with pytest.raises(InputError, match=r"stage design:a/b .*synth.json \(No space left on device\)"):
+        _execute(stage, out, "code", force=True)
+    assert (folder / "synth.json").read_text() == "previous"
+
+
+def test_a_multi_line_solver_message_is_printed_on_one_line(tmp_path, monkeypatch):
+    import indihinf.synth.design
+    from indihinf.errors import DesignError
+
+    def failing(*args, **kwargs):
+        raise DesignError("the solver failed:\n  SLICOT SB10AD: info = 2\n  the X-Riccati equation has no solution")
+
+    monkeypatch.setattr(indihinf.synth.design, "synthesize_plant", failing)
+    out = tmp_path / "out"
+    _one_line(runner.invoke(app, ["synth", str(AC4), "--out", str(out)]), 3,
+              "the solver failed: SLICOT SB10AD: info = 2 the X-Riccati")
+    assert not out.exists()
