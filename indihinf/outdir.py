@@ -50,7 +50,11 @@ def check_out_folder(out: Path, option: str = "--out") -> Path:
     resolved = out.resolve()
     cwd = Path.cwd().resolve()
     root = resolved == Path(resolved.anchor)
-    if root or resolved == Path.home().resolve():
+    try:
+        home = Path.home().resolve()
+    except (RuntimeError, KeyError):  # no home folder known (HOME unset, no passwd entry)
+        home = None
+    if root or resolved == home:
         what = "a filesystem root" if root else "the home folder"
         raise InputError(f"{option} {out}: is {what}; give a folder for this result (e.g. results/<name>)")
     if resolved == cwd or resolved in cwd.parents:

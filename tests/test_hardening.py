@@ -278,7 +278,7 @@ def _log(tmp_path: Path, edit=None, **options) -> Path:
 def test_identify_refuses_commands_scaled_beyond_any_actuator(tmp_path):
     out = tmp_path / "out"
     result = runner.invoke(app, ["identify", str(_log(tmp_path, command_scale=1e30)), "--out", str(out)])
-    _one_line(result, 2, "column 'u1' reaches", "scaled wrongly")
+    _one_line(result, 2, "column 'u1' has", "beyond any motor command", "scaled wrongly")
     assert not out.exists()
 
 

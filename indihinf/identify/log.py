@@ -119,12 +119,14 @@ def _name_bad_field(path: Path, header: list[str], numbered: list[tuple[int, str
                                  f"number") from None
 
 
-def _check_units(path: Path, rates: np.ndarray, az: np.ndarray, actuators: dict[str, np.ndarray]) -> None:
+def _check_units(path: Path, t: np.ndarray, rates: np.ndarray, az: np.ndarray,
+                 actuators: dict[str, np.ndarray]) -> None:
     for name, column in actuators.items():
-        peak = float(np.max(np.abs(column))) if column.size else 0.0
-        if peak > MAX_ACTUATOR_VALUE:
-            raise InputError(f"{path}: column '{name}' reaches {peak:.4g}, beyond any motor command or rotor speed "
-                             f"(at most {MAX_ACTUATOR_VALUE:g}); is the column scaled wrongly?")
+        i = int(np.argmax(np.abs(column))) if column.size else 0
+        if column.size and abs(column[i]) > MAX_ACTUATOR_VALUE:
+            raise InputError(f"{path}: column '{name}' has {column[i]:.4g} at t = {t[i]:.6g} s, beyond any motor "
+                             f"command or rotor speed (at most {MAX_ACTUATOR_VALUE:g}); is the column scaled "
+                             f"wrongly?")
     for k, name in enumerate("pqr"):
         peak = float(np.max(np.abs(rates[:, k])))
         if peak > MAX_RATE_RAD_S:
@@ -245,7 +247,7 @@ def read_log(path: Path, t_from: float | None = None, t_to: float | None = None,
     segments = tuple(_segments_without(bad))
     good = ~bad
     has_rpm = len(used) > len(REQUIRED)
-    _check_units(path, table[good, 1:4], table[good, 4],
+    _check_units(path, table[good, 0], table[good, 1:4], table[good, 4],
                  {name: table[good, j] for j, name in enumerate(used) if j >= 5})
     return FlightLog(
         t=table[:, 0], rates=table[:, 1:4], az=table[:, 4], commands=table[:, 5:9],
