@@ -52,10 +52,14 @@ _quote_repr.maxlevel, _quote_repr.maxdict, _quote_repr.maxlist, _quote_repr.maxt
 _quote_repr.maxstring = _quote_repr.maxother = MAX_QUOTE_CHARS
 
 
-def quote(value) -> str:
-    """``repr(value)`` cut to a few dozen characters: an error message never grows with its input."""
-    text = _quote_repr.repr(value)
+def cut(text: str) -> str:
+    """``text`` cut to ``MAX_QUOTE_CHARS``: an error message never grows with its input."""
     return text if len(text) <= MAX_QUOTE_CHARS else text[:MAX_QUOTE_CHARS - 3] + "..."
+
+
+def quote(value) -> str:
+    """``repr(value)``, cut (``cut``); containers show their first few elements."""
+    return cut(_quote_repr.repr(value))
 
 
 def _first_error(exc: ValidationError, source: Path, model: type[BaseModel] = DesignConfig) -> str:
@@ -63,7 +67,7 @@ def _first_error(exc: ValidationError, source: Path, model: type[BaseModel] = De
     errors = sorted(exc.errors(), key=lambda e: e["type"] != "extra_forbidden")
     err = errors[0]
     where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-    where = where if len(where) <= MAX_QUOTE_CHARS else where[:MAX_QUOTE_CHARS - 3] + "..."
+    where = cut(where)
     if err["type"] == "extra_forbidden":
         close = difflib.get_close_matches(str(err["loc"][-1]), _known_keys(err["loc"], model), n=1)
         hint = f"did you mean '{close[0]}'?" if close else "check its spelling against the shipped configs"
@@ -126,12 +130,13 @@ class _ConfigLoader(yaml.SafeLoader):
                 continue
             key = self.construct_object(key_node, deep=True)
             try:
-                first = seen.setdefault(key, key_node.start_mark.line + 1)
+                first = seen.get(key)
             except TypeError:  # an unhashable key: PyYAML's own check names it
                 break
-            if first != key_node.start_mark.line + 1:
+            if first is not None:
                 raise _Refused(f"duplicate key {quote(key)} (first at line {first}); YAML would keep only the last "
                                f"one", key_node.start_mark)
+            seen[key] = key_node.start_mark.line + 1
         return super().construct_mapping(node, deep=deep)
 
 
@@ -181,7 +186,7 @@ def load_yaml(path: Path) -> dict:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
-        raise InputError(f"{path}: malformed YAML{where}: {quote(' '.join(str(problem).split()))[1:-1]}") from None
+        raise InputError(f"{path}: malformed YAML{where}: {cut(' '.join(str(problem).split()))}") from None
     except RecursionError:
         raise InputError(f"{path}: nested too deeply to be a config") from None
     if not isinstance(data, dict):
