@@ -183,6 +183,8 @@ def atomic_folder(out: Path, owned: Iterable[str] | None = None, option: str = "
         An empty folder beside ``out``.
     """
     out = Path(out)
+    if out.is_symlink():  # replace the folder it points to, not the link
+        out = out.resolve()
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         _remove_stale_scratch(out)

@@ -184,6 +184,21 @@ def test_a_compressed_plant_file_that_unpacks_too_large_is_refused_before_readin
     tracemalloc.stop()
 
 
+def test_a_plant_file_whose_header_claims_a_huge_matrix_is_refused_before_reading(tmp_path):
+    import zipfile
+
+    header = "{'descr': '<f8', 'fortran_order': False, 'shape': (100000, 100000), }"
+    header = header.ljust(117) + "\n"
+    path = tmp_path / "forged.npz"
+    with zipfile.ZipFile(path, "w") as archive:
+        archive.writestr("A.npy", b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header.encode()
+                         + bytes(64))
+    tracemalloc.start()
+    _refused(load_plant_file, path, "A.npy declares a 100000x100000 array (80000000000 bytes)")
+    assert tracemalloc.get_traced_memory()[1] < 10e6
+    tracemalloc.stop()
+
+
 @pytest.mark.parametrize("args, needles", [
     (["--order", "999"], ("--order '999'", "0 to 20")),
     (["--order", "1" * 5000], ("--order '11111",)),

@@ -111,11 +111,32 @@ def _npz_members(path: Path) -> dict[str, np.ndarray]:
 
     with zipfile.ZipFile(path) as archive:
         unpacked = sum(info.file_size for info in archive.infolist())
-    if unpacked > MAX_PLANT_FILE_BYTES:
-        raise InputError(f"{path}: unpacks to {unpacked} bytes, more than the {MAX_PLANT_FILE_BYTES} bytes a plant "
-                         f"file may hold")
+        if unpacked > MAX_PLANT_FILE_BYTES:
+            raise InputError(f"{path}: unpacks to {unpacked} bytes, more than the {MAX_PLANT_FILE_BYTES} bytes a "
+                             f"plant file may hold")
+        for info in archive.infolist():
+            _check_npy_header(path, archive, info)
     with np.load(path, allow_pickle=False) as data:
         return {k: np.array(data[k]) for k in data.files}
+
+
+def _check_npy_header(path: Path, archive, info) -> None:
+    """A member's header may claim any shape over a short body (numpy would allocate what it claims): the size
+    it declares must fit the limit too."""
+    if not info.filename.endswith(".npy"):
+        return
+    with archive.open(info) as member:
+        version = np.lib.format.read_magic(member)
+        read_header = {(1, 0): np.lib.format.read_array_header_1_0,
+                       (2, 0): np.lib.format.read_array_header_2_0}.get(version)
+        if read_header is None:
+            raise InputError(f"{path}: {info.filename} is an .npy file of version {version}; save with numpy's "
+                             f"default format")
+        shape, _, dtype = read_header(member)
+    declared = int(np.prod(shape, dtype=object)) * dtype.itemsize
+    if declared > MAX_PLANT_FILE_BYTES:
+        raise InputError(f"{path}: {info.filename} declares a {'x'.join(map(str, shape))} array ({declared} bytes), "
+                         f"more than the {MAX_PLANT_FILE_BYTES} bytes a plant file may hold")
 
 
 def _real_matrix(path: Path, name: str, value) -> np.ndarray:
