@@ -10,7 +10,7 @@ from typing import Annotated, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from indihinf.config.models import FilterConfig, Positive, Rate, _Strict, _Versioned, check_tau_m
+from indihinf.config.models import RATE_RANGE_HZ, FilterConfig, Positive, Rate, _Strict, _Versioned, check_tau_m
 
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -57,7 +57,8 @@ class SensorsConfig(_Strict):
     accel_noise_m_s2: NonNegative = 0.0
     accel_bias_m_s2: Vector3 = [0.0, 0.0, 0.0]
     attitude_noise_rad: NonNegative = Field(0.0, description="attitude estimate = truth + this noise per axis")
-    position_rate_hz: Positive = Field(100.0, description="position/velocity update rate (motion capture, GPS)")
+    position_rate_hz: Annotated[float, Field(gt=0, le=RATE_RANGE_HZ[1], allow_inf_nan=False)] = Field(
+        100.0, description="position/velocity update rate (motion capture, GPS)")
     position_noise_m: NonNegative = 0.0
     velocity_noise_m_s: NonNegative = 0.0
     rotor_speed_noise_rad_s: NonNegative = Field(0.0, description="RPM sensor, used with actuator_feedback: rpm")
