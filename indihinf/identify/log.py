@@ -37,6 +37,9 @@ MAX_THRUST_AXIS_ANGLE_DEG = 15.0
 HOVER_MAX_RATE_RAD_S = 1.0
 HOVER_FORCE_RANGE_M_S2 = (7.0, 12.5)
 FRAMES = ("auto", "frd", "flu")
+# Motor commands (PWM us, DShot, Paparazzi's 0..9600, normalised) and rotor speeds (rad/s, rpm) stay far below
+# this: a larger column is scaled wrongly, and the fit's numbers would lose their digits.
+MAX_ACTUATOR_VALUE = 1e9
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,14 @@ def _label(ch: Channels, name: str) -> str:
     return f"{ch.field_label} '{ch.names.get(name, name)}'"
 
 
+def _check_actuators(ch: Channels, t: np.ndarray, actuators: dict[str, np.ndarray]) -> None:
+    for name, column in actuators.items():
+        i = int(np.argmax(np.abs(column))) if column.size else 0
+        if column.size and abs(column[i]) > MAX_ACTUATOR_VALUE:
+            raise InputError(f"{ch.source}: {_label(ch, name)} has {column[i]:.4g} at t = {t[i]:.6g} s, beyond any "
+                             f"motor command or rotor speed (at most {MAX_ACTUATOR_VALUE:g}); is it scaled wrongly?")
+
+
 def _check_units(ch: Channels, rates: np.ndarray, az: np.ndarray) -> None:
     for k, name in enumerate("pqr"):
         peak = float(np.max(np.abs(rates[:, k])))
@@ -116,18 +127,28 @@ def _segments_without(bad: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
 
 
+def _check_increasing(ch: Channels, t: np.ndarray, rows: np.ndarray) -> None:
+    """Time stamps that increase, checked before any window is cut (a reversed log has no window)."""
+    dt = np.diff(t)
+    backwards = np.flatnonzero(dt <= 0)
+    if not backwards.size:
+        return
+    tname, rl = _label(ch, "t"), ch.row_label
+    if t.size > 2 and np.all(dt < 0):
+        raise InputError(f"{ch.source}: {tname} decreases from {t[0]:.6g} s to {t[-1]:.6g} s: the log is in reverse "
+                         f"time order (newest first); sort its rows by t")
+    i = backwards[0]
+    raise InputError(f"{ch.source}: {tname} must increase; {rl} {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
+                     f"t = {t[i]:.6g} s ({rl} {rows[i]})")
+
+
 def _check_sampling(ch: Channels, t: np.ndarray, rows: np.ndarray, resample: bool):
     """The uniform time grid of the log: the log's own, or (``resample``) a grid at the mean period of its regular
     steps, with the grid points inside a gap (a step over GAP_FACTOR periods) marked as missing."""
-    path, tname, rl = ch.source, _label(ch, "t"), ch.row_label
+    path, tname = ch.source, _label(ch, "t")
     if t.size < 3:
         raise InputError(f"{path}: {t.size} samples, far too short to identify anything")
     dt = np.diff(t)
-    backwards = np.flatnonzero(dt <= 0)
-    if backwards.size:
-        i = backwards[0]
-        raise InputError(f"{path}: {tname} must increase; {rl} {rows[i + 1]} has t = {t[i + 1]:.6g} s after "
-                         f"t = {t[i]:.6g} s ({rl} {rows[i]})")
     period = float(np.median(dt))
     if not MIN_PERIOD_S <= period <= MAX_PERIOD_S:
         hint = "is t in ms or us? it must be in s" if period > MAX_PERIOD_S else "is t in s?"
@@ -239,6 +260,7 @@ def build_log(ch: Channels, t_from: float | None = None, t_to: float | None = No
         raise InputError(f"{ch.source}: {_label(ch, 't')} is not finite at {ch.row_label} {rows[i]}; time stamps "
                          f"cannot be dropped")
 
+    _check_increasing(ch, t, rows)
     if t_from is not None and t_to is not None and t_to <= t_from:
         raise InputError(f"--from {t_from:g} s must be before --to {t_to:g} s")
     lo = t[0] if t_from is None else t_from
@@ -278,6 +300,7 @@ def build_log(ch: Channels, t_from: float | None = None, t_to: float | None = No
         bad = (np.interp(grid, t, bad.astype(float)) > 0) | in_gap
     good = ~bad
     _check_units(ch, table[good, 1:4], whole_az if whole_az.size else table[good, 6])
+    _check_actuators(ch, table[good, 0], {name: table[good, j] for j, name in enumerate(used) if j >= 7})
     segments = tuple(_segments_without(bad))
     return FlightLog(
         t=table[:, 0], rates=table[:, 1:4], az=table[:, 6], commands=table[:, 7:7 + M],

@@ -54,6 +54,8 @@ def read_channels(path: Path, fmt: str | None = None, *, min_rate_hz: float = 0.
     """
     if fmt is not None and fmt not in FORMATS:
         raise InputError(f"--format {fmt!r}: unknown log format; give one of {', '.join(FORMATS)}")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder, not a flight log")
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     fmt = fmt or detect_format(path)
