@@ -24,7 +24,7 @@ from indihinf.config import load_design_config
 from indihinf.errors import DesignError
 from indihinf.synth.inner import loop_model
 from indihinf.lti.loops import full_order_plant
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.design import synthesize_config
 from indihinf.synth.lmi import lmi_hinf_synthesis
@@ -55,14 +55,11 @@ def _riccati(plant: GeneralizedPlant, rate_noise: float = 0.0):
             [D11, np.zeros((plant.nz, free.size))]), np.hstack([D21, extra])
     P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
     K, *_ = ct.hinfsyn(P, plant.ny, plant.nu)
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+    return hinf_norm(*closed_loop_of(plant, K)).value
 
 
 def _lmi(plant: GeneralizedPlant) -> float:
-    result = lmi_hinf_synthesis(*plant.matrices())
-    cl = closed_loop(*plant.matrices(), result.AK, result.BK, result.CK, result.DK)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+    return hinf_norm(*closed_loop_of(plant, lmi_hinf_synthesis(plant).controller)).value
 
 
 def main() -> None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from indihinf.config import load_design_config
 from indihinf.synth.inner import loop_model
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured import from_config
@@ -136,10 +136,9 @@ def main() -> None:
     for name in REGULAR_FULL_ORDER:
         plant = load_plant_file(COMPLEIB / f"{name}.npz")
         t0 = time.perf_counter()
-        lmi = lmi_hinf_synthesis(*plant.matrices())
+        lmi = lmi_hinf_synthesis(plant)
         t_lmi = time.perf_counter() - t0
-        cl = closed_loop(*plant.matrices(), lmi.AK, lmi.BK, lmi.CK, lmi.DK)
-        g_lmi = hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+        g_lmi = hinf_norm(*closed_loop_of(plant, lmi.controller)).value
         t0 = time.perf_counter()
         # full order has many parameters (26 for DIS5, 80 for AC8): BFGS needs more iterations to build its metric
         r = tune(plant, output_feedback_structure(plant, plant.nx), _goal(plant), starts=6, seed=0,

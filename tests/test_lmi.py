@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from indihinf.errors import DesignError, InputError
+from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.lmi import lmi_hinf_synthesis
 
 
@@ -26,14 +28,23 @@ def attitude_plant():
     D12 = np.zeros((3, 1)); D12[1, 0] = 1 / Wu
     C2 = np.zeros((2, 4)); C2[0, 2] = -1; C2[1, 1] = 1
     D21 = np.zeros((2, 3)); D21[0, 0] = 1; D21[0, 2] = -1
-    return A, B1, B2, C1, C2, D11, D12, D21
+    return plant_of(A, B1, B2, C1, C2, D11, D12, D21)
+
+
+def plant_of(A, B1, B2, C1, C2, D11, D12, D21):
+    return GeneralizedPlant(A, B1, B2, C1, C2, D11, D12, D21, np.zeros((C2.shape[0], B2.shape[1])))
 
 
 def test_input_error_names_matrix():
-    p = list(attitude_plant())
-    p[6] = np.zeros((2, 1))  # D12 with wrong number of rows
-    with pytest.raises(InputError, match=r"D12 must have as many rows as C1 \(3\), has 2"):
-        lmi_hinf_synthesis(*p)
+    mats = dict(zip(("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22"), attitude_plant().matrices()))
+    mats["D12"] = np.zeros((2, 1))  # wrong number of rows
+    with pytest.raises(InputError, match=r"D12 must be 3x1 to match .* is 2x1"):
+        GeneralizedPlant(**mats)
+
+
+def test_lmi_needs_a_generalized_plant():
+    with pytest.raises(InputError, match="needs a GeneralizedPlant"):
+        lmi_hinf_synthesis(attitude_plant().matrices())
 
 
 def test_design_error_unstabilisable():
@@ -41,7 +52,7 @@ def test_design_error_unstabilisable():
     C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]])
     D21 = np.eye(2)
     with pytest.raises(DesignError, match="not controllable from u"):
-        lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21)
+        lmi_hinf_synthesis(plant_of(A, B1, B2, C1, C2, D11, D12, D21))
 
 
 # Acceptance of the design-core issue: within 0.5 % of the Riccati value 1.4155 (1e-4 rate noise); the
@@ -50,13 +61,19 @@ ATTITUDE_REFERENCE_GAMMA = 1.4155
 
 
 def test_attitude_full_order_near_the_riccati_value():
-    result = lmi_hinf_synthesis(*attitude_plant())
+    plant = attitude_plant()
+    result = lmi_hinf_synthesis(plant)
     assert result.gamma <= ATTITUDE_REFERENCE_GAMMA * 1.005
     # cannot beat the infimum (hinfsyn with 1e-5 rate noise: 1.41542, so no less than ~1.4154)
     assert result.gamma >= 1.4150
-    assert result.AK.shape == (4, 4)
-    # every candidate was re-verified; the returned one is the recomputed value, not the solver's
-    assert any(c.gamma == result.gamma for c in result.candidates)
+    assert result.controller.order == 4
+    # the reported gamma is the returned controller's, recomputed here on the closed loop (rel. 1e-6: the two
+    # norm routines' tolerance), and it is the best stabilising candidate within accept_rtol (2e-3)
+    recomputed = hinf_norm(*closed_loop_of(plant, result.controller))
+    assert recomputed.stable
+    assert recomputed.value == pytest.approx(result.gamma, rel=1e-6)
+    best = min(c.gamma for c in result.candidates)
+    assert best <= result.gamma <= best * (1 + 2e-3)
 
 
 def test_infeasible_plant_is_a_design_error_naming_the_mode():
@@ -64,4 +81,4 @@ def test_infeasible_plant_is_a_design_error_naming_the_mode():
     A = np.array([[0.0, 0.0], [0.0, -1.0]]); B1 = np.eye(2); B2 = np.array([[0.0], [1.0]])
     C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]]); D21 = np.eye(2)
     with pytest.raises(DesignError, match=r"s = 0\+0j.*not controllable from u"):
-        lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21)
+        lmi_hinf_synthesis(plant_of(A, B1, B2, C1, C2, D11, D12, D21))

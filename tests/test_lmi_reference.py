@@ -14,7 +14,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.lmi import lmi_hinf_synthesis
 
 from conftest import DATA
@@ -26,7 +27,12 @@ NAMES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")
 
 def compleib(name):
     data = np.load(DATA / "compleib" / f"{name}.npz")
-    return [data[k] for k in NAMES]
+    return plant_of([data[k] for k in NAMES])
+
+
+def plant_of(mats, D22=None):
+    nu, ny = mats[2].shape[1], mats[4].shape[0]
+    return GeneralizedPlant(*mats, np.zeros((ny, nu)) if D22 is None else D22)
 
 
 def random_regular_plant(seed):
@@ -39,23 +45,19 @@ def random_regular_plant(seed):
     D11 = 0.1 * rng.normal(size=(nz, nw))
     D12 = np.vstack([np.zeros((nz - nu, nu)), np.eye(nu)])
     D21 = np.hstack([np.zeros((ny, nw - ny)), np.eye(ny)])
-    return [A, B1, B2, C1, C2, D11, D12, D21]
+    return plant_of([A, B1, B2, C1, C2, D11, D12, D21])
 
 
-def riccati_gamma(mats):
-    A, B1, B2, C1, C2, D11, D12, D21 = mats
-    ny, nu = C2.shape[0], B2.shape[1]
-    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, np.zeros((ny, nu))]]))
-    K, *_ = ct.hinfsyn(P, ny, nu)
-    cl = closed_loop(*mats, np.zeros((ny, nu)), K.A, K.B, K.C, K.D)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D)
+def riccati_gamma(plant):
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
+    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
+    K, *_ = ct.hinfsyn(P, plant.ny, plant.nu)
+    return hinf_norm(*closed_loop_of(plant, K))
 
 
-def lmi_gamma(mats):
-    result = lmi_hinf_synthesis(*mats)
-    cl = closed_loop(*mats, np.zeros((mats[4].shape[0], mats[2].shape[1])),
-                     result.AK, result.BK, result.CK, result.DK)
-    norm = hinf_norm(cl.A, cl.B, cl.C, cl.D)  # independent of the synthesis' own check
+def lmi_gamma(plant):
+    result = lmi_hinf_synthesis(plant)
+    norm = hinf_norm(*closed_loop_of(plant, result.controller))  # independent of the synthesis' own check
     assert norm.stable
     assert norm.value == pytest.approx(result.gamma, rel=1e-6)
     return norm.value
@@ -70,10 +72,10 @@ REGULAR = [("compleib", "AC4"), ("compleib", "AC8")] + [("random", s) for s in R
 
 @pytest.mark.parametrize("kind,key", REGULAR, ids=[f"{k}-{v}" for k, v in REGULAR])
 def test_lmi_agrees_with_riccati_on_regular_plants(kind, key):
-    mats = compleib(key) if kind == "compleib" else random_regular_plant(key)
-    ric = riccati_gamma(mats)
+    plant = compleib(key) if kind == "compleib" else random_regular_plant(key)
+    ric = riccati_gamma(plant)
     assert ric.stable
-    assert lmi_gamma(mats) == pytest.approx(ric.value, rel=AGREEMENT_RTOL)
+    assert lmi_gamma(plant) == pytest.approx(ric.value, rel=AGREEMENT_RTOL)
 
 
 SINGULAR = ["AC2", "AC3", "AC11", "HE1", "HE2", "REA1", "REA2", "DIS2", "NN2", "NN4", "NN8", "NN15"]
@@ -81,23 +83,17 @@ SINGULAR = ["AC2", "AC3", "AC11", "HE1", "HE2", "REA1", "REA2", "DIS2", "NN2", "
 
 @pytest.mark.parametrize("name", SINGULAR)
 def test_lmi_solves_singular_compleib_plants(name):
-    mats = compleib(name)
-    D21 = mats[7]
-    assert np.linalg.matrix_rank(D21) < D21.shape[0]  # hinfsyn's rank condition fails: it refuses these
-    assert lmi_gamma(mats) <= 1.005 * INDEX[name]["hifoo_static_gamma"]
+    plant = compleib(name)
+    assert np.linalg.matrix_rank(plant.D21) < plant.ny  # hinfsyn's rank condition fails: it refuses these
+    assert lmi_gamma(plant) <= 1.005 * INDEX[name]["hifoo_static_gamma"]
 
 
 def test_lmi_with_d22_matches_riccati():
     """D22 != 0 is removed by loop shifting; hinfsyn handles D22 itself, so the two must still agree."""
-    mats = random_regular_plant(0)
+    base = random_regular_plant(0)
     rng = np.random.default_rng(100)
-    D22 = 0.5 * rng.normal(size=(mats[4].shape[0], mats[2].shape[1]))
-    A, B1, B2, C1, C2, D11, D12, D21 = mats
-    ny, nu = D22.shape
-    P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
-    Kr, *_ = ct.hinfsyn(P, ny, nu)
-    ric = hinf_norm(*closed_loop(*mats, D22, Kr.A, Kr.B, Kr.C, Kr.D))
-    result = lmi_hinf_synthesis(*mats, D22)
-    lmi = hinf_norm(*closed_loop(*mats, D22, result.AK, result.BK, result.CK, result.DK))
+    plant = plant_of(base.matrices()[:8], 0.5 * rng.normal(size=(base.ny, base.nu)))
+    ric = riccati_gamma(plant)
+    lmi = hinf_norm(*closed_loop_of(plant, lmi_hinf_synthesis(plant).controller))
     assert ric.stable and lmi.stable
     assert lmi.value == pytest.approx(ric.value, rel=AGREEMENT_RTOL)

@@ -7,17 +7,26 @@ Hamiltonian iteration, and dense frequency grids (which can only
 under-estimate the norm).
 """
 
+import json
+
 import numpy as np
 import pytest
 
 from indihinf.errors import InputError
+from indihinf.lti.controller import Controller
 from indihinf.lti.norms import (
+    STABILITY_RTOL,
     HinfNorm,
+    as_matrix,
     closed_loop,
+    closed_loop_of,
     discrete_hinf_norm,
     hinf_norm,
     hinf_norm_bisection,
+    is_stable,
+    stability_threshold,
 )
+from indihinf.lti.plant import GeneralizedPlant
 
 BOTH = [hinf_norm, hinf_norm_bisection]
 
@@ -229,3 +238,91 @@ def test_closed_loop_ill_posed():
             np.zeros((1, 0)),
             [[2.0]],
         )
+
+
+def _random_plant_and_controller(seed, nk=2):
+    rng = np.random.default_rng(seed)
+    n, nw, nu, nz, ny = 3, 2, 1, 2, 2
+    shapes = {"A": (n, n), "B1": (n, nw), "B2": (n, nu), "C1": (nz, n), "C2": (ny, n), "D11": (nz, nw),
+              "D12": (nz, nu), "D21": (ny, nw), "D22": (ny, nu)}
+    plant = GeneralizedPlant(**{k: rng.standard_normal(s) for k, s in shapes.items()},
+                             w=("gust", "noise"), u=("nu",), z=("e", "u_w"), y=("e_m", "rate"))
+    K = Controller(A=rng.standard_normal((nk, nk)), B=rng.standard_normal((nk, ny)),
+                   C=rng.standard_normal((nu, nk)), D=0.1 * rng.standard_normal((nu, ny)),
+                   inputs=plant.y, outputs=plant.u)
+    return plant, K
+
+
+def test_closed_loop_of_is_the_lft_of_the_plant_and_controller():
+    plant, K = _random_plant_and_controller(3)
+    cl = closed_loop_of(plant, K)
+    for s in [0.5j, 1.0 + 3.0j]:
+        G = cl.C @ np.linalg.solve(s * np.eye(cl.A.shape[0]) - cl.A, cl.B) + cl.D
+        np.testing.assert_allclose(G, _lft_response(plant.matrices(), (K.A, K.B, K.C, K.D), s),
+                                   rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.sort_complex(cl.poles), np.sort_complex(np.linalg.eigvals(cl.A)))
+    assert cl.stable == is_stable(cl.A)
+
+
+def test_closed_loop_of_names_a_controller_of_the_wrong_size():
+    plant, _ = _random_plant_and_controller(3)
+    K = Controller(A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((1, 0)), D=[[1.0]], inputs=("e",),
+                   outputs=("nu",))
+    with pytest.raises(InputError, match="DK must have 2 columns"):
+        closed_loop_of(plant, K)
+
+
+def test_generalized_plant_round_trips_through_its_dict():
+    plant, _ = _random_plant_and_controller(5)
+    back = GeneralizedPlant.from_dict(json.loads(json.dumps(plant.to_dict())))
+    for a, b in zip(plant.matrices(), back.matrices()):
+        np.testing.assert_array_equal(a, b)  # JSON floats round-trip exactly (repr is shortest exact)
+    assert (back.w, back.u, back.z, back.y) == (plant.w, plant.u, plant.z, plant.y)
+
+
+def test_generalized_plant_from_dict_keeps_empty_partitions_by_their_sizes():
+    # no disturbance feedthrough to y: D21 of shape (2, 0) is [[], []] in JSON, D11 (1, 0) is [[]]
+    plant = GeneralizedPlant(A=[[-1.0]], B1=np.zeros((1, 0)), B2=[[1.0]], C1=[[1.0]], C2=[[1.0], [2.0]],
+                             D11=np.zeros((1, 0)), D12=[[0.0]], D21=np.zeros((2, 0)), D22=np.zeros((2, 1)))
+    back = GeneralizedPlant.from_dict(json.loads(json.dumps(plant.to_dict())))
+    assert (back.nw, back.D21.shape, back.B1.shape) == (0, (2, 0), (1, 0))
+
+
+@pytest.mark.parametrize("change,message", [
+    ({"D12": None}, "missing matrix D12"),
+    ({"D12": [[1.0, 2.0]]}, "D12 must be 2x1"),
+    ({"A": [["a", 1.0, 0.0]] * 3}, "plant.A is not numeric"),
+    ({"sizes": {"nx": 4}}, r"sizes.nx = 4 does not match the matrices \(nx = 3\)"),
+])
+def test_generalized_plant_from_dict_names_what_is_wrong(change, message):
+    data = _random_plant_and_controller(5)[0].to_dict()
+    for key, value in change.items():
+        if value is None:
+            del data[key]
+        else:
+            data[key] = value
+    with pytest.raises(InputError, match=message):
+        GeneralizedPlant.from_dict(data)
+
+
+def test_as_matrix_refuses_complex_and_non_finite_data_naming_the_matrix():
+    with pytest.raises(InputError, match="matrix B2 must be real"):
+        as_matrix("B2", [[1.0 + 2.0j]])
+    with pytest.raises(InputError, match="matrix C1 contains NaN"):
+        as_matrix("C1", [[np.nan]])
+    with pytest.raises(InputError, match="matrix D must have 3 rows"):
+        as_matrix("D", np.zeros((2, 2)), rows=3)
+
+
+def test_one_stability_threshold_relative_to_the_balanced_norm():
+    """A pole at -1e-3 next to one at -1e8 is stable (threshold 1e-14 * 1e8 = 1e-6 in magnitude); a pole
+    at -1e-7 next to it is not: it is within the eig's rounding of the axis."""
+    assert STABILITY_RTOL == 1e-14
+    assert stability_threshold(np.diag([-1e-3, -1e8])) == pytest.approx(1e-6)
+    assert is_stable(np.diag([-1e-3, -1e8]))
+    assert not is_stable(np.diag([-1e-7, -1e8]))
+    # balancing: the same poles in badly scaled coordinates give the same answer
+    T = np.diag([1e-6, 1e6])
+    A = np.linalg.solve(T, np.array([[-1e-3, 1.0], [0.0, -1e8]]) @ T)
+    assert stability_threshold(A) < 1e-5
+    assert is_stable(A)

@@ -17,7 +17,7 @@ from indihinf.config import load_design_config
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import GOAL_CHANNELS
 from indihinf.synth.inner import loop_model
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain
@@ -155,7 +155,7 @@ def test_min_decay_is_met_by_every_pole_the_controller_moves(attitude_plant):
     structure = _cascade(attitude_plant)
     result = tune(attitude_plant, structure, _eq5_goals(attitude_plant), starts=2, seed=0, workers=1, min_decay=2.0)
     K = result.controller
-    poles = np.linalg.eigvals(closed_loop(*attitude_plant.matrices(), K.A, K.B, K.C, K.D).A)
+    poles = closed_loop_of(attitude_plant, K).poles
     weight_pole = -2 * np.pi * 1.8 * 1e-4
     others = poles[np.abs(poles - weight_pole) > 1e-6]
     assert np.any(np.abs(poles - weight_pole) < 1e-6)
@@ -294,8 +294,7 @@ def test_static_output_feedback_matches_hifoo(name):
     result = tune(plant, output_feedback_structure(plant, 0), [Goal("T_wz", tuple(range(plant.nz)),
                                                                     tuple(range(plant.nw)))], starts=6, seed=0)
     K = result.controller
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-    recomputed = hinf_norm(cl.A, cl.B, cl.C, cl.D)
+    recomputed = hinf_norm(*closed_loop_of(plant, K))
     assert recomputed.stable
     assert recomputed.value == pytest.approx(result.gamma, rel=1e-6)
     assert result.gamma <= 1.05 * INDEX[name]["hifoo_static_gamma"]
@@ -304,7 +303,7 @@ def test_static_output_feedback_matches_hifoo(name):
 def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
     """AC4 (D12, D21 full rank: the optimum is attained by a finite controller): within 1 %."""
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")
-    lmi = lmi_hinf_synthesis(*plant.matrices())
+    lmi = lmi_hinf_synthesis(plant)
     result = tune(plant, output_feedback_structure(plant, plant.nx), [Goal("T_wz", (0, 1), (0, 1))],
                   starts=6, seed=0)
     assert result.gamma <= 1.01 * lmi.gamma

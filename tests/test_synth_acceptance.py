@@ -13,6 +13,10 @@ import numpy as np
 import pytest
 from conftest import CONFIGS
 
+from indihinf.lti.controller import Controller
+from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant
+
 
 
 @pytest.fixture(scope="module")
@@ -32,17 +36,15 @@ def test_attitude_full_order_gamma_recomputed_within_half_a_percent(attitude):
     full = attitude[0]["controllers"]["full"]
     assert full["order"] == 4
     plant = attitude[0]["plant"]
-    P = [np.array(plant[k], dtype=float) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")]
-    A, B1, B2, C1, C2, D11, D12, D21, D22 = P
+    P = GeneralizedPlant.from_dict(plant)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = P.matrices()
     riccati = ct.hinfsyn(ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]])),
                          C2.shape[0], B2.shape[1])[2]
     assert riccati == pytest.approx(1.4240, abs=1e-4)
     assert riccati * (1 - 1e-4) <= full["gamma"] <= riccati * 1.005
     # the reported gamma is the closed loop rebuilt from the written matrices, recomputed here once more
-    from indihinf.lti.norms import closed_loop, hinf_norm
-
-    K = [np.array(full["continuous"][k], dtype=float) for k in ("A", "B", "C", "D")]
-    assert hinf_norm(*closed_loop(*P, *K)).value == pytest.approx(full["gamma"], rel=1e-6)
+    K = Controller.from_dict(full["continuous"])
+    assert hinf_norm(*closed_loop_of(P, K)).value == pytest.approx(full["gamma"], rel=1e-6)
 
 
 def test_attitude_full_order_flies_at_500_hz(attitude):
@@ -63,21 +65,15 @@ def position(position_synth_dir):
 
 
 def _controller(doc, name):
-    from indihinf.lti.controller import Controller
-
     return Controller.from_dict(doc["controllers"][name]["continuous"])
 
 
 def _recomputed_goals(doc, name):
     """Each eq. (5) goal rebuilt from the written plant and controller matrices."""
     from indihinf.lti.analysis import GOAL_CHANNELS
-    from indihinf.lti.norms import closed_loop, hinf_norm
-
-    plant = doc["plant"]
-    P = [np.array(plant[k], dtype=float) for k in ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")]
-    K = _controller(doc, name)
-    cl = closed_loop(*P, K.A, K.B, K.C, K.D)
-    w, z = plant["signals"]["w"], plant["signals"]["z"]
+    plant = GeneralizedPlant.from_dict(doc["plant"])
+    cl = closed_loop_of(plant, _controller(doc, name))
+    w, z = plant.w, plant.z
     return {g: hinf_norm(cl.A, cl.B[:, [w.index(wi)]], cl.C[[z.index(zi)]], cl.D[[z.index(zi)]][:, [w.index(wi)]]).value
             for g, (wi, zi, _) in GOAL_CHANNELS.items()}
 

@@ -19,7 +19,7 @@ from scipy.linalg import expm
 
 from indihinf.lti.loops import LoopModel, close_loop
 from indihinf.lti.margins import Margins, loop_margins
-from indihinf.lti.norms import closed_loop, discrete_hinf_norm, hinf_norm
+from indihinf.lti.norms import closed_loop_of, discrete_hinf_norm, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 
@@ -57,16 +57,11 @@ class ClosedLoopAnalysis:
         return max(g.value for g in self.goals.values())
 
 
-def _closed_loop_matrices(plant: GeneralizedPlant, K: Controller):
-    return closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-
-
 def analyse(model: LoopModel, K: Controller) -> ClosedLoopAnalysis:
     """Goals, stacked gamma, poles and margins of ``K`` on the loop's design plant."""
     plant = model.design
-    cl = _closed_loop_matrices(plant, K)
-    poles = np.linalg.eigvals(cl.A) if cl.A.size else np.zeros(0)
-    stable = bool(poles.size == 0 or poles.real.max() < 0)
+    cl = closed_loop_of(plant, K)
+    poles, stable = cl.poles, cl.stable
     stacked = hinf_norm(cl.A, cl.B, cl.C, cl.D).value if stable else float("inf")
     goals = {}
     for name, (w, z, shapes) in GOAL_CHANNELS.items():
@@ -161,7 +156,7 @@ def zoh_plant(plant: GeneralizedPlant, dt: float) -> GeneralizedPlant:
 def discrete_check(model: LoopModel, Kd: Controller) -> DiscreteCheck:
     """Stability and goal norms of the sampled loop: ZOH plant at Kd.dt closed with the discrete controller."""
     plant = zoh_plant(model.design, Kd.dt)
-    cl = _closed_loop_matrices(plant, Kd)
+    cl = closed_loop_of(plant, Kd)
     rho = float(np.abs(np.linalg.eigvals(cl.A)).max()) if cl.A.size else 0.0
     stable = rho < 1.0
     if not stable:

@@ -27,6 +27,7 @@ Algorithms and sources
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -34,16 +35,34 @@ import slycot
 
 from indihinf.errors import DesignError, InputError
 
+if TYPE_CHECKING:  # only for annotations: the plant module imports this one
+    from indihinf.lti.controller import Controller
+    from indihinf.lti.plant import GeneralizedPlant
+
 __all__ = [
+    "STABILITY_RTOL",
     "ClosedLoop",
     "HinfNorm",
+    "as_matrix",
     "closed_loop",
+    "closed_loop_of",
     "discrete_hinf_norm",
     "hinf_norm",
     "hinf_norm_bisection",
     "is_stable",
+    "stability_threshold",
     "validate_state_space",
 ]
+
+# The one definition of "stable" in the project: continuous-time A is Hurwitz iff
+#   max Re(eig(A)) < -STABILITY_RTOL * ||balance(A)||_1.
+# 1e-14 is about 50 machine epsilons: a normwise backward-stable eig resolves well-conditioned eigenvalues
+# to O(eps ||A||), so a pole closer to the axis than this cannot be told from a marginal one.  The scale
+# is the norm of the diagonally balanced A, so that badly scaled coordinates do not inflate it; with poles
+# at -1e-3 and -1e8 rad/s (slow weights next to a fast controller) the threshold is about 1e-6, and the
+# slow pole still counts as stable.  Any other tolerance (a larger one for an optimiser's line search)
+# is a multiple of this one.
+STABILITY_RTOL = 1e-14
 
 
 @dataclass(frozen=True)
@@ -73,12 +92,34 @@ class HinfNorm:
 # ---------------------------------------------------------------------------
 
 
-def _as_matrix(name: str, M, rows: int | None = None, cols: int | None = None) -> np.ndarray:
-    """Convert to a finite 2-D float array and check its shape."""
+def as_matrix(name: str, M, rows: int | None = None, cols: int | None = None) -> np.ndarray:
+    """The project's matrix validator: a finite, real, 2-D float array of the expected shape.
+
+    Parameters
+    ----------
+    name : str
+        How the matrix is named in the error message (``"D12"``, ``"plant matrix A"``).
+    M : array_like
+        The data; a scalar becomes 1 x 1 (a vector is refused: row or column would be a guess).
+    rows, cols : int, optional
+        Required numbers of rows and columns.
+
+    Returns
+    -------
+    ndarray
+        A new float array (the caller may freeze it).
+
+    Raises
+    ------
+    InputError
+        Non-numeric, complex, non-finite, more than 2-D, or of the wrong shape, naming ``name``.
+    """
+    if np.iscomplexobj(M) and np.any(np.imag(M) != 0):
+        raise InputError(f"matrix {name} must be real, has complex entries")
     try:
-        arr = np.asarray(M, dtype=float)
+        arr = np.array(np.real(M) if np.iscomplexobj(M) else M, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise InputError(f"matrix {name} is not numeric: {exc}") from exc
+        raise InputError(f"matrix {name} is not numeric: {exc}") from None
     if arr.ndim == 0:
         arr = arr.reshape(1, 1)
     if arr.ndim != 2:
@@ -99,7 +140,7 @@ def validate_state_space(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray
     and C (p, 0).  Raises `InputError` on inconsistent shapes or non-finite
     entries.
     """
-    Dm = _as_matrix("D", D)
+    Dm = as_matrix("D", D)
     p, m = Dm.shape
     A_arr = np.asarray(A, dtype=float)
     n = A_arr.shape[0] if A_arr.ndim == 2 else (0 if A_arr.size == 0 else -1)
@@ -108,9 +149,9 @@ def validate_state_space(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray
     if n == 0:
         # static gain: accept any empty spelling of A, B, C
         return np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0)), Dm
-    Am = _as_matrix("A", A, n, n)
-    Bm = _as_matrix("B", B, n, m)
-    Cm = _as_matrix("C", C, p, n)
+    Am = as_matrix("A", A, n, n)
+    Bm = as_matrix("B", B, n, m)
+    Cm = as_matrix("C", C, p, n)
     return Am, Bm, Cm, Dm
 
 
@@ -127,21 +168,44 @@ def _balanced_scale(A: np.ndarray) -> float:
     return float(np.linalg.norm(Ab, 1))
 
 
-def is_stable(A, *, stability_tol: float = 1e-14) -> bool:
-    """Continuous-time Hurwitz test with a relative margin.
+def stability_threshold(A, *, stability_tol: float = STABILITY_RTOL) -> float:
+    """How far left of the imaginary axis every pole of A must lie to count as stable (see `STABILITY_RTOL`).
 
-    Stable iff max Re(eig(A)) < -stability_tol * ||balance(A)||_1.  The
-    default 1e-14 is about 50 machine epsilons: eigenvalues of a normwise
-    backward-stable eig are accurate to O(eps ||A||) for well-conditioned
-    eigenvalues, so a pole closer to the axis than this cannot be told apart
-    from a marginal one.  With poles at -1e-3 and -1e8 the threshold is
-    1e-6, so the slow pole still counts as stable.
+    Parameters
+    ----------
+    A : array_like
+        Square state matrix (continuous time).
+    stability_tol : float, optional
+        Relative margin; the threshold is ``stability_tol * ||balance(A)||_1``.
+
+    Returns
+    -------
+    float
+        The (non-negative) distance; a pole with real part >= minus this counts as unstable.
+    """
+    return stability_tol * _balanced_scale(np.asarray(A, dtype=float))
+
+
+def is_stable(A, *, stability_tol: float = STABILITY_RTOL) -> bool:
+    """Continuous-time Hurwitz test with the project's relative margin.
+
+    Parameters
+    ----------
+    A : array_like
+        Square state matrix; an empty one (static system) is stable.
+    stability_tol : float, optional
+        Relative margin, see `STABILITY_RTOL` (the default) and `stability_threshold`.
+
+    Returns
+    -------
+    bool
+        True iff max Re(eig(A)) < -stability_tol * ||balance(A)||_1.
     """
     A = np.asarray(A, dtype=float)
     if A.size == 0:
         return True
     lam = np.linalg.eigvals(A)
-    return bool(np.max(lam.real) < -stability_tol * _balanced_scale(A))
+    return bool(np.max(lam.real) < -stability_threshold(A, stability_tol=stability_tol))
 
 
 def _sigma_max(A, B, C, D, s: complex) -> float:
@@ -158,7 +222,7 @@ def _sigma_max(A, B, C, D, s: complex) -> float:
 # ---------------------------------------------------------------------------
 
 
-def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = 1e-14) -> HinfNorm:
+def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = STABILITY_RTOL) -> HinfNorm:
     """Continuous-time H-infinity norm via SLICOT AB13DD.
 
     Parameters
@@ -219,7 +283,7 @@ def _certified_gain(A, B, C, D, frequency: float, claimed: float) -> float:
 
 
 def discrete_hinf_norm(
-    A, B, C, D, dt: float, *, tol: float = 1e-10, stability_tol: float = 1e-14
+    A, B, C, D, dt: float, *, tol: float = 1e-10, stability_tol: float = STABILITY_RTOL
 ) -> HinfNorm:
     """Discrete-time H-infinity norm sup_theta sigma_max(G(e^{j theta})) via AB13DD.
 
@@ -292,7 +356,7 @@ def hinf_norm_bisection(
     *,
     rtol: float = 1e-8,
     imag_tol: float = 1e-6,
-    stability_tol: float = 1e-14,
+    stability_tol: float = STABILITY_RTOL,
     max_iter: int = 200,
 ) -> HinfNorm:
     """Continuous-time H-infinity norm by the Boyd-Balakrishnan / Bruinsma-Steinbuch iteration.
@@ -404,15 +468,51 @@ class ClosedLoop:
     D: np.ndarray
 
     def __iter__(self):
-        # allows ``Acl, Bcl, Ccl, Dcl = closed_loop(...)`` for callers that
-        # expect the four matrices; field access is preferred.
+        # allows ``hinf_norm(*closed_loop_of(plant, K))``; field access is preferred elsewhere
         return iter((self.A, self.B, self.C, self.D))
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Closed-loop poles in rad/s (empty for a static loop)."""
+        return np.linalg.eigvals(self.A) if self.A.size else np.zeros(0, dtype=complex)
+
+    @property
+    def stable(self) -> bool:
+        """Hurwitz by the project's one definition (`is_stable`, `STABILITY_RTOL`)."""
+        return is_stable(self.A)
+
+
+def closed_loop_of(plant: GeneralizedPlant, controller: Controller, *,
+                   well_posedness_tol: float = 1e-10) -> ClosedLoop:
+    """Lower LFT F_l(P, K) of a generalized plant and a controller u = K y.
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The plant with partitions w, u, z, y.
+    controller : Controller
+        Any object with state-space matrices ``A, B, C, D`` (a `Controller`), from y to u.
+    well_posedness_tol : float, optional
+        See `closed_loop`.
+
+    Returns
+    -------
+    ClosedLoop
+        Realisation from w to z with state [x; x_K].
+
+    Raises
+    ------
+    InputError
+        If the controller's sizes do not match the plant's y and u, or the loop is ill-posed.
+    """
+    K = controller
+    return closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D, well_posedness_tol=well_posedness_tol)
 
 
 def closed_loop(
     A, B1, B2, C1, C2, D11, D12, D21, D22, AK, BK, CK, DK, *, well_posedness_tol: float = 1e-10
 ) -> ClosedLoop:
-    """Lower LFT F_l(P, K) of a generalised plant with controller u = K y.
+    """Lower LFT F_l(P, K) from raw matrices; `closed_loop_of` is the form for a plant and a controller.
 
     Plant::
 
@@ -443,33 +543,33 @@ def closed_loop(
     InputError
         On inconsistent dimensions or an ill-posed loop (I - D22 DK singular).
     """
-    A = _as_matrix("A", A)
+    A = as_matrix("A", A)
     n = A.shape[0]
     if A.shape != (n, n):
         raise InputError(f"plant A must be square, got shape {A.shape}")
-    D11 = _as_matrix("D11", D11)
-    D12 = _as_matrix("D12", D12)
-    D21 = _as_matrix("D21", D21)
-    D22 = _as_matrix("D22", D22)
+    D11 = as_matrix("D11", D11)
+    D12 = as_matrix("D12", D12)
+    D21 = as_matrix("D21", D21)
+    D22 = as_matrix("D22", D22)
     nz, nw = D11.shape
     nu = D12.shape[1]
     ny = D21.shape[0]
-    D12 = _as_matrix("D12", D12, nz, nu)
-    D21 = _as_matrix("D21", D21, ny, nw)
-    D22 = _as_matrix("D22", D22, ny, nu)
-    B1 = _as_matrix("B1", np.reshape(B1, (n, nw)) if np.size(B1) == 0 else B1, n, nw)
-    B2 = _as_matrix("B2", np.reshape(B2, (n, nu)) if np.size(B2) == 0 else B2, n, nu)
-    C1 = _as_matrix("C1", np.reshape(C1, (nz, n)) if np.size(C1) == 0 else C1, nz, n)
-    C2 = _as_matrix("C2", np.reshape(C2, (ny, n)) if np.size(C2) == 0 else C2, ny, n)
+    D12 = as_matrix("D12", D12, nz, nu)
+    D21 = as_matrix("D21", D21, ny, nw)
+    D22 = as_matrix("D22", D22, ny, nu)
+    B1 = as_matrix("B1", np.reshape(B1, (n, nw)) if np.size(B1) == 0 else B1, n, nw)
+    B2 = as_matrix("B2", np.reshape(B2, (n, nu)) if np.size(B2) == 0 else B2, n, nu)
+    C1 = as_matrix("C1", np.reshape(C1, (nz, n)) if np.size(C1) == 0 else C1, nz, n)
+    C2 = as_matrix("C2", np.reshape(C2, (ny, n)) if np.size(C2) == 0 else C2, ny, n)
 
-    DK = _as_matrix("DK", DK, nu, ny)
+    DK = as_matrix("DK", DK, nu, ny)
     nk = np.asarray(AK).shape[0] if np.size(AK) else 0
     if nk == 0:
         AK, BK, CK = np.zeros((0, 0)), np.zeros((0, ny)), np.zeros((nu, 0))
     else:
-        AK = _as_matrix("AK", AK, nk, nk)
-        BK = _as_matrix("BK", BK, nk, ny)
-        CK = _as_matrix("CK", CK, nu, nk)
+        AK = as_matrix("AK", AK, nk, nk)
+        BK = as_matrix("BK", BK, nk, ny)
+        CK = as_matrix("CK", CK, nu, nk)
 
     # Well-posedness (Zhou, Doyle & Glover 1996, Sec. 5.1): I - DK D22 and
     # I - D22 DK are invertible together (same nonzero spectrum of DK D22).

@@ -13,12 +13,18 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.errors import InputError
+from indihinf.lti.norms import as_matrix
 
 _MATRICES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 
 
 @dataclass(frozen=True)
 class GeneralizedPlant:
+    """P(s) with named partitions; every matrix is validated (`indihinf.lti.norms.as_matrix`) and frozen.
+
+    Signal names default to ``w1.., u1.., z1.., y1..``.
+    """
+
     A: np.ndarray
     B1: np.ndarray
     B2: np.ndarray
@@ -35,9 +41,8 @@ class GeneralizedPlant:
 
     def __post_init__(self) -> None:
         for name in _MATRICES:
-            value = np.atleast_2d(np.asarray(getattr(self, name), dtype=float))
-            if not np.all(np.isfinite(value)):
-                raise InputError(f"plant matrix {name} contains NaN or inf")
+            raw = getattr(self, name)
+            value = as_matrix(f"plant {name}", raw if np.ndim(raw) != 1 else np.atleast_2d(raw))
             value.setflags(write=False)
             object.__setattr__(self, name, value)
         nx = self.A.shape[0]
@@ -79,13 +84,63 @@ class GeneralizedPlant:
         return self.C2.shape[0]
 
     def matrices(self) -> tuple[np.ndarray, ...]:
+        """(A, B1, B2, C1, C2, D11, D12, D21, D22) in this order."""
         return tuple(getattr(self, name) for name in _MATRICES)
 
     def to_dict(self) -> dict:
+        """Matrices as nested lists, sizes and signal names: JSON-ready, read back by `from_dict`."""
         out = {name: getattr(self, name).tolist() for name in _MATRICES}
         out["sizes"] = {"nx": self.nx, "nw": self.nw, "nu": self.nu, "nz": self.nz, "ny": self.ny}
         out["signals"] = {"w": list(self.w), "u": list(self.u), "z": list(self.z), "y": list(self.y)}
         return out
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str = "plant") -> GeneralizedPlant:
+        """The inverse of `to_dict` (e.g. the ``plant`` of a ``synth.json``).
+
+        Parameters
+        ----------
+        data : dict
+            ``A`` .. ``D22`` as nested lists; optional ``sizes`` (needed only where a partition is empty,
+            which a nested list cannot show) and ``signals`` (names of w, u, z, y).
+        where : str, optional
+            How the document is named in error messages.
+
+        Returns
+        -------
+        GeneralizedPlant
+
+        Raises
+        ------
+        InputError
+            Not a mapping, a matrix missing, sizes or signal names inconsistent with the matrices.
+        """
+        if not isinstance(data, dict):
+            raise InputError(f"{where}: must be a mapping of the plant matrices, is {type(data).__name__}")
+        missing = [m for m in _MATRICES if m not in data]
+        if missing:
+            raise InputError(f"{where}: missing matrix {', '.join(missing)}")
+        sizes = data.get("sizes") or {}
+        if not isinstance(sizes, dict):
+            raise InputError(f"{where}.sizes: must be a mapping nx, nw, nu, nz, ny")
+        shapes = {"A": ("nx", "nx"), "B1": ("nx", "nw"), "B2": ("nx", "nu"), "C1": ("nz", "nx"),
+                  "C2": ("ny", "nx"), "D11": ("nz", "nw"), "D12": ("nz", "nu"), "D21": ("ny", "nw"),
+                  "D22": ("ny", "nu")}
+        mats = {}
+        for name in _MATRICES:
+            value = data[name]
+            if np.size(value) == 0 and all(k in sizes for k in shapes[name]):
+                value = np.zeros(tuple(int(sizes[k]) for k in shapes[name]))
+            mats[name] = as_matrix(f"{where}.{name}", value)
+        signals = data.get("signals") or {}
+        if not isinstance(signals, dict):
+            raise InputError(f"{where}.signals: must be a mapping w, u, z, y -> names")
+        plant = cls(**mats, **{part: tuple(signals.get(part, ())) for part in ("w", "u", "z", "y")})
+        for key, value in sizes.items():
+            if getattr(plant, key, None) != value:
+                raise InputError(f"{where}.sizes.{key} = {value} does not match the matrices "
+                                 f"({key} = {getattr(plant, key, 'unknown')})")
+        return plant
 
     @classmethod
     def from_statespace(cls, sys, w, u, z, y) -> GeneralizedPlant:
@@ -121,11 +176,11 @@ def load_plant_file(path: Path) -> GeneralizedPlant:
     missing = [m for m in _MATRICES[:-1] if m not in raw]
     if missing:
         raise InputError(f"{path}: missing matrix {', '.join(missing)} (need A, B1, B2, C1, C2, D11, D12, D21)")
-    mats = {m: np.atleast_2d(np.asarray(raw[m], dtype=float)) for m in _MATRICES[:-1]}
+    mats = {m: as_matrix(f"{path}: {m}", np.atleast_2d(raw[m])) for m in _MATRICES[:-1]}
     # empty matrices stored by MATLAB as 0x0 still need their partition sizes
     nw, nu, nz, ny = mats["B1"].shape[1], mats["B2"].shape[1], mats["C1"].shape[0], mats["C2"].shape[0]
     for name, shape in {"D11": (nz, nw), "D12": (nz, nu), "D21": (ny, nw)}.items():
         if mats[name].size == 0 and 0 in shape:
             mats[name] = np.zeros(shape)
-    mats["D22"] = np.atleast_2d(np.asarray(raw["D22"], dtype=float)) if "D22" in raw else np.zeros((ny, nu))
+    mats["D22"] = as_matrix(f"{path}: D22", np.atleast_2d(raw["D22"])) if "D22" in raw else np.zeros((ny, nu))
     return GeneralizedPlant(**mats)

@@ -19,7 +19,7 @@ from indihinf.errors import DesignError
 from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, bandwidths, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
 from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis
@@ -66,7 +66,7 @@ class DesignResult:
 
 
 def _lmi_synthesis(plant: GeneralizedPlant, backoff: float):
-    lmi = lmi_hinf_synthesis(*plant.matrices(), accept_rtol=backoff)
+    lmi = lmi_hinf_synthesis(plant, accept_rtol=backoff)
     info = {"method": "LMI (Gahinet-Apkarian bounded-real lemma, linearising change of variables), "
                       "cvxpy + Clarabel",
             "gamma_min_lmi": lmi.gamma_min_lmi, "solve_time_s": lmi.solve_time_s, "backoff": backoff,
@@ -108,7 +108,7 @@ def _lmi_controller(plant: GeneralizedPlant, backoff: float) -> tuple[Controller
     """The LMI module's own choice (no sampling known): plant files."""
     lmi, info = _lmi_synthesis(plant, backoff)
     info.update(gamma_lmi=lmi.gamma_lmi, gamma_recomputed_by_synthesis=lmi.gamma, solver_status=lmi.solver_status)
-    return _as_controller(plant, (lmi.AK, lmi.BK, lmi.CK, lmi.DK)), info, tuple(lmi.notes)
+    return lmi.controller, info, tuple(lmi.notes)
 
 
 def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> DesignedController:
@@ -128,7 +128,7 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
     near = sorted((c for c in lmi.candidates if c.gamma <= (1 + backoff) * best), key=lambda c: c.gamma)
     tried = []
     for cand in near:
-        K = _as_controller(model.design, cand.controller)
+        K = cand.controller
         analysis = analyse(model, K)
         meta = dict(info, gamma_lmi=cand.gamma_lmi, gamma_recomputed_by_synthesis=cand.gamma,
                     solver_status=cand.status, chosen={"stage": cand.stage, "kind": cand.kind})
@@ -179,8 +179,7 @@ def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
 
 
 def _stacked_gamma(plant: GeneralizedPlant, K: Controller) -> float:
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+    return hinf_norm(*closed_loop_of(plant, K)).value
 
 
 def _discretise(model: LoopModel, name: str, structure: str, K: Controller, analysis: ClosedLoopAnalysis,
@@ -327,10 +326,8 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
         info = _structured_info(result, f"u = K(s) y, K of order {int(order)}")
         warn = tuple(result.notes)
         structure = "structured"
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-    poles = np.linalg.eigvals(cl.A)
-    analysis = ClosedLoopAnalysis(stable=bool(poles.real.max() < 0), gamma_stacked=gamma, goals={}, poles=poles,
-                                  margins=None)
+    cl = closed_loop_of(plant, K)
+    analysis = ClosedLoopAnalysis(stable=cl.stable, gamma_stacked=gamma, goals={}, poles=cl.poles, margins=None)
     designed = {"K": DesignedController(name="K", structure=structure, continuous=K, analysis=analysis,
                                         synthesis=info, warnings=warn)}
     return DesignResult(source=source, plant=plant, controllers=designed, wall_time_s=time.perf_counter() - start)

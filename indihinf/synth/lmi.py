@@ -45,7 +45,9 @@ import numpy as np
 import slycot
 
 from indihinf.errors import DesignError, InputError
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.controller import Controller
+from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant
 
 __all__ = ["LmiCandidate", "LmiSynthesis", "lmi_hinf_synthesis"]
 
@@ -64,7 +66,7 @@ class LmiCandidate:
     gamma: float  # recomputed ||T_wz||_inf (inf if the closed loop is unstable)
     fastest_pole_rad_s: float
     status: str
-    controller: tuple = field(default=(), repr=False, compare=False)  # (AK, BK, CK, DK)
+    controller: Controller | None = field(default=None, repr=False, compare=False)
 
     def summary(self) -> dict:
         return {"stage": self.stage, "kind": self.kind, "gamma_lmi": self.gamma_lmi, "gamma": self.gamma,
@@ -77,8 +79,8 @@ class LmiSynthesis:
 
     Attributes
     ----------
-    AK, BK, CK, DK : ndarray
-        Controller state-space matrices (AK is nx x nx).
+    controller : Controller
+        The full-order controller (order nx) from the plant's y to its u.
     gamma_lmi : float
         The LMI's level at the returned controller's solver point.
     gamma : float
@@ -95,10 +97,7 @@ class LmiSynthesis:
         Human-readable record of the numerical measures taken.
     """
 
-    AK: np.ndarray
-    BK: np.ndarray
-    CK: np.ndarray
-    DK: np.ndarray
+    controller: Controller
     gamma_lmi: float
     gamma: float
     gamma_min_lmi: float
@@ -109,48 +108,12 @@ class LmiSynthesis:
 
 
 # ----------------------------------------------------------------------------
-# input checks
+# input checks (the matrices themselves are validated by GeneralizedPlant)
 # ----------------------------------------------------------------------------
 
-def _as_matrix(name, M):
-    try:
-        M = np.array(M, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a real numeric matrix ({exc})") from None
-    if M.ndim == 1:
-        M = M.reshape(-1, 1)
-    if M.ndim != 2:
-        raise InputError(f"{name} must be a 2-D matrix, has {M.ndim} dimensions")
-    if not np.all(np.isfinite(M)):
-        raise InputError(f"{name} contains NaN or Inf")
-    return M
-
-
-def _check_shapes(A, B1, B2, C1, C2, D11, D12, D21, D22):
-    n = A.shape[0]
-    if A.shape[1] != n or n == 0:
-        raise InputError(f"A must be square and non-empty, is {A.shape[0]} x {A.shape[1]}")
-    nw, nu, nz, ny = B1.shape[1], B2.shape[1], C1.shape[0], C2.shape[0]
-
-    def need(name, M, axis, size, what):
-        if M.shape[axis] != size:
-            dim = "rows" if axis == 0 else "columns"
-            raise InputError(f"{name} must have as many {dim} as {what} ({size}), has {M.shape[axis]}")
-
-    need("B1", B1, 0, n, "A")
-    need("B2", B2, 0, n, "A")
-    need("C1", C1, 1, n, "A")
-    need("C2", C2, 1, n, "A")
-    need("D11", D11, 0, nz, "C1")
-    need("D11", D11, 1, nw, "B1")
-    need("D12", D12, 0, nz, "C1")
-    need("D12", D12, 1, nu, "B2")
-    need("D21", D21, 0, ny, "C2")
-    need("D21", D21, 1, nw, "B1")
-    need("D22", D22, 0, ny, "C2")
-    need("D22", D22, 1, nu, "B2")
-    for name, k in (("B1 (disturbances w)", nw), ("B2 (controls u)", nu),
-                    ("C1 (performance outputs z)", nz), ("C2 (measurements y)", ny)):
+def _check_partitions(plant: GeneralizedPlant) -> None:
+    for name, k in (("B1 (disturbances w)", plant.nw), ("B2 (controls u)", plant.nu),
+                    ("C1 (performance outputs z)", plant.nz), ("C2 (measurements y)", plant.ny)):
         if k == 0:
             raise InputError(f"{name} has no columns/rows; the problem needs at least one")
 
@@ -300,16 +263,17 @@ def _sym(M):
     return (M + M.T) / 2
 
 
-def _verify_into(found, lmi, q, D22, plant, stage, kind, level, status):
-    """Controller from the solver point, rebuilt on the original plant; append (candidate, K) to found."""
+def _verify_into(found, lmi, q, plant: GeneralizedPlant, stage, kind, level, status):
+    """Controller from the solver point, rebuilt on the original plant and verified; appended to found."""
     try:
-        K = _unscale(q, D22, *lmi.controller())
-    except (DesignError, np.linalg.LinAlgError, TypeError):
+        AK, BK, CK, DK = _unscale(q, plant.D22, *lmi.controller())
+        K = Controller(A=AK, B=BK, C=CK, D=DK, inputs=plant.y, outputs=plant.u)
+    except (DesignError, InputError, np.linalg.LinAlgError, TypeError):
         return
-    norm = hinf_norm(*closed_loop(*plant, D22, *K))
+    norm = hinf_norm(*closed_loop_of(plant, K))
     gamma = norm.value if norm.stable else np.inf
-    fastest = float(np.abs(np.linalg.eigvals(K[0])).max()) if K[0].size else 0.0
-    found.append((LmiCandidate(stage, kind, float(level), float(gamma), fastest, status, K), K))
+    fastest = float(np.abs(K.poles()).max()) if K.order else 0.0
+    found.append(LmiCandidate(stage, kind, float(level), float(gamma), fastest, status, K))
 
 
 def _transform(q: _Scaled, T) -> _Scaled:
@@ -349,21 +313,27 @@ def _solve(prob: cp.Problem, settings: dict) -> str:
 # main entry
 # ----------------------------------------------------------------------------
 
-def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAULT_RHOS,
-                       backoffs=DEFAULT_BACKOFFS, accept_rtol=2e-3, margin_rel=1e-8,
-                       stab_tol=1e-9, rebalance_steps=6, rebalance_growths=(1e1, 1e2), max_iter=300,
-                       time_limit_s=60.0) -> LmiSynthesis:
+@dataclass(frozen=True)
+class _Attempt:
+    """A solved minimum-gamma problem: its level, the solver's variables and the coordinates they are in."""
+
+    gamma_min: float
+    solution: tuple
+    coordinates: _Scaled
+
+
+def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=DEFAULT_BACKOFFS,
+                       accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
+                       rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0) -> LmiSynthesis:
     """Full-order H-infinity controller by LMIs, verified on the closed loop.
 
     Plant: x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, y = C2 x + D21 w + D22 u;
-    controller u = K y of the plant's order.
+    controller u = K y of the plant's order.  D22 != 0 is handled by loop shifting.
 
     Parameters
     ----------
-    A, B1, B2, C1, C2, D11, D12, D21 : array_like
-        Plant matrices.
-    D22 : array_like, optional
-        Feedthrough u -> y (zero if omitted); handled by loop shifting.
+    plant : GeneralizedPlant
+        The generalized plant (its matrices are validated on construction).
     rhos : sequence of float
         Bounds on the LMI variables (balanced units) tried in turn.
     backoffs : sequence of float
@@ -390,16 +360,15 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
     Raises
     ------
     InputError
-        Inconsistent shapes or non-finite data.
+        A plant without disturbances, controls, performance outputs or measurements.
     DesignError
         Unstabilisable/undetectable plant, infeasible LMIs, or no verified stabilising controller.
     """
     t_start = time.perf_counter()
-    names = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")
-    A, B1, B2, C1, C2, D11, D12, D21 = (_as_matrix(nm, M) for nm, M in
-                                         zip(names, (A, B1, B2, C1, C2, D11, D12, D21)))
-    D22 = np.zeros((C2.shape[0], B2.shape[1])) if D22 is None else _as_matrix("D22", D22)
-    _check_shapes(A, B1, B2, C1, C2, D11, D12, D21, D22)
+    if not isinstance(plant, GeneralizedPlant):
+        raise InputError(f"lmi_hinf_synthesis needs a GeneralizedPlant, got {type(plant).__name__}")
+    _check_partitions(plant)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
     p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
     # on the balanced plant, so that a badly scaled but controllable mode is not refused
     _check_stabilisable_detectable(p.A, p.B2, p.C2, stab_tol)
@@ -413,10 +382,11 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         notes.append(f"singular problem ({' and '.join(singular)} rank deficient): the infimum is approached "
                      "only with unbounded gains, so the variables are bounded and the bound is searched")
     settings = dict(max_iter=max_iter, time_limit=float(time_limit_s))
-    found, statuses = [], []
+    found: list[LmiCandidate] = []
+    statuses: list[str] = []
 
-    def attempt(q: _Scaled, rho: float, rho_hat: float, label: str):
-        """Minimise gamma in coordinates q, verify, add central points; return the solved LMI or None."""
+    def attempt(q: _Scaled, rho: float, rho_hat: float, label: str) -> _Attempt | None:
+        """Minimise gamma in coordinates q, verify, add central points."""
         margin = margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
         lmi = _ChangeOfVariablesLmi(q, rho, margin, rho_hat)
         status = _solve(lmi.min_gamma(margin), settings)
@@ -424,40 +394,38 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         if lmi.gamma.value is None or status.startswith(("infeasible", "solver error")):
             return None
         gamma_min = float(lmi.gamma.value)
-        _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label, "min-gamma", gamma_min, status)
+        _verify_into(found, lmi, q, plant, label, "min-gamma", gamma_min, status)
         solution = lmi.solution()
         for backoff in backoffs:
             st = _solve(lmi.central((1 + backoff) * gamma_min), settings)
             if lmi.t.value is None or st.startswith(("infeasible", "solver error")) or lmi.t.value <= 0:
                 continue
-            _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label,
-                         f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
-        return gamma_min, solution
+            _verify_into(found, lmi, q, plant, label, f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
+        return _Attempt(gamma_min, solution, q)
 
     # stage 1: bounds on the variables in the balanced coordinates
-    best = None
+    best: _Attempt | None = None
     for rho in rhos:
         out = attempt(p, rho, rho, f"rho={rho:g}")
-        if out and (best is None or out[0] < best[0]):
+        if out and (best is None or out.gamma_min < best.gamma_min):
             best = out
     # stage 2: re-balance on the solution (X = Y = diagonal) and let the bounds grow from there
-    q, last = p, best
+    last = best
     for k in range(rebalance_steps if best else 0):
-        step = None
+        step: _Attempt | None = None
         for growth in rebalance_growths:
             try:
-                Tn, rho, rho_hat = _solution_balancing(last[1], growth)
+                Tn, rho, rho_hat = _solution_balancing(last.solution, growth)
             except np.linalg.LinAlgError:
                 continue
-            q_new = _transform(q, Tn)
-            out = attempt(q_new, rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
-            if out and out[0] < last[0] * (1 - 1e-4) and (step is None or out[0] < step[0][0]):
-                step = (out, q_new)
+            out = attempt(_transform(last.coordinates, Tn), rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
+            if out and out.gamma_min < last.gamma_min * (1 - 1e-4) and (step is None or out.gamma_min < step.gamma_min):
+                step = out
         if step is None:
             break
-        last, q = step
+        last = step
 
-    good = [(c, K) for c, K in found if np.isfinite(c.gamma)]
+    good = [c for c in found if np.isfinite(c.gamma)]
     if not good:
         if statuses and all("infeasible" in s for s in statuses):
             raise DesignError("the H-infinity LMIs are infeasible for every variable bound tried "
@@ -466,20 +434,19 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         raise DesignError("no LMI solver point gave a stabilising controller "
                           f"({'; '.join(statuses)}; {len(found)} candidate(s) unstable); "
                           "the problem is numerically too singular for the variable bounds tried")
-    best_gamma = min(c.gamma for c, _ in good)
-    near = [(c, K) for c, K in good if c.gamma <= (1 + accept_rtol) * best_gamma]
-    chosen, K = min(near, key=lambda ck: ck[0].fastest_pole_rad_s)
-    gamma_min_lmi = min(c.gamma_lmi for c, _ in found)
+    best_gamma = min(c.gamma for c in good)
+    near = [c for c in good if c.gamma <= (1 + accept_rtol) * best_gamma]
+    chosen = min(near, key=lambda c: c.fastest_pole_rad_s)
+    gamma_min_lmi = min(c.gamma_lmi for c in found)
     notes.append(f"{len(found)} solver points verified ({len(good)} stabilising); best recomputed gamma "
                  f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
                  f"(gamma {chosen.gamma:.6g}, fastest controller pole {chosen.fastest_pole_rad_s:.3g} rad/s)")
     if chosen.gamma > chosen.gamma_lmi * (1 + 1e-6):
         notes.append(f"recomputed gamma {chosen.gamma:.6g} exceeds the LMI's level {chosen.gamma_lmi:.6g}: "
                      "the solver's point violates its LMIs slightly")
-    return LmiSynthesis(AK=K[0], BK=K[1], CK=K[2], DK=K[3], gamma_lmi=chosen.gamma_lmi, gamma=chosen.gamma,
+    return LmiSynthesis(controller=chosen.controller, gamma_lmi=chosen.gamma_lmi, gamma=chosen.gamma,
                         gamma_min_lmi=gamma_min_lmi, solver_status=chosen.status,
-                        solve_time_s=time.perf_counter() - t_start,
-                        candidates=tuple(c for c, _ in found), notes=tuple(notes))
+                        solve_time_s=time.perf_counter() - t_start, candidates=tuple(found), notes=tuple(notes))
 
 
 def _unscale(p: _Scaled, D22, AK, BK, CK, DK):

@@ -23,13 +23,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from indihinf.errors import InputError
+from indihinf.lti.norms import stability_threshold
 from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
-
-
-# closed-loop poles with real part above -STABILITY_RTOL * max|pole| count as unstable
-STABILITY_RTOL = 1e-10
 
 
 @dataclass(frozen=True)
@@ -312,7 +309,7 @@ class TuningProblem:
         b_vals, b_grads = self._block_pieces(theta, dtheta)
         goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
-        margin = STABILITY_RTOL * max(1.0, float(np.abs(poles).max())) if poles.size else 0.0
+        margin = stability_threshold(A) if poles.size and np.all(np.isfinite(A)) else 0.0
         if alpha >= -margin or (self.min_decay > 0 and self._decay_violated(poles, margin)):
             empty = (np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, nxf)), np.zeros((n_goals, nxf)))
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
@@ -403,7 +400,8 @@ class TuningProblem:
             G_omega = np.real(np.outer((l.conj() @ Bv), (Cy @ r)) / scale)
             vals.append(float(lam[i].real))
             grads.append(self._chain(G_omega, theta, dtheta))
-        needed = -self.min_decay - 10 * STABILITY_RTOL * max(1.0, float(np.abs(lam).max()) if lam.size else 1.0)
+        # the stabilisation phase aims a little beyond the threshold that evaluate() applies
+        needed = -self.min_decay - 10 * stability_threshold(A)
         return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from indihinf.errors import DesignError
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 from indihinf.synth.structured.optimizer import Certificate, LocalResult, OptimizerOptions, minimize
@@ -179,7 +179,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
 
 def _verify(plant: GeneralizedPlant, K: Controller, goals: list[Goal], best: LocalResult):
     """Every goal recomputed from the assembled controller with lti.norms (AB13DD + level-set cross-check)."""
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
+    cl = closed_loop_of(plant, K)
     out, notes = {}, []
     level = best.soft if np.isfinite(best.soft) else 0.0
     for k, goal in enumerate(goals):
