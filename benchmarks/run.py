@@ -2,6 +2,8 @@
 
 Per shipped config: the whole ``synth`` pipeline, the LMI synthesis alone, and hinfsyn on the same plant
 with a fictitious 1e-4 noise on the noise-free rate (hinfsyn refuses the singular problem otherwise).
+The paper's attitude plant (tests/data/paper_attitude_plant.npz, noise-free rate: singular) the same way: its
+Riccati optimum with the 1e-4 noise, 1.4155, bounds the noise-free infimum from above.
 Per COMPleib plant: the LMI synthesis, and hinfsyn where the plant is regular (D12 full column rank, D21
 full row rank; on singular plants SB10AD may never return).  Every gamma is recomputed from the returned
 controller.  Medians of several runs (the machines are noisy). Writes results/bench/synth.json.
@@ -32,6 +34,7 @@ from indihinf.synth.lmi import lmi_hinf_synthesis
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["attitude.yaml", "position.yaml", "experimental/attitude.yaml", "experimental/position.yaml"]
 COMPLEIB_INDEX = ROOT / "tests" / "data" / "compleib" / "index.json"
+PAPER_ATTITUDE_PLANT = ROOT / "tests" / "data" / "paper_attitude_plant.npz"
 SLOW_PLANTS = {"REA3", "NN11"}  # > 30 s per LMI synthesis: timed once
 
 
@@ -78,8 +81,8 @@ def main() -> None:
         # the plant the full-order controller is synthesised on (with KS_corner_rad_s where configured)
         plant = full_order_plant(cfg, loop_model(cfg, path))
         try:
-            t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
-        except DesignError as exc:  # the position configs use solver: riccati because of this
+            t_lmi, g_lmi = _median_time(lambda: _lmi(plant), args.repeats)
+        except DesignError as exc:  # reported, not fatal: the benchmark shows where the LMI route fails
             t_lmi, g_lmi = None, None
             lmi_failure = f"DesignError: {exc}"
         else:
@@ -102,6 +105,14 @@ def main() -> None:
         lmi_text = f"LMI {t_lmi:6.2f} s gamma {g_lmi:.5g}" if g_lmi else "LMI failed"
         print(f"{name:28s} pipeline {t_pipeline:6.2f} s | {lmi_text} | "
               f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} ({'as is' if regular else '1e-4 rate noise'})")
+    plant = load_plant_file(PAPER_ATTITUDE_PLANT)
+    t_lmi, g_lmi = _median_time(lambda: _lmi(plant), args.repeats)
+    t_ric, g_ric = _median_time(lambda: _riccati(plant, rate_noise=1e-4), args.repeats)
+    report["paper_attitude_plant"] = {
+        "lmi_s": t_lmi, "gamma_lmi_recomputed": g_lmi, "riccati_s": t_ric, "gamma_riccati_1e-4_rate_noise": g_ric,
+        "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric}
+    print(f"{'paper attitude plant':28s} LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} ({100 * (g_lmi / g_ric - 1):+.2f} %) | "
+          f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise)")
     index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
     for name in args.compleib or index:
         plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")

@@ -6,14 +6,20 @@ infimum is about 1.4154); COMPleib 1.1 plants in tests/data/compleib.
 Agreement with hinfsyn and COMPleib is in test_lmi_reference.py.
 """
 
+import time
 
 import numpy as np
 import pytest
+from conftest import DATA
 
 from indihinf.errors import DesignError, InputError
 from indihinf.lti.norms import closed_loop_of, hinf_norm
-from indihinf.lti.plant import GeneralizedPlant
-from indihinf.synth.lmi import lmi_hinf_synthesis
+from indihinf.lti.plant import GeneralizedPlant, load_plant_file
+from indihinf.synth.lmi import MAX_FLOPS_PER_SOLVE, LmiProgress, lmi_hinf_synthesis, lmi_size
+
+
+def compleib_plant(name):
+    return load_plant_file(DATA / "compleib" / f"{name}.npz")
 
 
 def attitude_plant():
@@ -60,6 +66,7 @@ def test_design_error_unstabilisable():
 ATTITUDE_REFERENCE_GAMMA = 1.4155
 
 
+@pytest.mark.slow
 def test_attitude_full_order_near_the_riccati_value():
     plant = attitude_plant()
     result = lmi_hinf_synthesis(plant)
@@ -82,3 +89,43 @@ def test_infeasible_plant_is_a_design_error_naming_the_mode():
     C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]]); D21 = np.eye(2)
     with pytest.raises(DesignError, match=r"s = 0\+0j.*not controllable from u"):
         lmi_hinf_synthesis(plant_of(A, B1, B2, C1, C2, D11, D12, D21))
+
+
+def _chain_plant(n):
+    """A stable n-state chain with one disturbance, control, output and measurement (size tests only)."""
+    A = -np.eye(n) + np.diag(np.ones(n - 1), -1)
+    e1, en = np.eye(n)[:, :1], np.eye(n)[:, -1:]
+    return GeneralizedPlant(A, e1, e1, en.T, en.T, np.zeros((1, 1)), np.ones((1, 1)), np.ones((1, 1)),
+                            np.zeros((1, 1)))
+
+
+@pytest.mark.parametrize("n", [50, 200])
+def test_a_plant_too_large_for_the_lmi_is_refused_at_once(n):
+    """Measured before the guard: 50 states ran past 300 s, 200 states aborted on a 53 GB allocation."""
+    calls = []
+    t0 = time.perf_counter()
+    with pytest.raises(DesignError, match=rf"{n}-state plant is too large: .* GiB .*limits.*--order K"):
+        lmi_hinf_synthesis(_chain_plant(n), progress=calls.append)
+    assert time.perf_counter() - t0 < 1.0  # refused before anything is built
+    assert calls == []
+
+
+def test_the_size_estimate_grows_like_the_interior_point_system():
+    small, position, large = (lmi_size(_chain_plant(n)) for n in (4, 11, 50))
+    # 11 states: 2 nx^2 + ... = 290 scalar variables, LMI of 2*11 + 1 + 1 rows
+    assert (position.variables, position.lmi_rows) == (11 * 12 + 121 + 11 + 11 + 1 + 2, 24)
+    assert small.flops_per_solve < position.flops_per_solve < MAX_FLOPS_PER_SOLVE < large.flops_per_solve
+    # the largest shipped COMPleib plant (NN11, 16 states) stays well within the default limit
+    assert lmi_size(compleib_plant("NN11")).flops_per_solve < MAX_FLOPS_PER_SOLVE / 5
+
+
+def test_progress_is_reported_after_every_solve():
+    calls = []
+    result = lmi_hinf_synthesis(_chain_plant(3), progress=calls.append)
+    assert [c.solves for c in calls] == list(range(1, len(calls) + 1))
+    assert all(isinstance(c, LmiProgress) and c.elapsed_s >= 0 for c in calls)
+    # every verified candidate came from a reported solve, and the levels reported are the candidates' levels
+    assert len(calls) >= len(result.candidates)
+    reported = {(c.stage, c.kind): c.gamma_lmi for c in calls}
+    for cand in result.candidates:
+        assert reported[(cand.stage, cand.kind)] == pytest.approx(cand.gamma_lmi, rel=1e-12)

@@ -20,6 +20,9 @@ from indihinf.synth.lmi import lmi_hinf_synthesis
 
 from conftest import DATA
 
+# each synthesis takes seconds (several LMI solves, 30 s for the largest): the whole module is the slow tier
+pytestmark = pytest.mark.slow
+
 AGREEMENT_RTOL = 5e-3
 INDEX = json.loads((DATA / "compleib" / "index.json").read_text())["plants"]
 NAMES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")

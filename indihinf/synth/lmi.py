@@ -38,10 +38,12 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
 import numpy as np
+import scipy.linalg as sla
 import slycot
 
 from indihinf.errors import DesignError, InputError
@@ -49,11 +51,17 @@ from indihinf.lti.controller import Controller
 from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 
-__all__ = ["LmiCandidate", "LmiSynthesis", "lmi_hinf_synthesis"]
+__all__ = ["LmiCandidate", "LmiProgress", "LmiSize", "LmiSynthesis", "lmi_hinf_synthesis", "lmi_size"]
 
-# variable bounds tried (balanced units) and back-offs of the central points
+# variable bounds tried (balanced units); the same as multiples of the size of the H2 (LQG) Riccati solutions
+# in the coordinates where those are balanced, where the first fail numerically; back-offs of the central points
 DEFAULT_RHOS = (1e4, 1e5, 1e6, 1e7, 1e8)
+DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
+# solver statuses whose point is taken (and verified on the closed loop like every other)
+_SOLVED = ("optimal", "optimal_inaccurate")
+# regularisation of the two H2 Riccati equations that choose the coordinates (relative to the data)
+_LQG_REGULARISATION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -144,10 +152,81 @@ def _check_stabilisable_detectable(A, B2, C2, tol):
 
 
 def _eig_lr(A):
-    import scipy.linalg as sla
-
     lam, wl, vr = sla.eig(A, left=True, right=True)
     return lam, wl, vr
+
+
+# ----------------------------------------------------------------------------
+# size guard
+# ----------------------------------------------------------------------------
+
+# Interior-point iterations a solve takes on our plants (25-60 measured), for the work estimate.
+_ITERATIONS_PER_SOLVE = 40
+# Default limit of the estimated work of one solve, about a minute here (NN11, the largest COMPleib plant
+# shipped, 16 states: 2e11 estimated, 3 s per solve measured).  24 states are within; 50 states (1.3e14 and
+# 3.4 GiB: a solve ran past 300 s) and 200 states (790 GiB estimated: the process aborted on a 53 GB
+# allocation) are refused before anything is built.
+MAX_FLOPS_PER_SOLVE = 3e12
+MAX_MEMORY_BYTES = 2 * 1024**3
+
+
+@dataclass(frozen=True)
+class LmiSize:
+    """Size of the full-order LMI problem of a plant, estimated before anything is built.
+
+    Attributes
+    ----------
+    variables : int
+        Scalar decision variables (X, Y, the four controller variables, gamma, the coupling margin).
+    lmi_rows : int
+        Rows of the bounded-real LMI (2 nx + nw + nz).
+    kkt_size : int
+        Order of the interior-point Newton system: variables plus every cone's entries.
+    memory_bytes : float
+        Dense factor of that system (the PSD cones' scaling blocks fill it), in bytes.
+    flops_per_solve : float
+        Factorisations of that system over a typical solve (``_ITERATIONS_PER_SOLVE`` x kkt^3 / 3).
+    """
+
+    variables: int
+    lmi_rows: int
+    kkt_size: int
+    memory_bytes: float
+    flops_per_solve: float
+
+
+def lmi_size(plant: GeneralizedPlant) -> LmiSize:
+    """Estimate the size, memory and work of :func:`lmi_hinf_synthesis` on ``plant`` (nothing is built).
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The plant.
+
+    Returns
+    -------
+    LmiSize
+    """
+    n, nw, nu, nz, ny = plant.nx, plant.nw, plant.nu, plant.nz, plant.ny
+    hats = n * n + n * ny + nu * n + nu * ny
+    variables = n * (n + 1) + hats + 2
+    rows = 2 * n + nw + nz
+    cones = [rows, 2 * n, n, n]  # the LMI, the coupling [X I; I Y], the bounds on X and Y
+    kkt = variables + sum(k * (k + 1) // 2 for k in cones) + hats + 1  # + the second-order cone of the bound
+    return LmiSize(variables=variables, lmi_rows=rows, kkt_size=kkt, memory_bytes=8.0 * kkt**2,
+                   flops_per_solve=_ITERATIONS_PER_SOLVE * kkt**3 / 3)
+
+
+def _check_size(plant: GeneralizedPlant, max_flops: float, max_memory: float) -> LmiSize:
+    size = lmi_size(plant)
+    if size.flops_per_solve > max_flops or size.memory_bytes > max_memory:
+        raise DesignError(
+            f"full-order LMI synthesis of a {plant.nx}-state plant is too large: {size.variables} variables, "
+            f"an LMI of {size.lmi_rows} rows, about {size.memory_bytes / 1024**3:.2g} GiB and "
+            f"{size.flops_per_solve:.2g} flops per solve (limits {max_memory / 1024**3:.2g} GiB, "
+            f"{max_flops:.2g} flops, about 24 states); reduce the plant (fewer or lower-order weights, a "
+            "balanced truncation) or design a structured controller of low order (--order K)")
+    return size
 
 
 # ----------------------------------------------------------------------------
@@ -197,7 +276,7 @@ class _ChangeOfVariablesLmi:
       A_K = N^-1 (A^ - N B_K C2 X - Y B2 C_K M' - Y (A + B2 D_K C2) X) M^-T.
     """
 
-    def __init__(self, p: _Scaled, rho: float, margin: float, rho_hat: float | None = None):
+    def __init__(self, p: _Scaled, margin: float):
         A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
         n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
         self.p, self.n = p, n
@@ -207,6 +286,11 @@ class _ChangeOfVariablesLmi:
         self.Ch, self.Dh = cp.Variable((nu, n)), cp.Variable((nu, ny))
         self.gamma = cp.Variable()
         self.t = cp.Variable()  # coupling margin, used by the central problem
+        # the bounds and the central level change between solves, the plant data do not: each problem is
+        # compiled once (cvxpy's DPP) and re-solved with new parameter values
+        self.rho = cp.Parameter(nonneg=True)
+        self.rho_hat = cp.Parameter(nonneg=True)
+        self.gamma_b = cp.Parameter(nonneg=True)
         X, Y, Ah, Bh, Ch, Dh, g = self.X, self.Y, self.Ah, self.Bh, self.Ch, self.Dh, self.gamma
         I = np.eye(n)
         m11 = A @ X + B2 @ Ch
@@ -221,21 +305,26 @@ class _ChangeOfVariablesLmi:
                      [m21, m22 + m22.T, m32.T, m42.T],
                      [m31, m32, -g * np.eye(nw), m43.T],
                      [m41, m42, m43, -g * np.eye(nz)]])
-        self.L = (L + L.T) / 2
+        L = (L + L.T) / 2
         coupling = cp.bmat([[X, I], [I, Y]])
-        self.coupling = (coupling + coupling.T) / 2
+        coupling = (coupling + coupling.T) / 2
         hats = cp.hstack([cp.vec(Ah, order="F"), cp.vec(Bh, order="F"), cp.vec(Ch, order="F"),
                           cp.vec(Dh, order="F")])
-        self.common = [self.L << -margin * np.eye(self.L.shape[0]),
-                       X << rho * I, Y << rho * I, cp.norm(hats, 2) <= (rho if rho_hat is None else rho_hat)]
+        common = [L << -margin * np.eye(L.shape[0]), X << self.rho * I, Y << self.rho * I,
+                  cp.norm(hats, 2) <= self.rho_hat]
+        self._min_gamma = cp.Problem(cp.Minimize(g), common + [coupling >> margin * np.eye(2 * n)])
+        self._central = cp.Problem(cp.Maximize(self.t), common + [g == self.gamma_b, coupling >> self.t * np.eye(2 * n),
+                                                                   self.t <= 1])
 
-    def min_gamma(self, margin: float) -> cp.Problem:
-        cons = self.common + [self.coupling >> margin * np.eye(2 * self.n)]
-        return cp.Problem(cp.Minimize(self.gamma), cons)
+    def min_gamma(self, rho: float, rho_hat: float, settings: dict) -> str:
+        """Solve for the smallest level within the bounds; the solver's status."""
+        self.rho.value, self.rho_hat.value = rho, rho_hat
+        return _solve(self._min_gamma, settings)
 
-    def central(self, gamma_b: float) -> cp.Problem:
-        cons = self.common + [self.gamma == gamma_b, self.coupling >> self.t * np.eye(2 * self.n), self.t <= 1]
-        return cp.Problem(cp.Maximize(self.t), cons)
+    def central(self, gamma_b: float, settings: dict) -> str:
+        """At level gamma_b (same bounds as the last min_gamma), maximise the coupling margin t."""
+        self.gamma_b.value = gamma_b
+        return _solve(self._central, settings)
 
     def solution(self):
         return (_sym(self.X.value), _sym(self.Y.value), self.Ah.value, self.Bh.value, self.Ch.value,
@@ -282,8 +371,9 @@ def _transform(q: _Scaled, T) -> _Scaled:
     return replace(q, A=Ti @ q.A @ T, B1=Ti @ q.B1, B2=Ti @ q.B2, C1=q.C1 @ T, C2=q.C2 @ T)
 
 
-def _solution_balancing(solution, growth):
-    """Coordinates in which the solver's X and Y are equal and diagonal, and the bounds to use there.
+def _solution_balancing(solution):
+    """Coordinates in which the solver's X and Y are equal and diagonal, and the solution's size there
+    (largest eigenvalue of X = Y, norm of the hat variables): the bounds of a re-solve grow from these.
 
     With X = Lx Lx', Y = Ly Ly', Ly' Lx = U S V': T = Lx V S^-1/2 gives inv(T) X inv(T)' = T' Y T = S.
     The hat variables transform as A^ -> T' A^ inv(T)', B^ -> T' B^, C^ -> C^ inv(T)'.
@@ -295,7 +385,30 @@ def _solution_balancing(solution, growth):
     TiT = np.linalg.inv(T).T
     hats = (T.T @ Ah @ TiT, T.T @ Bh, Ch @ TiT, Dh)
     hat_norm = np.sqrt(sum(float(np.sum(h ** 2)) for h in hats))
-    return T, growth * S.max(), growth * hat_norm
+    return T, float(S.max()), hat_norm
+
+
+def _lqg_balancing(p: _Scaled):
+    """Coordinates in which the H2 (LQG) Riccati solutions of the plant are equal and diagonal, and their size.
+
+    The H-infinity LMI variables X (filter side) and Y (state-feedback side) grow like the H2 Riccati
+    solutions Q and P: both are Lyapunov-like matrices of the same plant.  Where the plant's time scales are
+    far apart (weights with poles at 1e-4 rad/s next to 50 rad/s filters, as in the position loop) TB01ID's
+    diagonal balancing leaves X and Y spread over 14 decades and Clarabel stops with a numerical error on every
+    bound; in coordinates where P = Q = diag(S) the LMI solves.  The Riccati equations are regularised
+    (singular D12/D21, noise-free measurements) by a small multiple of the identity.
+    """
+    n = p.A.shape[0]
+    scale = max(1.0, float(np.linalg.norm(p.A, 2)))
+    reg = _LQG_REGULARISATION * scale
+    R = p.D12.T @ p.D12 + reg * np.eye(p.D12.shape[1])
+    P = sla.solve_continuous_are(p.A, p.B2, p.C1.T @ p.C1 + reg * np.eye(n), R, s=p.C1.T @ p.D12)
+    V = p.D21 @ p.D21.T + reg * np.eye(p.D21.shape[0])
+    Q = sla.solve_continuous_are(p.A.T, p.C2.T, p.B1 @ p.B1.T + reg * np.eye(n), V, s=p.B1 @ p.D21.T)
+    zeros = (np.zeros((n, n)), np.zeros((n, p.C2.shape[0])), np.zeros((p.B2.shape[1], n)),
+             np.zeros((p.B2.shape[1], p.C2.shape[0])))
+    T, size, _ = _solution_balancing((_sym(Q), _sym(P), *zeros))
+    return T, size
 
 
 def _solve(prob: cp.Problem, settings: dict) -> str:
@@ -314,6 +427,35 @@ def _solve(prob: cp.Problem, settings: dict) -> str:
 # ----------------------------------------------------------------------------
 
 @dataclass(frozen=True)
+class LmiProgress:
+    """What :func:`lmi_hinf_synthesis` reports to its ``progress`` callback after every solve.
+
+    Attributes
+    ----------
+    solves : int
+        Solves done so far.
+    stage, kind : str
+        The bound or coordinates, and "min-gamma" or "central +x%".
+    status : str
+        The solver's status.
+    gamma_lmi : float
+        The level of that solve (nan if it failed).
+    elapsed_s : float
+        Time since the synthesis started.
+    size : LmiSize
+        The problem's estimated size.
+    """
+
+    solves: int
+    stage: str
+    kind: str
+    status: str
+    gamma_lmi: float
+    elapsed_s: float
+    size: LmiSize
+
+
+@dataclass(frozen=True)
 class _Attempt:
     """A solved minimum-gamma problem: its level, the solver's variables and the coordinates they are in."""
 
@@ -322,9 +464,12 @@ class _Attempt:
     coordinates: _Scaled
 
 
-def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=DEFAULT_BACKOFFS,
+def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DEFAULT_H2_RHOS,
+                       backoffs=DEFAULT_BACKOFFS,
                        accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
-                       rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0) -> LmiSynthesis:
+                       rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0,
+                       max_flops_per_solve=MAX_FLOPS_PER_SOLVE, max_memory_bytes=MAX_MEMORY_BYTES,
+                       progress: Callable[[LmiProgress], None] | None = None) -> LmiSynthesis:
     """Full-order H-infinity controller by LMIs, verified on the closed loop.
 
     Plant: x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, y = C2 x + D21 w + D22 u;
@@ -335,7 +480,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=D
     plant : GeneralizedPlant
         The generalized plant (its matrices are validated on construction).
     rhos : sequence of float
-        Bounds on the LMI variables (balanced units) tried in turn.
+        Bounds on the LMI variables (balanced units) tried in turn while a larger one lowers gamma.
+    h2_rhos : sequence of float
+        Where the solver fails numerically at the first bound: the bounds tried in coordinates that balance
+        the H2 Riccati solutions, as multiples of their size.
     backoffs : sequence of float
         Relative levels above each minimum at which central (well-conditioned) points are computed.
     accept_rtol : float
@@ -352,6 +500,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=D
         Growths allowed to the variables at a re-balanced solve; each is tried and the best kept.
     max_iter, time_limit_s : int, float
         Limits of every single Clarabel solve.
+    max_flops_per_solve, max_memory_bytes : float
+        Limits of the estimated work and memory of one solve (`lmi_size`); a larger plant is refused at once.
+    progress : callable, optional
+        Called with an `LmiProgress` after every solve (the library itself never prints).
 
     Returns
     -------
@@ -362,12 +514,14 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=D
     InputError
         A plant without disturbances, controls, performance outputs or measurements.
     DesignError
-        Unstabilisable/undetectable plant, infeasible LMIs, or no verified stabilising controller.
+        A plant too large for the limits (before anything is built), an unstabilisable/undetectable plant,
+        infeasible LMIs, or no verified stabilising controller.
     """
     t_start = time.perf_counter()
     if not isinstance(plant, GeneralizedPlant):
         raise InputError(f"lmi_hinf_synthesis needs a GeneralizedPlant, got {type(plant).__name__}")
     _check_partitions(plant)
+    size_estimate = _check_size(plant, max_flops_per_solve, max_memory_bytes)
     A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
     p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
     # on the balanced plant, so that a badly scaled but controllable mode is not refused
@@ -384,41 +538,84 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, backoffs=D
     settings = dict(max_iter=max_iter, time_limit=float(time_limit_s))
     found: list[LmiCandidate] = []
     statuses: list[str] = []
+    levels: list[float] = []
 
-    def attempt(q: _Scaled, rho: float, rho_hat: float, label: str) -> _Attempt | None:
-        """Minimise gamma in coordinates q, verify, add central points."""
+    n_solves = 0
+
+    def report(stage: str, kind: str, status: str, level) -> None:
+        nonlocal n_solves
+        n_solves += 1
+        if progress is not None:
+            progress(LmiProgress(n_solves, stage, kind, status, float("nan") if level is None else float(level),
+                                 time.perf_counter() - t_start, size_estimate))
+
+    def lmi_in(q: _Scaled) -> _ChangeOfVariablesLmi:
         margin = margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
-        lmi = _ChangeOfVariablesLmi(q, rho, margin, rho_hat)
-        status = _solve(lmi.min_gamma(margin), settings)
+        return _ChangeOfVariablesLmi(q, margin)
+
+    def attempt(lmi: _ChangeOfVariablesLmi, rho: float, rho_hat: float, label: str) -> _Attempt | None:
+        """Minimise gamma within the bounds, verify, add central points."""
+        status = lmi.min_gamma(rho, rho_hat, settings)
         statuses.append(f"{label}: {status}")
-        if lmi.gamma.value is None or status.startswith(("infeasible", "solver error")):
+        # the problems are re-solved: after a failed solve the variables may still hold the previous point
+        solved = status in _SOLVED
+        report(label, "min-gamma", status, lmi.gamma.value if solved else None)
+        if not solved or lmi.gamma.value is None:
             return None
         gamma_min = float(lmi.gamma.value)
-        _verify_into(found, lmi, q, plant, label, "min-gamma", gamma_min, status)
+        _verify_into(found, lmi, lmi.p, plant, label, "min-gamma", gamma_min, status)
         solution = lmi.solution()
+        levels.append(gamma_min)
         for backoff in backoffs:
-            st = _solve(lmi.central((1 + backoff) * gamma_min), settings)
-            if lmi.t.value is None or st.startswith(("infeasible", "solver error")) or lmi.t.value <= 0:
+            if (1 + backoff) * gamma_min > (1 + accept_rtol) * min(levels):
+                continue  # a central point there could not be chosen: not worth a solve
+            st = lmi.central((1 + backoff) * gamma_min, settings)
+            report(label, f"central +{backoff:.1%}", st, (1 + backoff) * gamma_min if st in _SOLVED else None)
+            if st not in _SOLVED or lmi.t.value is None or lmi.t.value <= 0:
                 continue
-            _verify_into(found, lmi, q, plant, label, f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
-        return _Attempt(gamma_min, solution, q)
+            _verify_into(found, lmi, lmi.p, plant, label, f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
+        return _Attempt(gamma_min, solution, lmi.p)
+
+    def bound_search(lmi: _ChangeOfVariablesLmi, factors, unit: float, prefix: str):
+        """Minimise gamma for growing bounds while they buy gamma; the best attempt and whether the solver
+        failed numerically before any solve succeeded."""
+        best: _Attempt | None = None
+        for rho in factors:
+            out = attempt(lmi, rho * unit, rho * unit, f"{prefix}rho={rho:g}")
+            if out is None and best is None and "solver error" in statuses[-1]:
+                return None, True
+            if out and best is not None and out.gamma_min >= best.gamma_min * (1 - 1e-4):
+                break  # a larger bound no longer buys gamma: the solver's accuracy, not the bound, limits it
+            if out and (best is None or out.gamma_min < best.gamma_min):
+                best = out
+        return best, False
 
     # stage 1: bounds on the variables in the balanced coordinates
-    best: _Attempt | None = None
-    for rho in rhos:
-        out = attempt(p, rho, rho, f"rho={rho:g}")
-        if out and (best is None or out.gamma_min < best.gamma_min):
-            best = out
+    best, numerical_failure = bound_search(lmi_in(p), rhos, 1.0, "")
+    if numerical_failure:
+        # Clarabel's numerical error where the plant's time scales are far apart: move to coordinates where
+        # the H2 Riccati solutions are balanced, with bounds relative to their size
+        try:
+            T_h2, size = _lqg_balancing(p)
+        except (np.linalg.LinAlgError, ValueError):
+            notes.append("the solver failed numerically in the balanced coordinates, and the H2 Riccati "
+                         "equations that would choose better ones have no stabilising solution")
+        else:
+            notes.append(f"the solver failed numerically in the balanced coordinates: the LMI variables are "
+                         f"taken in coordinates that balance the H2 Riccati solutions (size {size:.3g}), bounds "
+                         f"{', '.join(f'{r:g}' for r in h2_rhos)} times that")
+            best, _ = bound_search(lmi_in(_transform(p, T_h2)), h2_rhos, size, "H2-balanced ")
     # stage 2: re-balance on the solution (X = Y = diagonal) and let the bounds grow from there
     last = best
     for k in range(rebalance_steps if best else 0):
         step: _Attempt | None = None
+        try:
+            Tn, size, hat_size = _solution_balancing(last.solution)
+        except np.linalg.LinAlgError:
+            break
+        lmi = lmi_in(_transform(last.coordinates, Tn))
         for growth in rebalance_growths:
-            try:
-                Tn, rho, rho_hat = _solution_balancing(last.solution, growth)
-            except np.linalg.LinAlgError:
-                continue
-            out = attempt(_transform(last.coordinates, Tn), rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
+            out = attempt(lmi, growth * size, growth * hat_size, f"re-balanced {k + 1} (growth {growth:g})")
             if out and out.gamma_min < last.gamma_min * (1 - 1e-4) and (step is None or out.gamma_min < step.gamma_min):
                 step = out
         if step is None:
