@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["attitude.yaml", "position.yaml", "experimental/attitude.yaml", "experimental/position.yaml"]
 COMPLEIB_INDEX = ROOT / "tests" / "data" / "compleib" / "index.json"
 PAPER_ATTITUDE_PLANT = ROOT / "tests" / "data" / "paper_attitude_plant.npz"
-SLOW_PLANTS = {"REA3", "NN11"}  # > 30 s per LMI synthesis: timed once
+SLOW_PLANTS = {"REA3", "NN11"}
+BOUND_SWEEP = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10)  # > 30 s per LMI synthesis: timed once
 
 
 def _median_time(fn, repeats: int) -> tuple[float, object]:
@@ -113,6 +114,18 @@ def main() -> None:
         "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric}
     print(f"{'paper attitude plant':28s} LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} ({100 * (g_lmi / g_ric - 1):+.2f} %) | "
           f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise)")
+    # what bounds the LMI's accuracy on this singular plant: gamma at each single bound on the variables
+    sweep = {}
+    for rho in BOUND_SWEEP:
+        try:
+            one = lmi_hinf_synthesis(plant, rhos=(rho,), backoffs=(), rebalance_steps=0)
+        except DesignError as exc:
+            sweep[f"{rho:g}"] = f"DesignError: {exc}"[:200]
+        else:
+            sweep[f"{rho:g}"] = {"gamma_lmi": one.gamma_lmi, "gamma": one.gamma, "above_riccati": one.gamma / g_ric - 1}
+    report["paper_attitude_plant"]["gamma_by_variable_bound"] = sweep
+    print("  gamma by bound on the LMI variables: " + ", ".join(
+        f"{k}: {v['gamma']:.5g}" if isinstance(v, dict) else f"{k}: failed" for k, v in sweep.items()))
     index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
     for name in args.compleib or index:
         plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")

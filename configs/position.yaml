@@ -44,7 +44,8 @@ controllers:
     enabled: true
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
-    # regular with Wn_rate: the Riccati solution (Clarabel fails on the LMIs of this plant)
+    # regular with Wn_rate: the Riccati solution; solver: lmi solves it too (2.1461 against 2.1542 here) but
+    # would change the flown controller and the flight results
     solver: riccati
   structured:
     reduced:

@@ -32,6 +32,15 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
   controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
   recomputed gamma, the one with the slowest fastest pole is returned.
+* The position plants (a weight pole at 6e-5 rad/s next to 50 rad/s filters and a double integrator) make
+  Clarabel stop with a numerical error at every bound in the TB01ID coordinates: the Lyapunov variables
+  needed span about 14 decades there.  In coordinates where the plant's two H2 (LQG) Riccati solutions are
+  equal and diagonal (the same balancing as the re-solve on a solution, seeded without one) they span a
+  few, and the LMI solves (2.1461 against the Riccati optimum 2.1435 on configs/position.yaml).
+* Speed: the plant data are constants, the bounds and the central level cvxpy parameters, so each problem
+  is compiled once per coordinate system and re-solved; bounds grow only while they lower gamma, and a
+  central point is computed only where it could be chosen.  The interior-point work grows like nx^6: the
+  size is estimated first (`lmi_size`) and a plant beyond the limits is refused before anything is built.
 """
 
 from __future__ import annotations
