@@ -31,7 +31,7 @@ import scipy.linalg as sla
 from scipy.optimize import brentq
 
 from indihinf.errors import InputError
-from indihinf.lti.norms import hinf_norm, is_stable, validate_state_space
+from indihinf.lti.norms import STABILITY_RTOL, hinf_norm, is_stable, validate_state_space
 
 __all__ = ["Margins", "disk_gain_margin_db", "disk_phase_margin_deg", "loop_margins"]
 
@@ -204,7 +204,7 @@ def loop_margins(
     local_points: int = 81,
     crossing_tol: float = 1e-6,
     hinf_tol: float = 1e-10,
-    stability_tol: float = 1e-14,
+    stability_tol: float = STABILITY_RTOL,
 ) -> Margins:
     """Classical and balanced disk margins of the SISO loop L(s) = C (sI - A)^{-1} B + D.
 
