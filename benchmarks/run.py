@@ -2,6 +2,8 @@
 
 Per shipped config: the whole ``synth`` pipeline, the LMI synthesis alone, and hinfsyn on the same plant
 with a fictitious 1e-4 noise on the noise-free rate (hinfsyn refuses the singular problem otherwise).
+The paper's attitude plant (tests/data/paper_attitude_plant.npz, noise-free rate: singular) the same way: its
+Riccati optimum with the 1e-4 noise, 1.4155, bounds the noise-free infimum from above.
 Per COMPleib plant: the LMI synthesis, and hinfsyn where the plant is regular (D12 full column rank, D21
 full row rank; on singular plants SB10AD may never return).  Every gamma is recomputed from the returned
 controller.  Medians of several runs (the machines are noisy). Writes results/bench/synth.json.
@@ -24,7 +26,7 @@ from indihinf.config import load_design_config
 from indihinf.errors import DesignError
 from indihinf.synth.inner import loop_model
 from indihinf.lti.loops import full_order_plant
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.norms import closed_loop_of, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.design import synthesize_config
 from indihinf.synth.lmi import lmi_hinf_synthesis
@@ -32,7 +34,9 @@ from indihinf.synth.lmi import lmi_hinf_synthesis
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ["attitude.yaml", "position.yaml", "experimental/attitude.yaml", "experimental/position.yaml"]
 COMPLEIB_INDEX = ROOT / "tests" / "data" / "compleib" / "index.json"
-SLOW_PLANTS = {"REA3", "NN11"}  # > 30 s per LMI synthesis: timed once
+PAPER_ATTITUDE_PLANT = ROOT / "tests" / "data" / "paper_attitude_plant.npz"
+SLOW_PLANTS = {"REA3", "NN11"}
+BOUND_SWEEP = (1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10)  # > 30 s per LMI synthesis: timed once
 
 
 def _median_time(fn, repeats: int) -> tuple[float, object]:
@@ -55,14 +59,11 @@ def _riccati(plant: GeneralizedPlant, rate_noise: float = 0.0):
             [D11, np.zeros((plant.nz, free.size))]), np.hstack([D21, extra])
     P = ct.ss(A, np.hstack([B1, B2]), np.vstack([C1, C2]), np.block([[D11, D12], [D21, D22]]))
     K, *_ = ct.hinfsyn(P, plant.ny, plant.nu)
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+    return hinf_norm(*closed_loop_of(plant, K)).value
 
 
 def _lmi(plant: GeneralizedPlant) -> float:
-    result = lmi_hinf_synthesis(*plant.matrices())
-    cl = closed_loop(*plant.matrices(), result.AK, result.BK, result.CK, result.DK)
-    return hinf_norm(cl.A, cl.B, cl.C, cl.D).value
+    return hinf_norm(*closed_loop_of(plant, lmi_hinf_synthesis(plant).controller)).value
 
 
 def main() -> None:
@@ -81,8 +82,8 @@ def main() -> None:
         # the plant the full-order controller is synthesised on (with KS_corner_rad_s where configured)
         plant = full_order_plant(cfg, loop_model(cfg, path))
         try:
-            t_lmi, g_lmi = _median_time(lambda: _lmi(plant), max(1, args.repeats // 2))
-        except DesignError as exc:  # the position configs use solver: riccati because of this
+            t_lmi, g_lmi = _median_time(lambda: _lmi(plant), args.repeats)
+        except DesignError as exc:  # reported, not fatal: the benchmark shows where the LMI route fails
             t_lmi, g_lmi = None, None
             lmi_failure = f"DesignError: {exc}"
         else:
@@ -105,6 +106,26 @@ def main() -> None:
         lmi_text = f"LMI {t_lmi:6.2f} s gamma {g_lmi:.5g}" if g_lmi else "LMI failed"
         print(f"{name:28s} pipeline {t_pipeline:6.2f} s | {lmi_text} | "
               f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} ({'as is' if regular else '1e-4 rate noise'})")
+    plant = load_plant_file(PAPER_ATTITUDE_PLANT)
+    t_lmi, g_lmi = _median_time(lambda: _lmi(plant), args.repeats)
+    t_ric, g_ric = _median_time(lambda: _riccati(plant, rate_noise=1e-4), args.repeats)
+    report["paper_attitude_plant"] = {
+        "lmi_s": t_lmi, "gamma_lmi_recomputed": g_lmi, "riccati_s": t_ric, "gamma_riccati_1e-4_rate_noise": g_ric,
+        "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric}
+    print(f"{'paper attitude plant':28s} LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} ({100 * (g_lmi / g_ric - 1):+.2f} %) | "
+          f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise)")
+    # what bounds the LMI's accuracy on this singular plant: gamma at each single bound on the variables
+    sweep = {}
+    for rho in BOUND_SWEEP:
+        try:
+            one = lmi_hinf_synthesis(plant, rhos=(rho,), backoffs=(), rebalance_steps=0)
+        except DesignError as exc:
+            sweep[f"{rho:g}"] = f"DesignError: {exc}"[:200]
+        else:
+            sweep[f"{rho:g}"] = {"gamma_lmi": one.gamma_lmi, "gamma": one.gamma, "above_riccati": one.gamma / g_ric - 1}
+    report["paper_attitude_plant"]["gamma_by_variable_bound"] = sweep
+    print("  gamma by bound on the LMI variables: " + ", ".join(
+        f"{k}: {v['gamma']:.5g}" if isinstance(v, dict) else f"{k}: failed" for k, v in sweep.items()))
     index = json.loads(COMPLEIB_INDEX.read_text())["plants"]
     for name in args.compleib or index:
         plant = load_plant_file(COMPLEIB_INDEX.parent / f"{name}.npz")

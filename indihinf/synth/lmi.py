@@ -32,26 +32,45 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
   controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
   recomputed gamma, the one with the slowest fastest pole is returned.
+* The position plants (a weight pole at 6e-5 rad/s next to 50 rad/s filters and a double integrator) make
+  Clarabel stop with a numerical error at every bound in the TB01ID coordinates: the Lyapunov variables
+  needed span about 14 decades there.  In coordinates where the plant's two H2 (LQG) Riccati solutions are
+  equal and diagonal (the same balancing as the re-solve on a solution, seeded without one) they span a
+  few, and the LMI solves (2.1461 against the Riccati optimum 2.1435 on configs/position.yaml).
+* Speed: the plant data are constants, the bounds and the central level cvxpy parameters, so each problem
+  is compiled once per coordinate system and re-solved; bounds grow only while they lower gamma, and a
+  central point is computed only where it could be chosen.  The interior-point work grows like nx^6: the
+  size is estimated first (`lmi_size`) and a plant beyond the limits is refused before anything is built.
 """
 
 from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
 import numpy as np
+import scipy.linalg as sla
 import slycot
 
 from indihinf.errors import DesignError, InputError
-from indihinf.lti.norms import closed_loop, hinf_norm
+from indihinf.lti.controller import Controller
+from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.plant import GeneralizedPlant
 
-__all__ = ["LmiCandidate", "LmiSynthesis", "lmi_hinf_synthesis"]
+__all__ = ["LmiCandidate", "LmiProgress", "LmiSize", "LmiSynthesis", "lmi_hinf_synthesis", "lmi_size"]
 
-# variable bounds tried (balanced units) and back-offs of the central points
+# variable bounds tried (balanced units); the same as multiples of the size of the H2 (LQG) Riccati solutions
+# in the coordinates where those are balanced, where the first fail numerically; back-offs of the central points
 DEFAULT_RHOS = (1e4, 1e5, 1e6, 1e7, 1e8)
+DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
+# solver statuses whose point is taken (and verified on the closed loop like every other)
+_SOLVED = ("optimal", "optimal_inaccurate")
+# regularisation of the two H2 Riccati equations that choose the coordinates (relative to the data)
+_LQG_REGULARISATION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -64,7 +83,7 @@ class LmiCandidate:
     gamma: float  # recomputed ||T_wz||_inf (inf if the closed loop is unstable)
     fastest_pole_rad_s: float
     status: str
-    controller: tuple = field(default=(), repr=False, compare=False)  # (AK, BK, CK, DK)
+    controller: Controller | None = field(default=None, repr=False, compare=False)
 
     def summary(self) -> dict:
         return {"stage": self.stage, "kind": self.kind, "gamma_lmi": self.gamma_lmi, "gamma": self.gamma,
@@ -77,8 +96,8 @@ class LmiSynthesis:
 
     Attributes
     ----------
-    AK, BK, CK, DK : ndarray
-        Controller state-space matrices (AK is nx x nx).
+    controller : Controller
+        The full-order controller (order nx) from the plant's y to its u.
     gamma_lmi : float
         The LMI's level at the returned controller's solver point.
     gamma : float
@@ -95,10 +114,7 @@ class LmiSynthesis:
         Human-readable record of the numerical measures taken.
     """
 
-    AK: np.ndarray
-    BK: np.ndarray
-    CK: np.ndarray
-    DK: np.ndarray
+    controller: Controller
     gamma_lmi: float
     gamma: float
     gamma_min_lmi: float
@@ -109,48 +125,12 @@ class LmiSynthesis:
 
 
 # ----------------------------------------------------------------------------
-# input checks
+# input checks (the matrices themselves are validated by GeneralizedPlant)
 # ----------------------------------------------------------------------------
 
-def _as_matrix(name, M):
-    try:
-        M = np.array(M, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be a real numeric matrix ({exc})") from None
-    if M.ndim == 1:
-        M = M.reshape(-1, 1)
-    if M.ndim != 2:
-        raise InputError(f"{name} must be a 2-D matrix, has {M.ndim} dimensions")
-    if not np.all(np.isfinite(M)):
-        raise InputError(f"{name} contains NaN or Inf")
-    return M
-
-
-def _check_shapes(A, B1, B2, C1, C2, D11, D12, D21, D22):
-    n = A.shape[0]
-    if A.shape[1] != n or n == 0:
-        raise InputError(f"A must be square and non-empty, is {A.shape[0]} x {A.shape[1]}")
-    nw, nu, nz, ny = B1.shape[1], B2.shape[1], C1.shape[0], C2.shape[0]
-
-    def need(name, M, axis, size, what):
-        if M.shape[axis] != size:
-            dim = "rows" if axis == 0 else "columns"
-            raise InputError(f"{name} must have as many {dim} as {what} ({size}), has {M.shape[axis]}")
-
-    need("B1", B1, 0, n, "A")
-    need("B2", B2, 0, n, "A")
-    need("C1", C1, 1, n, "A")
-    need("C2", C2, 1, n, "A")
-    need("D11", D11, 0, nz, "C1")
-    need("D11", D11, 1, nw, "B1")
-    need("D12", D12, 0, nz, "C1")
-    need("D12", D12, 1, nu, "B2")
-    need("D21", D21, 0, ny, "C2")
-    need("D21", D21, 1, nw, "B1")
-    need("D22", D22, 0, ny, "C2")
-    need("D22", D22, 1, nu, "B2")
-    for name, k in (("B1 (disturbances w)", nw), ("B2 (controls u)", nu),
-                    ("C1 (performance outputs z)", nz), ("C2 (measurements y)", ny)):
+def _check_partitions(plant: GeneralizedPlant) -> None:
+    for name, k in (("B1 (disturbances w)", plant.nw), ("B2 (controls u)", plant.nu),
+                    ("C1 (performance outputs z)", plant.nz), ("C2 (measurements y)", plant.ny)):
         if k == 0:
             raise InputError(f"{name} has no columns/rows; the problem needs at least one")
 
@@ -181,10 +161,81 @@ def _check_stabilisable_detectable(A, B2, C2, tol):
 
 
 def _eig_lr(A):
-    import scipy.linalg as sla
-
     lam, wl, vr = sla.eig(A, left=True, right=True)
     return lam, wl, vr
+
+
+# ----------------------------------------------------------------------------
+# size guard
+# ----------------------------------------------------------------------------
+
+# Interior-point iterations a solve takes on our plants (25-60 measured), for the work estimate.
+_ITERATIONS_PER_SOLVE = 40
+# Default limit of the estimated work of one solve, about a minute here (NN11, the largest COMPleib plant
+# shipped, 16 states: 2e11 estimated, 3 s per solve measured).  24 states are within; 50 states (1.3e14 and
+# 3.4 GiB: a solve ran past 300 s) and 200 states (790 GiB estimated: the process aborted on a 53 GB
+# allocation) are refused before anything is built.
+MAX_FLOPS_PER_SOLVE = 3e12
+MAX_MEMORY_BYTES = 2 * 1024**3
+
+
+@dataclass(frozen=True)
+class LmiSize:
+    """Size of the full-order LMI problem of a plant, estimated before anything is built.
+
+    Attributes
+    ----------
+    variables : int
+        Scalar decision variables (X, Y, the four controller variables, gamma, the coupling margin).
+    lmi_rows : int
+        Rows of the bounded-real LMI (2 nx + nw + nz).
+    kkt_size : int
+        Order of the interior-point Newton system: variables plus every cone's entries.
+    memory_bytes : float
+        Dense factor of that system (the PSD cones' scaling blocks fill it), in bytes.
+    flops_per_solve : float
+        Factorisations of that system over a typical solve (``_ITERATIONS_PER_SOLVE`` x kkt^3 / 3).
+    """
+
+    variables: int
+    lmi_rows: int
+    kkt_size: int
+    memory_bytes: float
+    flops_per_solve: float
+
+
+def lmi_size(plant: GeneralizedPlant) -> LmiSize:
+    """Estimate the size, memory and work of :func:`lmi_hinf_synthesis` on ``plant`` (nothing is built).
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The plant.
+
+    Returns
+    -------
+    LmiSize
+    """
+    n, nw, nu, nz, ny = plant.nx, plant.nw, plant.nu, plant.nz, plant.ny
+    hats = n * n + n * ny + nu * n + nu * ny
+    variables = n * (n + 1) + hats + 2
+    rows = 2 * n + nw + nz
+    cones = [rows, 2 * n, n, n]  # the LMI, the coupling [X I; I Y], the bounds on X and Y
+    kkt = variables + sum(k * (k + 1) // 2 for k in cones) + hats + 1  # + the second-order cone of the bound
+    return LmiSize(variables=variables, lmi_rows=rows, kkt_size=kkt, memory_bytes=8.0 * kkt**2,
+                   flops_per_solve=_ITERATIONS_PER_SOLVE * kkt**3 / 3)
+
+
+def _check_size(plant: GeneralizedPlant, max_flops: float, max_memory: float) -> LmiSize:
+    size = lmi_size(plant)
+    if size.flops_per_solve > max_flops or size.memory_bytes > max_memory:
+        raise DesignError(
+            f"full-order LMI synthesis of a {plant.nx}-state plant is too large: {size.variables} variables, "
+            f"an LMI of {size.lmi_rows} rows, about {size.memory_bytes / 1024**3:.2g} GiB and "
+            f"{size.flops_per_solve:.2g} flops per solve (limits {max_memory / 1024**3:.2g} GiB, "
+            f"{max_flops:.2g} flops, about 24 states); reduce the plant (fewer or lower-order weights, a "
+            "balanced truncation) or design a structured controller of low order (--order K)")
+    return size
 
 
 # ----------------------------------------------------------------------------
@@ -234,7 +285,7 @@ class _ChangeOfVariablesLmi:
       A_K = N^-1 (A^ - N B_K C2 X - Y B2 C_K M' - Y (A + B2 D_K C2) X) M^-T.
     """
 
-    def __init__(self, p: _Scaled, rho: float, margin: float, rho_hat: float | None = None):
+    def __init__(self, p: _Scaled, margin: float):
         A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
         n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
         self.p, self.n = p, n
@@ -244,6 +295,11 @@ class _ChangeOfVariablesLmi:
         self.Ch, self.Dh = cp.Variable((nu, n)), cp.Variable((nu, ny))
         self.gamma = cp.Variable()
         self.t = cp.Variable()  # coupling margin, used by the central problem
+        # the bounds and the central level change between solves, the plant data do not: each problem is
+        # compiled once (cvxpy's DPP) and re-solved with new parameter values
+        self.rho = cp.Parameter(nonneg=True)
+        self.rho_hat = cp.Parameter(nonneg=True)
+        self.gamma_b = cp.Parameter(nonneg=True)
         X, Y, Ah, Bh, Ch, Dh, g = self.X, self.Y, self.Ah, self.Bh, self.Ch, self.Dh, self.gamma
         I = np.eye(n)
         m11 = A @ X + B2 @ Ch
@@ -258,21 +314,26 @@ class _ChangeOfVariablesLmi:
                      [m21, m22 + m22.T, m32.T, m42.T],
                      [m31, m32, -g * np.eye(nw), m43.T],
                      [m41, m42, m43, -g * np.eye(nz)]])
-        self.L = (L + L.T) / 2
+        L = (L + L.T) / 2
         coupling = cp.bmat([[X, I], [I, Y]])
-        self.coupling = (coupling + coupling.T) / 2
+        coupling = (coupling + coupling.T) / 2
         hats = cp.hstack([cp.vec(Ah, order="F"), cp.vec(Bh, order="F"), cp.vec(Ch, order="F"),
                           cp.vec(Dh, order="F")])
-        self.common = [self.L << -margin * np.eye(self.L.shape[0]),
-                       X << rho * I, Y << rho * I, cp.norm(hats, 2) <= (rho if rho_hat is None else rho_hat)]
+        common = [L << -margin * np.eye(L.shape[0]), X << self.rho * I, Y << self.rho * I,
+                  cp.norm(hats, 2) <= self.rho_hat]
+        self._min_gamma = cp.Problem(cp.Minimize(g), common + [coupling >> margin * np.eye(2 * n)])
+        self._central = cp.Problem(cp.Maximize(self.t), common + [g == self.gamma_b, coupling >> self.t * np.eye(2 * n),
+                                                                   self.t <= 1])
 
-    def min_gamma(self, margin: float) -> cp.Problem:
-        cons = self.common + [self.coupling >> margin * np.eye(2 * self.n)]
-        return cp.Problem(cp.Minimize(self.gamma), cons)
+    def min_gamma(self, rho: float, rho_hat: float, settings: dict) -> str:
+        """Solve for the smallest level within the bounds; the solver's status."""
+        self.rho.value, self.rho_hat.value = rho, rho_hat
+        return _solve(self._min_gamma, settings)
 
-    def central(self, gamma_b: float) -> cp.Problem:
-        cons = self.common + [self.gamma == gamma_b, self.coupling >> self.t * np.eye(2 * self.n), self.t <= 1]
-        return cp.Problem(cp.Maximize(self.t), cons)
+    def central(self, gamma_b: float, settings: dict) -> str:
+        """At level gamma_b (same bounds as the last min_gamma), maximise the coupling margin t."""
+        self.gamma_b.value = gamma_b
+        return _solve(self._central, settings)
 
     def solution(self):
         return (_sym(self.X.value), _sym(self.Y.value), self.Ah.value, self.Bh.value, self.Ch.value,
@@ -300,16 +361,17 @@ def _sym(M):
     return (M + M.T) / 2
 
 
-def _verify_into(found, lmi, q, D22, plant, stage, kind, level, status):
-    """Controller from the solver point, rebuilt on the original plant; append (candidate, K) to found."""
+def _verify_into(found, lmi, q, plant: GeneralizedPlant, stage, kind, level, status):
+    """Controller from the solver point, rebuilt on the original plant and verified; appended to found."""
     try:
-        K = _unscale(q, D22, *lmi.controller())
-    except (DesignError, np.linalg.LinAlgError, TypeError):
+        AK, BK, CK, DK = _unscale(q, plant.D22, *lmi.controller())
+        K = Controller(A=AK, B=BK, C=CK, D=DK, inputs=plant.y, outputs=plant.u)
+    except (DesignError, InputError, np.linalg.LinAlgError, TypeError):
         return
-    norm = hinf_norm(*closed_loop(*plant, D22, *K))
+    norm = hinf_norm(*closed_loop_of(plant, K))
     gamma = norm.value if norm.stable else np.inf
-    fastest = float(np.abs(np.linalg.eigvals(K[0])).max()) if K[0].size else 0.0
-    found.append((LmiCandidate(stage, kind, float(level), float(gamma), fastest, status, K), K))
+    fastest = float(np.abs(K.poles()).max()) if K.order else 0.0
+    found.append(LmiCandidate(stage, kind, float(level), float(gamma), fastest, status, K))
 
 
 def _transform(q: _Scaled, T) -> _Scaled:
@@ -318,8 +380,9 @@ def _transform(q: _Scaled, T) -> _Scaled:
     return replace(q, A=Ti @ q.A @ T, B1=Ti @ q.B1, B2=Ti @ q.B2, C1=q.C1 @ T, C2=q.C2 @ T)
 
 
-def _solution_balancing(solution, growth):
-    """Coordinates in which the solver's X and Y are equal and diagonal, and the bounds to use there.
+def _solution_balancing(solution):
+    """Coordinates in which the solver's X and Y are equal and diagonal, and the solution's size there
+    (largest eigenvalue of X = Y, norm of the hat variables): the bounds of a re-solve grow from these.
 
     With X = Lx Lx', Y = Ly Ly', Ly' Lx = U S V': T = Lx V S^-1/2 gives inv(T) X inv(T)' = T' Y T = S.
     The hat variables transform as A^ -> T' A^ inv(T)', B^ -> T' B^, C^ -> C^ inv(T)'.
@@ -331,7 +394,30 @@ def _solution_balancing(solution, growth):
     TiT = np.linalg.inv(T).T
     hats = (T.T @ Ah @ TiT, T.T @ Bh, Ch @ TiT, Dh)
     hat_norm = np.sqrt(sum(float(np.sum(h ** 2)) for h in hats))
-    return T, growth * S.max(), growth * hat_norm
+    return T, float(S.max()), hat_norm
+
+
+def _lqg_balancing(p: _Scaled):
+    """Coordinates in which the H2 (LQG) Riccati solutions of the plant are equal and diagonal, and their size.
+
+    The H-infinity LMI variables X (filter side) and Y (state-feedback side) grow like the H2 Riccati
+    solutions Q and P: both are Lyapunov-like matrices of the same plant.  Where the plant's time scales are
+    far apart (weights with poles at 1e-4 rad/s next to 50 rad/s filters, as in the position loop) TB01ID's
+    diagonal balancing leaves X and Y spread over 14 decades and Clarabel stops with a numerical error on every
+    bound; in coordinates where P = Q = diag(S) the LMI solves.  The Riccati equations are regularised
+    (singular D12/D21, noise-free measurements) by a small multiple of the identity.
+    """
+    n = p.A.shape[0]
+    scale = max(1.0, float(np.linalg.norm(p.A, 2)))
+    reg = _LQG_REGULARISATION * scale
+    R = p.D12.T @ p.D12 + reg * np.eye(p.D12.shape[1])
+    P = sla.solve_continuous_are(p.A, p.B2, p.C1.T @ p.C1 + reg * np.eye(n), R, s=p.C1.T @ p.D12)
+    V = p.D21 @ p.D21.T + reg * np.eye(p.D21.shape[0])
+    Q = sla.solve_continuous_are(p.A.T, p.C2.T, p.B1 @ p.B1.T + reg * np.eye(n), V, s=p.B1 @ p.D21.T)
+    zeros = (np.zeros((n, n)), np.zeros((n, p.C2.shape[0])), np.zeros((p.B2.shape[1], n)),
+             np.zeros((p.B2.shape[1], p.C2.shape[0])))
+    T, size, _ = _solution_balancing((_sym(Q), _sym(P), *zeros))
+    return T, size
 
 
 def _solve(prob: cp.Problem, settings: dict) -> str:
@@ -349,23 +435,64 @@ def _solve(prob: cp.Problem, settings: dict) -> str:
 # main entry
 # ----------------------------------------------------------------------------
 
-def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAULT_RHOS,
-                       backoffs=DEFAULT_BACKOFFS, accept_rtol=2e-3, margin_rel=1e-8,
-                       stab_tol=1e-9, rebalance_steps=6, rebalance_growths=(1e1, 1e2), max_iter=300,
-                       time_limit_s=60.0) -> LmiSynthesis:
+@dataclass(frozen=True)
+class LmiProgress:
+    """What :func:`lmi_hinf_synthesis` reports to its ``progress`` callback after every solve.
+
+    Attributes
+    ----------
+    solves : int
+        Solves done so far.
+    stage, kind : str
+        The bound or coordinates, and "min-gamma" or "central +x%".
+    status : str
+        The solver's status.
+    gamma_lmi : float
+        The level of that solve (nan if it failed).
+    elapsed_s : float
+        Time since the synthesis started.
+    size : LmiSize
+        The problem's estimated size.
+    """
+
+    solves: int
+    stage: str
+    kind: str
+    status: str
+    gamma_lmi: float
+    elapsed_s: float
+    size: LmiSize
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """A solved minimum-gamma problem: its level, the solver's variables and the coordinates they are in."""
+
+    gamma_min: float
+    solution: tuple
+    coordinates: _Scaled
+
+
+def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DEFAULT_H2_RHOS,
+                       backoffs=DEFAULT_BACKOFFS,
+                       accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
+                       rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0,
+                       max_flops_per_solve=MAX_FLOPS_PER_SOLVE, max_memory_bytes=MAX_MEMORY_BYTES,
+                       progress: Callable[[LmiProgress], None] | None = None) -> LmiSynthesis:
     """Full-order H-infinity controller by LMIs, verified on the closed loop.
 
     Plant: x' = A x + B1 w + B2 u, z = C1 x + D11 w + D12 u, y = C2 x + D21 w + D22 u;
-    controller u = K y of the plant's order.
+    controller u = K y of the plant's order.  D22 != 0 is handled by loop shifting.
 
     Parameters
     ----------
-    A, B1, B2, C1, C2, D11, D12, D21 : array_like
-        Plant matrices.
-    D22 : array_like, optional
-        Feedthrough u -> y (zero if omitted); handled by loop shifting.
+    plant : GeneralizedPlant
+        The generalized plant (its matrices are validated on construction).
     rhos : sequence of float
-        Bounds on the LMI variables (balanced units) tried in turn.
+        Bounds on the LMI variables (balanced units) tried in turn while a larger one lowers gamma.
+    h2_rhos : sequence of float
+        Where the solver fails numerically at the first bound: the bounds tried in coordinates that balance
+        the H2 Riccati solutions, as multiples of their size.
     backoffs : sequence of float
         Relative levels above each minimum at which central (well-conditioned) points are computed.
     accept_rtol : float
@@ -382,6 +509,10 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         Growths allowed to the variables at a re-balanced solve; each is tried and the best kept.
     max_iter, time_limit_s : int, float
         Limits of every single Clarabel solve.
+    max_flops_per_solve, max_memory_bytes : float
+        Limits of the estimated work and memory of one solve (`lmi_size`); a larger plant is refused at once.
+    progress : callable, optional
+        Called with an `LmiProgress` after every solve (the library itself never prints).
 
     Returns
     -------
@@ -390,16 +521,17 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
     Raises
     ------
     InputError
-        Inconsistent shapes or non-finite data.
+        A plant without disturbances, controls, performance outputs or measurements.
     DesignError
-        Unstabilisable/undetectable plant, infeasible LMIs, or no verified stabilising controller.
+        A plant too large for the limits (before anything is built), an unstabilisable/undetectable plant,
+        infeasible LMIs, or no verified stabilising controller.
     """
     t_start = time.perf_counter()
-    names = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21")
-    A, B1, B2, C1, C2, D11, D12, D21 = (_as_matrix(nm, M) for nm, M in
-                                         zip(names, (A, B1, B2, C1, C2, D11, D12, D21)))
-    D22 = np.zeros((C2.shape[0], B2.shape[1])) if D22 is None else _as_matrix("D22", D22)
-    _check_shapes(A, B1, B2, C1, C2, D11, D12, D21, D22)
+    if not isinstance(plant, GeneralizedPlant):
+        raise InputError(f"lmi_hinf_synthesis needs a GeneralizedPlant, got {type(plant).__name__}")
+    _check_partitions(plant)
+    size_estimate = _check_size(plant, max_flops_per_solve, max_memory_bytes)
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
     p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
     # on the balanced plant, so that a badly scaled but controllable mode is not refused
     _check_stabilisable_detectable(p.A, p.B2, p.C2, stab_tol)
@@ -413,51 +545,93 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         notes.append(f"singular problem ({' and '.join(singular)} rank deficient): the infimum is approached "
                      "only with unbounded gains, so the variables are bounded and the bound is searched")
     settings = dict(max_iter=max_iter, time_limit=float(time_limit_s))
-    found, statuses = [], []
+    found: list[LmiCandidate] = []
+    statuses: list[str] = []
+    levels: list[float] = []
 
-    def attempt(q: _Scaled, rho: float, rho_hat: float, label: str):
-        """Minimise gamma in coordinates q, verify, add central points; return the solved LMI or None."""
+    n_solves = 0
+
+    def report(stage: str, kind: str, status: str, level) -> None:
+        nonlocal n_solves
+        n_solves += 1
+        if progress is not None:
+            progress(LmiProgress(n_solves, stage, kind, status, float("nan") if level is None else float(level),
+                                 time.perf_counter() - t_start, size_estimate))
+
+    def lmi_in(q: _Scaled) -> _ChangeOfVariablesLmi:
         margin = margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
-        lmi = _ChangeOfVariablesLmi(q, rho, margin, rho_hat)
-        status = _solve(lmi.min_gamma(margin), settings)
+        return _ChangeOfVariablesLmi(q, margin)
+
+    def attempt(lmi: _ChangeOfVariablesLmi, rho: float, rho_hat: float, label: str) -> _Attempt | None:
+        """Minimise gamma within the bounds, verify, add central points."""
+        status = lmi.min_gamma(rho, rho_hat, settings)
         statuses.append(f"{label}: {status}")
-        if lmi.gamma.value is None or status.startswith(("infeasible", "solver error")):
+        # the problems are re-solved: after a failed solve the variables may still hold the previous point
+        solved = status in _SOLVED
+        report(label, "min-gamma", status, lmi.gamma.value if solved else None)
+        if not solved or lmi.gamma.value is None:
             return None
         gamma_min = float(lmi.gamma.value)
-        _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label, "min-gamma", gamma_min, status)
+        _verify_into(found, lmi, lmi.p, plant, label, "min-gamma", gamma_min, status)
         solution = lmi.solution()
+        levels.append(gamma_min)
         for backoff in backoffs:
-            st = _solve(lmi.central((1 + backoff) * gamma_min), settings)
-            if lmi.t.value is None or st.startswith(("infeasible", "solver error")) or lmi.t.value <= 0:
+            if (1 + backoff) * gamma_min > (1 + accept_rtol) * min(levels):
+                continue  # a central point there could not be chosen: not worth a solve
+            st = lmi.central((1 + backoff) * gamma_min, settings)
+            report(label, f"central +{backoff:.1%}", st, (1 + backoff) * gamma_min if st in _SOLVED else None)
+            if st not in _SOLVED or lmi.t.value is None or lmi.t.value <= 0:
                 continue
-            _verify_into(found, lmi, q, D22, (A, B1, B2, C1, C2, D11, D12, D21), label,
-                         f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
-        return gamma_min, solution
+            _verify_into(found, lmi, lmi.p, plant, label, f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
+        return _Attempt(gamma_min, solution, lmi.p)
+
+    def bound_search(lmi: _ChangeOfVariablesLmi, factors, unit: float, prefix: str):
+        """Minimise gamma for growing bounds while they buy gamma; the best attempt and whether the solver
+        failed numerically before any solve succeeded."""
+        best: _Attempt | None = None
+        for rho in factors:
+            out = attempt(lmi, rho * unit, rho * unit, f"{prefix}rho={rho:g}")
+            if out is None and best is None and "solver error" in statuses[-1]:
+                return None, True
+            if out and best is not None and out.gamma_min >= best.gamma_min * (1 - 1e-4):
+                break  # a larger bound no longer buys gamma: the solver's accuracy, not the bound, limits it
+            if out and (best is None or out.gamma_min < best.gamma_min):
+                best = out
+        return best, False
 
     # stage 1: bounds on the variables in the balanced coordinates
-    best = None
-    for rho in rhos:
-        out = attempt(p, rho, rho, f"rho={rho:g}")
-        if out and (best is None or out[0] < best[0]):
-            best = out
+    best, numerical_failure = bound_search(lmi_in(p), rhos, 1.0, "")
+    if numerical_failure:
+        # Clarabel's numerical error where the plant's time scales are far apart: move to coordinates where
+        # the H2 Riccati solutions are balanced, with bounds relative to their size
+        try:
+            T_h2, size = _lqg_balancing(p)
+        except (np.linalg.LinAlgError, ValueError):
+            notes.append("the solver failed numerically in the balanced coordinates, and the H2 Riccati "
+                         "equations that would choose better ones have no stabilising solution")
+        else:
+            notes.append(f"the solver failed numerically in the balanced coordinates: the LMI variables are "
+                         f"taken in coordinates that balance the H2 Riccati solutions (size {size:.3g}), bounds "
+                         f"{', '.join(f'{r:g}' for r in h2_rhos)} times that")
+            best, _ = bound_search(lmi_in(_transform(p, T_h2)), h2_rhos, size, "H2-balanced ")
     # stage 2: re-balance on the solution (X = Y = diagonal) and let the bounds grow from there
-    q, last = p, best
+    last = best
     for k in range(rebalance_steps if best else 0):
-        step = None
+        step: _Attempt | None = None
+        try:
+            Tn, size, hat_size = _solution_balancing(last.solution)
+        except np.linalg.LinAlgError:
+            break
+        lmi = lmi_in(_transform(last.coordinates, Tn))
         for growth in rebalance_growths:
-            try:
-                Tn, rho, rho_hat = _solution_balancing(last[1], growth)
-            except np.linalg.LinAlgError:
-                continue
-            q_new = _transform(q, Tn)
-            out = attempt(q_new, rho, rho_hat, f"re-balanced {k + 1} (growth {growth:g})")
-            if out and out[0] < last[0] * (1 - 1e-4) and (step is None or out[0] < step[0][0]):
-                step = (out, q_new)
+            out = attempt(lmi, growth * size, growth * hat_size, f"re-balanced {k + 1} (growth {growth:g})")
+            if out and out.gamma_min < last.gamma_min * (1 - 1e-4) and (step is None or out.gamma_min < step.gamma_min):
+                step = out
         if step is None:
             break
-        last, q = step
+        last = step
 
-    good = [(c, K) for c, K in found if np.isfinite(c.gamma)]
+    good = [c for c in found if np.isfinite(c.gamma)]
     if not good:
         if statuses and all("infeasible" in s for s in statuses):
             raise DesignError("the H-infinity LMIs are infeasible for every variable bound tried "
@@ -466,20 +640,19 @@ def lmi_hinf_synthesis(A, B1, B2, C1, C2, D11, D12, D21, D22=None, *, rhos=DEFAU
         raise DesignError("no LMI solver point gave a stabilising controller "
                           f"({'; '.join(statuses)}; {len(found)} candidate(s) unstable); "
                           "the problem is numerically too singular for the variable bounds tried")
-    best_gamma = min(c.gamma for c, _ in good)
-    near = [(c, K) for c, K in good if c.gamma <= (1 + accept_rtol) * best_gamma]
-    chosen, K = min(near, key=lambda ck: ck[0].fastest_pole_rad_s)
-    gamma_min_lmi = min(c.gamma_lmi for c, _ in found)
+    best_gamma = min(c.gamma for c in good)
+    near = [c for c in good if c.gamma <= (1 + accept_rtol) * best_gamma]
+    chosen = min(near, key=lambda c: c.fastest_pole_rad_s)
+    gamma_min_lmi = min(c.gamma_lmi for c in found)
     notes.append(f"{len(found)} solver points verified ({len(good)} stabilising); best recomputed gamma "
                  f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
                  f"(gamma {chosen.gamma:.6g}, fastest controller pole {chosen.fastest_pole_rad_s:.3g} rad/s)")
     if chosen.gamma > chosen.gamma_lmi * (1 + 1e-6):
         notes.append(f"recomputed gamma {chosen.gamma:.6g} exceeds the LMI's level {chosen.gamma_lmi:.6g}: "
                      "the solver's point violates its LMIs slightly")
-    return LmiSynthesis(AK=K[0], BK=K[1], CK=K[2], DK=K[3], gamma_lmi=chosen.gamma_lmi, gamma=chosen.gamma,
+    return LmiSynthesis(controller=chosen.controller, gamma_lmi=chosen.gamma_lmi, gamma=chosen.gamma,
                         gamma_min_lmi=gamma_min_lmi, solver_status=chosen.status,
-                        solve_time_s=time.perf_counter() - t_start,
-                        candidates=tuple(c for c, _ in found), notes=tuple(notes))
+                        solve_time_s=time.perf_counter() - t_start, candidates=tuple(found), notes=tuple(notes))
 
 
 def _unscale(p: _Scaled, D22, AK, BK, CK, DK):
