@@ -160,7 +160,7 @@ def _plant(tmp_path: Path, **changes) -> Path:
     ({"B1": np.array([["a", "b"], ["c", "d"]])}, ("matrix B1 holds text values",)),
     ({"A": np.eye(4) + 0.5j}, ("matrix A is complex", "imaginary part 0.5")),
     ({"C1": np.zeros((2, 2, 2))}, ("matrix C1 has 3 dimensions",)),
-    ({"A": np.full((4, 4), np.nan)}, ("plant matrix A contains NaN or inf",)),
+    ({"A": np.full((4, 4), np.nan)}, ("matrix A contains NaN or Inf",)),
 ])
 def test_a_plant_file_with_a_matrix_that_is_not_real_numbers_is_refused(tmp_path, changes, needles):
     out = tmp_path / "out"

@@ -104,8 +104,8 @@ def read_synth_file(path: Path, setting: str = "synth") -> SynthFile:
     if path.is_dir():
         raise InputError(f"{setting}: {path} is a folder; give the synth.json inside it")
     if not path.is_file():
-        raise InputError(f"{setting}: {path} does not exist (run 'indihinf synth CONFIG --out {path.parent}' "
-                         f"first)")
+        raise InputError(f"{setting}: {path} does not exist (run 'indihinf synth' on its config with --out "
+                         f"{path.parent} first)")
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError:
