@@ -17,6 +17,8 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from indihinf.config.uncertainty import UncertaintyConfig
+
 FORMAT_VERSION = 1
 
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -271,6 +273,15 @@ class DesignConfig(_Versioned):
     controllers: ControllersConfig
     discretization: DiscretizationConfig = DiscretizationConfig()
     analysis: AnalysisConfig = AnalysisConfig()
+    uncertainty: UncertaintyConfig | None = Field(
+        None, description="how far the vehicle may be from the design model (indihinf robust; see "
+                          "config/uncertainty.py)")
+
+    @model_validator(mode="after")
+    def _uncertainty_in_the_loop(self) -> DesignConfig:
+        if self.uncertainty is not None:
+            self.uncertainty.check_design_loop(self.loop)
+        return self
 
     @model_validator(mode="after")
     def _inner_loop_matches(self) -> DesignConfig:

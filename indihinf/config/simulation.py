@@ -11,6 +11,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 
 from indihinf.config.models import FilterConfig, Positive, _Strict, _Versioned
+from indihinf.config.uncertainty import UncertaintyConfig
 
 NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -227,6 +228,8 @@ class ScenarioConfig(_Versioned):
     metrics: MetricsConfig
     substeps: Annotated[int, Field(ge=1, le=64)] = Field(1, description="RK4 steps per control period")
     record_rate_hz: Positive = 500.0
+    uncertainty: UncertaintyConfig | None = Field(
+        None, description="how far the vehicle may be from what INDI and the designs believe (config/uncertainty.py)")
 
     @model_validator(mode="after")
     def _consistent(self) -> ScenarioConfig:

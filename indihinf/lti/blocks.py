@@ -98,12 +98,15 @@ def indi_rotational_loop(tau_m_s: float, omega_n_rad_s: float, zeta: float, *, w
 
 
 def indi_translational_loop(attitude_loop: ct.StateSpace, omega_n_rad_s: float, zeta: float,
-                            gravity_m_s2: float) -> ct.StateSpace:
+                            gravity_m_s2: float, passthrough: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
+                            ) -> ct.StateSpace:
     """INDI-linearised x-axis translational loop around hover: inputs (nu, d_i, d_o) -> ``a`` (m/s^2).
 
     ``attitude_loop`` is the closed attitude loop theta_c -> theta (inputs ``theta_c``, outputs
     ``theta``). Eq. (21): a_x = -g theta + d_o; eq. (18) linearised: theta_c = theta_f - (nu + d_i - a_f)/g.
     The two H(s) filters stay in the model (the paper's order-11 plant) even though they cancel for d_o = 0.
+    ``passthrough``: further (inputs, outputs) of ``attitude_loop`` kept as external signals (the uncertainty
+    channels of an LFT).
     """
     g = gravity_m_s2
     thrust_tilt = ct.summing_junction(inputs=["a_tilt", "d_o"], output="a", name="force")
@@ -113,5 +116,5 @@ def indi_translational_loop(attitude_loop: ct.StateSpace, omega_n_rad_s: float, 
     # theta_c = theta_f - (nu + d_i)/g + a_f/g
     law = ct.ss(np.zeros((0, 0)), np.zeros((0, 4)), np.zeros((1, 0)), [[1.0, -1 / g, -1 / g, 1 / g]],
                 inputs=["theta_f", "nu", "d_i", "a_f"], outputs=["theta_c"], name="guidance_indi")
-    return connect([attitude_loop, thrust_tilt, tilt, h_att, h_acc, law], inputs=["nu", "d_i", "d_o"],
-                           outputs=["a"], name="indi_trans")
+    return connect([attitude_loop, thrust_tilt, tilt, h_att, h_acc, law], inputs=["nu", "d_i", "d_o", *passthrough[0]],
+                   outputs=["a", *passthrough[1]], name="indi_trans")

@@ -44,10 +44,15 @@ class InnerLoop:
         The attitude controller's name (``pd``, ``reduced``, ``full``, ...).
     closed_loop : control.StateSpace
         theta_c -> theta of the nominal attitude loop with that controller (see ``attitude_closed_loop``).
+    K, attitude_config : Controller and DesignConfig, optional
+        The attitude controller and design it was closed from (``indihinf.lti.mismatch`` rebuilds the loop with
+        the vehicle off its model).
     """
 
     controller: str
     closed_loop: ct.StateSpace
+    K: Controller | None = None
+    attitude_config: DesignConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -116,12 +121,20 @@ def build_loop_model(config: DesignConfig, inner: InnerLoop | None = None) -> Lo
                          "indihinf.synth.inner.resolve_inner_loop)")
     if config.loop == "attitude" and inner is not None:
         raise InputError("an attitude loop has no inner loop: inner= is for position designs")
-    templates = config.templates
-    we = templates.We
     attitude = inner.closed_loop if inner is not None else None
     design_G = _open_loop(config, with_filters=config.loop == "position", attitude=attitude)
     analysis_G = _open_loop(config, with_filters=True, attitude=attitude)
+    return assemble_loop_model(config, design_G, analysis_G, inner.controller if inner is not None else None)
 
+
+def assemble_loop_model(config: DesignConfig, design_G: ct.StateSpace, analysis_G: ct.StateSpace,
+                        inner_controller: str | None = None) -> LoopModel:
+    """The LoopModel of two plants G (inputs nu, d_i, d_o; outputs angle, rate) with the config's templates.
+
+    ``build_loop_model`` passes the nominal INDI loop; ``indihinf.lti.mismatch`` one with the vehicle off its model.
+    """
+    templates = config.templates
+    we = templates.We
     meas = ct.summing_junction(inputs=["angle", "n"], output="y", name="sensor")
     err = ct.summing_junction(inputs=["r", "-y"], output="e", name="error")
     We = blocks.tracking_weight(we.Ms, we.omega_b_rad_s, we.eps, "e", "z1")
@@ -136,8 +149,7 @@ def build_loop_model(config: DesignConfig, inner: InnerLoop | None = None) -> Lo
 
     analysis = blocks.connect([analysis_G, meas, err], inputs=list(ANALYSIS_INPUTS),
                                outputs=list(ANALYSIS_OUTPUTS), name="P_analysis")
-    return LoopModel(loop=config.loop, design=design, analysis=analysis,
-                     inner_controller=inner.controller if inner is not None else None)
+    return LoopModel(loop=config.loop, design=design, analysis=analysis, inner_controller=inner_controller)
 
 
 def _with_rate_noise(plant: GeneralizedPlant, weight: float) -> GeneralizedPlant:

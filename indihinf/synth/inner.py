@@ -66,7 +66,8 @@ def resolve_inner_loop(config: DesignConfig, config_path: Path | None,
                          f"controller of {att_path} (controllers.structured: {sorted(att.controllers.structured)}); "
                          f"for 'full', name the synth.json that 'indihinf synth {att_path}' wrote in "
                          f"plant.inner_loop.synth")
-    return InnerLoop(controller=ref.controller, closed_loop=attitude_closed_loop(att, controller))
+    return InnerLoop(controller=ref.controller, closed_loop=attitude_closed_loop(att, controller), K=controller,
+                     attitude_config=att)
 
 
 def _tuned_attitude_controller(att: DesignConfig, name: str, att_path: Path) -> Controller:
