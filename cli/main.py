@@ -216,6 +216,32 @@ def run_command(
 
 
 @app.command()
+def robust(
+    source: Path = typer.Argument(..., help="design config (.yaml) with an uncertainty: section, or a synth.json "
+                                            "made from one"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder for robust.json, summary.md and the figure"),
+    controller: list[str] = typer.Option(None, "--controller", "-c", help="analyse only these controllers"),
+    scenario: Path = typer.Option(None, "--scenario", help="attitude scenario in which the verdicts are flown "
+                                                           "(nonlinear simulator), e.g. "
+                                                           "configs/scenarios/attitude-input-disturbance.yaml"),
+) -> None:
+    """Margins, worst-case goals and robust stability margin of each controller over the uncertainty box.
+
+    Exit codes: 0 success, 2 bad input, 3 a design or the analysis failed.
+    """
+    from indihinf.robust.analysis import robust_analysis
+    from indihinf.robust.output import summary_markdown, write_robust_outputs
+
+    try:
+        result = robust_analysis(source, controller or None, scenario=scenario)
+        write_robust_outputs(result, out)
+    except IndihinfError as exc:
+        _fail(exc)
+    typer.echo(summary_markdown(result))
+    typer.echo(f"wrote {out}/robust.json")
+
+
+@app.command()
 def report(
     run_dir: Path = typer.Argument(..., help="the folder of an 'indihinf run'"),
     check: bool = typer.Option(False, "--check", help="also write summary.json"),

@@ -61,3 +61,10 @@ discretization:
 analysis:
   frequency_min_rad_s: 1.0e-3
   frequency_max_rad_s: 1.0e4
+uncertainty:
+  # how far the vehicle may be from the design model (indihinf robust): the roll and pitch effectiveness
+  # k = G12_true / G12_model within 30 %, and motors up to twice as slow as modelled (the paper's own
+  # identification found 1/25.65 s against the datasheet's 1/53.94 s)
+  effectiveness_scale: {roll: [0.7, 1.3], pitch: [0.7, 1.3]}
+  tau_m_ratio: [1.0, 2.0]
+  seed: 0

@@ -134,14 +134,8 @@ def assemble_loop_model(config: DesignConfig, design_G: ct.StateSpace, analysis_
     ``build_loop_model`` passes the nominal INDI loop; ``indihinf.lti.mismatch`` one with the vehicle off its model.
     """
     templates = config.templates
-    we = templates.We
-    meas = ct.summing_junction(inputs=["angle", "n"], output="y", name="sensor")
-    err = ct.summing_junction(inputs=["r", "-y"], output="e", name="error")
-    We = blocks.tracking_weight(we.Ms, we.omega_b_rad_s, we.eps, "e", "z1")
-    Md = blocks.gain(templates.Md, "d", "d_i", "Md")
-    Wu = _scalar_gain(templates.Wu, "nu", "z2", "Wu")
-    Wn = _scalar_gain(templates.Wn, "y", "z3", "Wn")
-    design_sys = blocks.connect([design_G, meas, err, We, Md, Wu, Wn], inputs=list(W + U),
+    meas, err, *weights = template_blocks(config)
+    design_sys = blocks.connect([design_G, meas, err, *weights], inputs=list(W + U),
                                  outputs=list(Z + Y), ignore_inputs=["d_o"], name="P")
     design = GeneralizedPlant.from_statespace(design_sys, W, U, Z, Y)
     if templates.Wn_rate is not None:
@@ -150,6 +144,18 @@ def assemble_loop_model(config: DesignConfig, design_G: ct.StateSpace, analysis_
     analysis = blocks.connect([analysis_G, meas, err], inputs=list(ANALYSIS_INPUTS),
                                outputs=list(ANALYSIS_OUTPUTS), name="P_analysis")
     return LoopModel(loop=config.loop, design=design, analysis=analysis, inner_controller=inner_controller)
+
+
+def template_blocks(config: DesignConfig) -> list[ct.StateSpace]:
+    """The sensor (y = angle + n), the error e = r - y and the templates We, Md, Wu, Wn of Fig. 2, by signal name."""
+    templates = config.templates
+    we = templates.We
+    return [ct.summing_junction(inputs=["angle", "n"], output="y", name="sensor"),
+            ct.summing_junction(inputs=["r", "-y"], output="e", name="error"),
+            blocks.tracking_weight(we.Ms, we.omega_b_rad_s, we.eps, "e", "z1"),
+            blocks.gain(templates.Md, "d", "d_i", "Md"),
+            _scalar_gain(templates.Wu, "nu", "z2", "Wu"),
+            _scalar_gain(templates.Wn, "y", "z3", "Wn")]
 
 
 def _with_rate_noise(plant: GeneralizedPlant, weight: float) -> GeneralizedPlant:

@@ -136,6 +136,36 @@ def _identification_section(files: RunFiles) -> Section | None:
                     Figure(Path("identification") / "residual_spectrum.png", "residual spectrum")))
 
 
+def _robustness_section(out: Path, design: str) -> Section | None:
+    """Per controller: margins, worst-case goals and robust stability margin, from ``robust/<design>/robust.json``
+    (written by ``indihinf robust``) when the run has one."""
+    path = Path(out) / "robust" / design / "robust.json"
+    if not path.is_file():
+        return None
+    try:
+        doc = json.loads(path.read_text())
+        box = ", ".join(f"{k} [{_fmt(v['min'], 3)}, {_fmt(v['max'], 3)}]" for k, v in doc["box"]["parameters"].items())
+        rows = []
+        for name, c in doc["controllers"].items():
+            m, sm = c["margins"]["input"], c["stability_margin"]
+            def unbounded(x):  # robust.json writes inf as null
+                return float("inf") if x is None else x
+            worst = [_fmt(unbounded(c["worst_case"][g]["value"])) for g in GOALS]
+            rows.append([name, _fmt(m["disk_margin"], 3), _fmt(m["phase_margin_deg"], 3), *worst,
+                         f"{_fmt(unbounded(sm['lower']), 3)} .. {_fmt(unbounded(sm['upper']), 3)}",
+                         _fmt(sm["robustly_stable_over_box"])])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: not a robust.json of 'indihinf robust' ({type(exc).__name__})") from None
+    table = Table(["controller", "disk margin", "PM (deg)", *[f"worst {g}" for g in GOALS],
+                   "stability margin (certified .. found)", "robustly stable over the box"], rows)
+    text = (f"Over the box {box}. Worst cases of the eq. (5) goals (inf: the box holds an unstable point); the "
+            f"stability margin is the largest scaling of the box with every point stable, certified by the mixed mu "
+            f"upper bound and bounded above by the destabilising point found.")
+    return Section(f"Robustness {design}", text, (table,),
+                   (Figure(Path("robust") / design / "s_di_worst_case.png", f"{design}: worst-case |S_di| over the "
+                           f"box and the mu upper bound"),))
+
+
 @dataclass(frozen=True)
 class Report:
     title: str
@@ -166,6 +196,7 @@ def build_report(out: Path) -> Report:
                         f"gains come from [13], and full: all four).",
                         (Table(header, _check_rows(goals), verdict_column=4),))]
     sections += [_design_section(files, d) for d in pipeline["designs"]]
+    sections += [s for s in (_robustness_section(out, d) for d in pipeline["designs"]) if s is not None]
     ident = _identification_section(files)
     if ident is not None:
         sections.append(ident)

@@ -1,0 +1,163 @@
+"""Robust analysis: mu bounds, worst cases over the box, the stability margin and its nonlinear check."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from indihinf.config import load_design_config
+from indihinf.config.uncertainty import design_loop_box
+from indihinf.lti.controller import Controller
+from indihinf.lti.loops import build_loop_model
+from indihinf.robust.closedloop import UncertainClosedLoop
+from indihinf.robust.margins import margins
+from indihinf.robust.mu import Block, MuUpperBound, lower_bound
+from indihinf.robust.stability import certified_scaling, frequency_grid, mu_sweep
+from indihinf.robust.worstcase import SPECTRAL, destabilising_point, worst_case_goals
+
+from conftest import CONFIGS, DATA
+
+
+def controllers() -> dict[str, Controller]:
+    doc = json.loads((DATA / "attitude_controllers.json").read_text())
+    return {name: Controller.from_dict(d) for name, d in doc["controllers"].items()}
+
+
+def attitude(box: dict | None = None):
+    override = {"uncertainty": box} if box is not None else None
+    config = load_design_config(CONFIGS / "attitude.yaml", override)
+    return config, design_loop_box(config.uncertainty)
+
+
+STRUCTURE = (Block("real", 1), Block("real", 2), Block("complex", 1))
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1))
+def test_mu_upper_bound_is_above_the_lower_and_below_the_largest_singular_value(seed):
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(4, 4)) + 1j * rng.normal(size=(4, 4))
+    ub = MuUpperBound(STRUCTURE).bound(M)
+    assert lower_bound(M, STRUCTURE) <= ub * (1 + 1e-6)
+    assert ub <= np.linalg.norm(M, 2) * (1 + 1e-9)
+
+
+def test_mu_of_scalar_blocks():
+    # one complex scalar: mu = |m|; one real scalar: mu = |m| for real m and 0 for a non-real m
+    # (1 - m delta = 0 needs delta = 1/m real); the D-G bound reaches both
+    assert MuUpperBound((Block("complex", 1),)).bound(np.array([[2 + 1j]])) == pytest.approx(math.sqrt(5), rel=1e-3)
+    assert MuUpperBound((Block("real", 1),)).bound(np.array([[-3.0 + 0j]])) == pytest.approx(3.0, rel=1e-3)
+    assert MuUpperBound((Block("real", 1),)).bound(np.array([[1.0 + 1.0j]])) < 0.01
+
+
+def test_input_margins_are_the_synth_json_numbers():
+    # the disk margins the issue measured on synth.json: pd 0.762 (phase margin 41.7 deg), full 1.405,
+    # reduced 0.497 (27.9 deg), each +-5e-4
+    config, _ = attitude()
+    model = build_loop_model(config)
+    got = {n: margins(model, K) for n, K in controllers().items()}
+    assert {n: m.input.disk_margin for n, m in got.items()} == pytest.approx(
+        {"pd": 0.762, "full": 1.405, "reduced": 0.497}, abs=5e-4)
+    assert got["reduced"].input.phase_margin_deg == pytest.approx(27.9, abs=0.05)
+    assert got["pd"].input.phase_margin_deg == pytest.approx(41.7, abs=0.1)
+    # output margins: one measurement broken at a time, every loop stable
+    assert set(got["reduced"].outputs) == {"e", "rate"}
+    assert all(m.closed_loop_stable and m.disk_margin > 0 for g in got.values() for m in g.outputs.values())
+
+
+def test_reduced_has_a_destabilising_point_inside_the_box():
+    config, box = attitude()
+    loop = UncertainClosedLoop(config, box, controllers()["reduced"])
+    found = destabilising_point(loop, box, random_rays=4)
+    assert found.scaling < 1
+    p = found.point
+    assert 0.7 <= p["effectiveness_scale"] <= 1.3 and 1.0 <= p["tau_m_ratio"] <= 2.0
+    assert loop.at({k: 1 + 1.01 * (v - 1) for k, v in p.items()}).spectral_abscissa > 0
+    assert loop.at({k: 1 + 0.99 * (v - 1) for k, v in p.items()}).spectral_abscissa < 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, box", [
+    ("full", None),                                                                   # robustly stable box
+    ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8]}),  # pd's own stable box
+])
+def test_worst_cases_are_never_below_300_random_samples(name, box):
+    config, box = attitude(box)
+    loop = UncertainClosedLoop(config, box, controllers()[name])
+    worst = worst_case_goals(loop, box)
+    samples = [loop.at(p) for p in box.sample(300, np.random.default_rng(12345))]
+    assert all(s.stable for s in samples) and worst[SPECTRAL].value < 0
+    sampled = {g: max(s.goals()[g][0] for s in samples) for g in ("We_S", "Wd_S_di", "KS", "S_n")}
+    for goal, value in sampled.items():
+        assert worst[goal].value >= value * (1 - 1e-9), goal
+        assert worst[goal].value >= worst[goal].nominal_value
+
+
+@pytest.mark.slow
+def test_mu_upper_bound_is_never_below_the_worst_case_found():
+    config, box = attitude()
+    K = controllers()["reduced"]
+    loop = UncertainClosedLoop(config, box, K)
+    found = destabilising_point(loop, box, random_rays=8)
+    # the destabilising point, in the LFT's normalised coordinates, makes I - M(j w0) Delta singular at its
+    # crossing frequency: mu(M(j w0)) >= 1 / max |delta|
+    deltas = []
+    for p in loop.parameters:
+        value = found.point[p.name]
+        value = 1 / value if p.name == "tau_m_ratio" else value
+        deltas.append(abs(value - p.center) / p.half_width)
+    omega = frequency_grid(config, 5, (found.crossing_frequency_rad_s,))
+    sweep = mu_sweep(loop, omega)
+    at_crossing = sweep.upper[np.argmin(abs(omega - found.crossing_frequency_rad_s))]
+    assert at_crossing >= 1 / max(deltas) * (1 - 1e-3)
+    assert np.all(sweep.upper >= sweep.lower * (1 - 1e-6))
+    # the certified scaling never exceeds the one a destabilising point was found at; the gap is small here
+    cert = certified_scaling(config, box, K, omega, found.scaling)
+    assert cert <= found.scaling
+    assert found.scaling - cert < 0.05
+
+
+@pytest.mark.slow
+def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_path):
+    from typer.testing import CliRunner
+
+    from indihinf_cli.main import app
+
+    out = tmp_path / "robust"
+    result = CliRunner().invoke(app, ["robust", str(attitude_synth_dir / "synth.json"), "--out", str(out),
+                                      "-c", "reduced", "-c", "full", "--scenario",
+                                      str(CONFIGS / "scenarios" / "attitude-input-disturbance.yaml")])
+    assert result.exit_code == 0, result.output
+    doc = json.loads((out / "robust.json").read_text())
+    reduced, full = doc["controllers"]["reduced"], doc["controllers"]["full"]
+    assert reduced["margins"]["input"]["disk_margin"] == pytest.approx(0.497, abs=5e-4)
+    sm = reduced["stability_margin"]
+    assert sm["upper"] < 1 and sm["lower"] <= sm["upper"] and not sm["robustly_stable_over_box"]
+    assert full["stability_margin"]["robustly_stable_over_box"]
+    # the destabilising point loses stability in the nonlinear simulator; the certified box's vertices fly
+    assert [f["lost_stability"] for f in reduced["flights"]] == [True]
+    assert full["flights"] and all(f["agrees"] for f in full["flights"] + reduced["flights"])
+    assert (out / "s_di_worst_case.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("section, key", [
+    ({"tau_m_ratio": [2.0, 1.0]}, "uncertainty.tau_m_ratio"),
+    ({"mass_scale": [0.9, 1.1]}, "uncertainty.mass_scale"),
+])
+def test_cli_bad_box_is_one_line_exit_2(write_config, tmp_path, section, key):
+    import yaml
+    from typer.testing import CliRunner
+
+    from indihinf_cli.main import app
+
+    doc = yaml.safe_load((CONFIGS / "attitude.yaml").read_text())
+    doc["uncertainty"] = section
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    result = CliRunner().invoke(app, ["robust", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2
+    assert key in result.output and result.output.count("\n") == 1
+    assert not (tmp_path / "out").exists()
