@@ -70,3 +70,8 @@ discretization:
 analysis:
   frequency_min_rad_s: 1.0e-4
   frequency_max_rad_s: 1.0e3
+uncertainty:
+  # the attitude config's box, applied to the attitude loop inside this design (indihinf robust)
+  effectiveness_scale: {roll: [0.7, 1.3], pitch: [0.7, 1.3]}
+  tau_m_ratio: [1.0, 2.0]
+  seed: 0

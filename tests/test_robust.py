@@ -35,6 +35,7 @@ def attitude(box: dict | None = None):
 STRUCTURE = (Block("real", 1), Block("real", 2), Block("complex", 1))
 
 
+@pytest.mark.slow
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 2 ** 32 - 1))
 def test_mu_upper_bound_is_above_the_lower_and_below_the_largest_singular_value(seed):

@@ -112,6 +112,7 @@ def _destabilising_tau_ratio(config, K) -> float:
     return lo
 
 
+@pytest.mark.slow
 def test_slow_motors_destabilise_reduced_first():
     # a linear INDI-with-mismatch model and an independent 500 Hz loop found 1.68 (reduced), 2.3 (pd), 4.3 (full)
     config = load_design_config(CONFIGS / "attitude.yaml")
@@ -150,3 +151,25 @@ def test_lft_closed_at_a_point_is_the_point_model():
         i, j = list(point.output_labels).index("angle"), list(point.input_labels).index("nu")
         ref = (point.C[[i]] @ np.linalg.solve(s * np.eye(point.nstates) - point.A, point.B[:, [j]]))[0, 0]
         assert abs(got - ref) < 1e-9 * abs(ref)
+
+
+def test_position_mismatch_sits_in_the_inner_attitude_loop():
+    from indihinf.lti.controller import cascaded_pd
+    from indihinf.synth.inner import resolve_inner_loop
+
+    path = CONFIGS / "position.yaml"
+    config = load_design_config(path)
+    inner = resolve_inner_loop(config, path)
+    K = cascaded_pd(config.controllers.pd.K_angle, config.controllers.pd.K_rate)
+    omega = np.logspace(-2, 2, 40)
+    nominal = close_loop(build_loop_model(config, inner).analysis, K)
+    same = close_loop(mismatch_loop_model(config, Mismatch(), inner).analysis, K)
+    ref = frequency_response(nominal, "e", "d_i", omega)
+    np.testing.assert_allclose(frequency_response(same, "e", "d_i", omega), ref, rtol=1e-7)
+    # slower motors in the attitude loop: T_theta lags, which the guidance loop's |S_di| shows above ~10 rad/s
+    slow = close_loop(mismatch_loop_model(config, Mismatch(tau_m_ratio=2.0), inner).analysis, K)
+    changed = frequency_response(slow, "e", "d_i", omega) / ref
+    assert np.abs(changed[omega < 0.1] - 1).max() < 1e-3 and np.abs(changed[omega > 10] - 1).max() > 0.1
+    # the LFT of the position plant closes to the same loop at a vertex
+    lft = uncertain_plant(config, {"tau_m_ratio": (1.0, 2.0)}, inner)
+    assert lft.w == ["w_tau_m_ratio"] and "z_tau_m_ratio" in lft.G.output_labels

@@ -77,7 +77,8 @@ class ControllerRobustness:
     mu: MuSweep
     S_di_omega_rad_s: np.ndarray
     S_di_nominal: np.ndarray
-    S_di_worst: np.ndarray
+    S_di_worst: np.ndarray | None       # the envelope over the box scaled by S_di_box_scaling (None: nothing certified)
+    S_di_box_scaling: float
     flights: tuple[PredictedFlight, ...] = ()
 
     @property
@@ -101,7 +102,10 @@ class ControllerRobustness:
             "mu": self.mu.to_dict(),
             "flights": [f.to_dict() for f in self.flights],
             "S_di": {"omega_rad_s": self.S_di_omega_rad_s.tolist(), "nominal": self.S_di_nominal.tolist(),
-                     "worst": self.S_di_worst.tolist(), "worst_point": self.worst_case["Wd_S_di"].point},
+                     "worst": None if self.S_di_worst is None else self.S_di_worst.tolist(),
+                     "box_scaling": self.S_di_box_scaling,
+                     "worst_over": "frequency-wise maximum over the vertices, 24 seeded samples and (for the whole "
+                                   "box) the worst point of ||Wd S_di||"},
         }
 
 
@@ -122,14 +126,23 @@ class RobustResult:
                 "config_hash": config_hash(self.config), "wall_time_s": self.wall_time_s}
 
 
-def _s_di_over_box(loop: UncertainClosedLoop, worst: WorstCase, omega: np.ndarray, md: float
+def _s_di_envelope(config: DesignConfig, box: UncertaintyBox, K: Controller, inner: InnerLoop | None,
+                   worst: WorstCase, scaling: float, omega: np.ndarray, samples: int = 24
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """|S_di| (d_i -> e) at the nominal point and at the worst point of ||Wd S_di||: the weighted channel
-    d -> e holds Md."""
-    nominal = loop.at(loop.box.nominal())
-    at_worst = loop.at(worst.point)
-    worst_mag = at_worst.magnitude("e", "d", omega) / md if at_worst.stable else np.full(omega.size, np.inf)
-    return nominal.magnitude("e", "d", omega) / md, worst_mag
+    """|S_di| (d_i -> e) at the nominal point, and its largest value at each frequency over the vertices, seeded
+    samples and the worst point of ||Wd S_di|| of the box scaled by ``scaling`` (the box itself, or the largest
+    part of it the mu bound certifies). The weighted channel d -> e holds Md."""
+    md = config.templates.Md
+    part = box if scaling >= 1 else box.scaled(scaling)
+    loop = UncertainClosedLoop(config, part, K, inner)
+    points = [*part.vertices(), *part.sample(samples, np.random.default_rng(part.seed + 2))]
+    if scaling >= 1:
+        points.append(worst.point)
+    envelope = np.zeros(omega.size)
+    for p in points:
+        at = loop.at(p)
+        envelope = np.maximum(envelope, at.magnitude("e", "d", omega) / md if at.stable else np.inf)
+    return loop.at(box.nominal()).magnitude("e", "d", omega) / md, envelope
 
 
 def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyBox, name: str, K: Controller,
@@ -144,10 +157,14 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     cert = certified_scaling(config, box, K, omega, destab.scaling, inner)
     sweep = mu_sweep(loop, omega) if box.parameters else MuSweep(omega, np.zeros(omega.size), np.zeros(omega.size))
     omega_plot = np.geomspace(config.analysis.frequency_min_rad_s, config.analysis.frequency_max_rad_s, 300)
-    nominal, worst_mag = _s_di_over_box(loop, worst["Wd_S_di"], omega_plot, config.templates.Md)
+    plot_scaling = min(1.0, cert)
+    if plot_scaling > 0:
+        nominal, envelope = _s_di_envelope(config, box, K, inner, worst["Wd_S_di"], plot_scaling, omega_plot)
+    else:
+        nominal, envelope = loop.at(box.nominal()).magnitude("e", "d", omega_plot) / config.templates.Md, None
     return ControllerRobustness(name=name, margins=margins(model, K), worst_case=worst, destabilising=destab,
                                 certified_scaling=cert, mu=sweep, S_di_omega_rad_s=omega_plot,
-                                S_di_nominal=nominal, S_di_worst=worst_mag)
+                                S_di_nominal=nominal, S_di_worst=envelope, S_di_box_scaling=plot_scaling)
 
 
 BEYOND = 1.1   # the destabilising point is flown this much further along its ray (the linear loop is marginal there)
@@ -162,19 +179,23 @@ def check_in_flight(c: ControllerRobustness, box: UncertaintyBox, scenario: Path
     d = c.destabilising
     if d.point is not None:
         nominal = box.nominal()
-        beyond = {k: nominal[k] + BEYOND * (v - nominal[k]) for k, v in d.point.items()}
+        beyond = {k: float(nominal[k] + BEYOND * (v - nominal[k])) for k, v in d.point.items()}
         flights.append(PredictedFlight(f"destabilising point found, {BEYOND} x further from the nominal point",
                                        False, fly_at_point(scenario, synth, c.name, beyond)))
     if c.robustly_stable:
         for vertex in box.vertices():
             flights.append(PredictedFlight("vertex of a box the mu bound certifies", True,
                                            fly_at_point(scenario, synth, c.name, vertex)))
+        flights.append(PredictedFlight("worst point of ||Wd S_di|| in a box the mu bound certifies", True,
+                                       fly_at_point(scenario, synth, c.name, c.worst_case["Wd_S_di"].point)))
     return replace(c, flights=tuple(flights))
 
 
 def _check_box(config: DesignConfig, source: Path, config_path: Path | None) -> UncertaintyBox:
     if config.uncertainty is None:
-        raise InputError(f"{source}: no uncertainty: section (the box to analyse); see config/uncertainty.py")
+        raise InputError(f"{source}: no uncertainty: section, the box to analyse (e.g. uncertainty: "
+                         f"{{tau_m_ratio: [1, 2]}} in the design config; a synth.json carries the config it was "
+                         f"designed from)")
     box = design_loop_box(config.uncertainty, config_path, config.plant.tau_m_s)
     if not box.parameters:
         raise InputError(f"{source}: uncertainty: names no parameter of the loop")

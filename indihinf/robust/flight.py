@@ -69,7 +69,7 @@ def fly_at_point(scenario: Path, synth: Path, controller: str, point: dict[str, 
     unsupported = set(point) - {"effectiveness_scale", "tau_m_ratio"}
     if unsupported:
         raise InputError(f"uncertainty.{sorted(unsupported)[0]}: the nonlinear check cannot fly this parameter")
-    k, ratio = point.get("effectiveness_scale", 1.0), point.get("tau_m_ratio", 1.0)
+    k, ratio = float(point.get("effectiveness_scale", 1.0)), float(point.get("tau_m_ratio", 1.0))
     cfg = load_scenario_config(scenario)
     vehicle_path = resolve_relative(scenario, cfg.vehicle)
     vehicle = load_yaml(vehicle_path)
@@ -89,7 +89,8 @@ def fly_at_point(scenario: Path, synth: Path, controller: str, point: dict[str, 
     tail = phi[t >= t[np.isfinite(t)].max() - TAIL_S]
     tail = tail[np.isfinite(tail)]
     m = flight_metrics(batch, met[0])
-    return FlightCheck(controller=controller, point=dict(point), diverged=divergence_message(batch, met, 0),
+    return FlightCheck(controller=controller, point={k: float(v) for k, v in point.items()},
+                       diverged=divergence_message(batch, met, 0),
                        peak_roll_rad=float(np.nanmax(np.abs(phi))),
                        tail_rms_roll_rad=float(np.sqrt(np.mean(tail ** 2))) if tail.size else float("inf"),
                        saturation_s=m["saturation_s"])

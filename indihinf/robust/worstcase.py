@@ -126,7 +126,7 @@ class DestabilisingPoint:
 
 def _ray_point(box: UncertaintyBox, target: dict[str, float], t: float) -> dict[str, float]:
     nominal = box.nominal()
-    return {k: nominal[k] + t * (target[k] - nominal[k]) for k in box.names}
+    return {k: float(nominal[k] + t * (target[k] - nominal[k])) for k in box.names}
 
 
 def destabilising_point(loop: UncertainClosedLoop, box: UncertaintyBox, random_rays: int = 24,
