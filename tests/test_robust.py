@@ -54,6 +54,14 @@ def test_mu_of_scalar_blocks():
     assert MuUpperBound((Block("real", 1),)).bound(np.array([[1.0 + 1.0j]])) < 0.01
 
 
+def test_mu_of_a_repeated_complex_scalar_is_the_spectral_radius_for_a_normal_matrix():
+    # delta I with |delta| <= 1: mu = spectral radius, which the D scaling reaches when M is normal
+    Q, _ = np.linalg.qr(np.array([[1.0, 2.0], [3.0, -1.0]]))
+    M = Q @ np.diag([1.5 + 0.5j, -0.4j]) @ Q.T
+    bound = MuUpperBound((Block("complex", 2),)).bound(M)
+    assert bound == pytest.approx(max(abs(np.linalg.eigvals(M))), rel=2e-3)
+
+
 def test_input_margins_are_the_synth_json_numbers():
     # the disk margins the issue measured on synth.json: pd 0.762 (phase margin 41.7 deg), full 1.405,
     # reduced 0.497 (27.9 deg), each +-5e-4
@@ -142,6 +150,15 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     assert [f["lost_stability"] for f in reduced["flights"]] == [True]
     assert full["flights"] and all(f["agrees"] for f in full["flights"] + reduced["flights"])
     assert (out / "s_di_worst_case.png").stat().st_size > 0
+    # the report's Robustness section reads the same file
+    from indihinf.report.render import _robustness_section
+
+    run = tmp_path / "run"
+    (run / "robust").mkdir(parents=True)
+    (out).rename(run / "robust" / "attitude")
+    section = _robustness_section(run, "attitude")
+    rows = {r[0]: r for r in section.tables[0].rows}
+    assert rows["reduced"][1] == "0.497" and rows["full"][-1] == "yes" and rows["reduced"][-1] == "no"
 
 
 @pytest.mark.parametrize("section, key", [

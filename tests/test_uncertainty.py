@@ -4,6 +4,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from indihinf.config import load_design_config, load_scenario_config
 from indihinf.config.uncertainty import design_loop_box
@@ -46,6 +48,20 @@ def test_bad_ranges_and_foreign_parameters_name_the_key(section, key):
     with pytest.raises(InputError) as err:
         load_design_config(CONFIGS / "attitude.yaml", {"uncertainty": section})
     assert key in str(err.value) and "\n" not in str(err.value)
+
+
+@given(st.floats(-10, 10, allow_nan=False), st.floats(-10, 10, allow_nan=False))
+def test_a_range_is_accepted_exactly_when_min_is_below_max(a, b):
+    from pydantic import ValidationError
+
+    from indihinf.config.uncertainty import Range
+
+    if a < b:
+        r = Range.model_validate([a, b])
+        assert (r.min, r.max, r.distribution) == (a, b, "uniform")
+    else:
+        with pytest.raises(ValidationError, match="inverted|empty"):
+            Range.model_validate({"min": a, "max": b})
 
 
 def test_flights_take_mass_and_inertia(tmp_path):
