@@ -13,7 +13,7 @@ from indihinf.errors import InputError
 from indihinf.lti.analysis import input_margins
 from indihinf.lti.controller import Controller
 from indihinf.lti.loops import build_loop_model, close_loop, frequency_response
-from indihinf.lti.mismatch import Mismatch, mismatch_loop_model, uncertain_plant
+from indihinf.lti.mismatch import Mismatch, center_point, mismatch_loop_model, uncertain_plant
 
 from conftest import CONFIGS, DATA
 
@@ -161,6 +161,14 @@ def test_lft_closed_at_a_point_is_the_point_model():
     C = G.C[meas] + G.D[np.ix_(meas, iw)] @ X @ G.C[iz]
     point = mismatch_loop_model(config, Mismatch(effectiveness_scale=1.3, tau_m_ratio=1.25,
                                                  gyro_filter_omega_n_ratio=0.8)).analysis
+    centre = mismatch_loop_model(config, center_point(box)).analysis
+    assert center_point(box).tau_m_ratio == pytest.approx(1 / 0.75)
+    i, j = list(centre.output_labels).index("angle"), list(centre.input_labels).index("nu")
+    ia, ja = list(G.output_labels).index("angle"), list(G.input_labels).index("nu")
+    s = 20j
+    at_zero = (G.C[[ia]] @ np.linalg.solve(s * np.eye(G.nstates) - G.A, G.B[:, [ja]]))[0, 0]
+    ref = (centre.C[[i]] @ np.linalg.solve(s * np.eye(centre.nstates) - centre.A, centre.B[:, [j]]))[0, 0]
+    assert abs(at_zero - ref) < 1e-9 * abs(ref)
     for w in (0.5, 20.0, 300.0):
         s = 1j * w
         got = (C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B))[0, 0]

@@ -300,10 +300,9 @@ def design_loop_box(config: UncertaintyConfig | None, base_file: Path | None = N
         config.check_design_loop("design")
     except ValueError as exc:
         raise InputError(str(exc)) from None
-    flat = resolve_uncertainty(config, base_file, model_tau_m_s)
-    for name in flat:
-        if name.startswith("effectiveness_scale.") and name.split(".")[1] not in DESIGN_AXES:
-            flat = {k: v for k, v in flat.items() if k != name}   # identified yaw/thrust rows: not this loop's
+    # identified yaw and thrust rows are not this loop's
+    flat = {k: v for k, v in resolve_uncertainty(config, base_file, model_tau_m_s).items()
+            if not (k.startswith("effectiveness_scale.") and k.split(".")[1] not in DESIGN_AXES)}
     axes = [flat[f"effectiveness_scale.{a}"] for a in DESIGN_AXES if f"effectiveness_scale.{a}" in flat]
     params = []
     if axes:
