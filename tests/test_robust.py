@@ -161,6 +161,16 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     assert rows["reduced"][1] == "0.497" and rows["full"][-1] == "yes" and rows["reduced"][-1] == "no"
 
 
+def test_cli_a_position_scenario_is_refused_before_designing(tmp_path):
+    from typer.testing import CliRunner
+
+    from indihinf_cli.main import app
+
+    result = CliRunner().invoke(app, ["robust", str(CONFIGS / "attitude.yaml"), "--out", str(tmp_path / "out"),
+                                      "--scenario", str(CONFIGS / "scenarios" / "position-disturbance.yaml")])
+    assert result.exit_code == 2 and "--scenario" in result.output and result.output.count("\n") == 1
+
+
 @pytest.mark.parametrize("section, key", [
     ({"tau_m_ratio": [2.0, 1.0]}, "uncertainty.tau_m_ratio"),
     ({"mass_scale": [0.9, 1.1]}, "uncertainty.mass_scale"),

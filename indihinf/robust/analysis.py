@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import ValidationError
 
-from indihinf.config import config_hash, load_design_config
+from indihinf.config import config_hash, load_design_config, load_scenario_config
 from indihinf.config.models import DesignConfig
 from indihinf.config.uncertainty import UncertaintyBox, design_loop_box
 from indihinf.errors import InputError
@@ -250,6 +250,8 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
 
     start = time.perf_counter()
     source = Path(source)
+    if scenario is not None and load_scenario_config(scenario).mode != "attitude":
+        raise InputError(f"--scenario {scenario}: the flight check flies the roll loop: give an attitude scenario")
     config, config_path, designed, synth_path, design_result = _load(source)
     box = _check_box(config, source, config_path)
     names = controllers or list(designed)
