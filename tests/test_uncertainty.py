@@ -79,8 +79,9 @@ def test_ranges_from_an_identified_file(tmp_path):
                      " [-1.1, -1.1, -1.1, -1.1]], upper: [[-1.8, 2.1, 2.1, -1.9], [1.1, 1.1, -0.9, -0.9],"
                      " [0.4, -0.2, 0.4, -0.2], [-0.9, -0.9, -0.9, -0.9]]}\n")
     config = tmp_path / "design.yaml"
-    config.write_text((CONFIGS / "attitude.yaml").read_text()
-                      + "uncertainty: {from_identified: identified.yaml, interval_factor: 2.0}\n")
+    shipped = (CONFIGS / "attitude.yaml").read_text()
+    config.write_text(shipped[:shipped.index("\nuncertainty:")]  # the shipped box, replaced by the identified one
+                      + "\nuncertainty: {from_identified: identified.yaml, interval_factor: 2.0}\n")
     design = load_design_config(config)
     box = design_loop_box(design.uncertainty, config, model_tau_m_s=0.02)
     # roll row: entries within -10 % .. +10 % of the estimate, doubled: [0.8, 1.2]; pitch the same
