@@ -22,7 +22,23 @@ _MATRICES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 class GeneralizedPlant:
     """P(s) with named partitions; every matrix is validated (`indihinf.lti.norms.as_matrix`) and frozen.
 
-    Signal names default to ``w1.., u1.., z1.., y1..``.
+    x' = A x + B1 w + B2 u,  z = C1 x + D11 w + D12 u,  y = C2 x + D21 w + D22 u; the controller closes
+    u = K y (the COMPleib convention).
+
+    Parameters
+    ----------
+    A, B1, B2, C1, C2, D11, D12, D21, D22 : array_like
+        The partitioned realisation; a constructor error names the matrix whose size does not fit.
+    w, u, z, y : tuple of str, optional
+        Names of the exogenous inputs, control inputs, performance outputs and measurements (default
+        ``w1.., u1.., z1.., y1..``); goals and controllers refer to signals by these names.
+
+    Examples
+    --------
+    >>> P = GeneralizedPlant(A=[[-1.0]], B1=[[1.0]], B2=[[1.0]], C1=[[1.0]], C2=[[1.0]], D11=[[0.0]],
+    ...                      D12=[[0.1]], D21=[[0.1]], D22=[[0.0]], w=("d",), u=("u",), z=("e",), y=("y",))
+    >>> P.nx, P.w, GeneralizedPlant.from_dict(P.to_dict()).y
+    (1, ('d',), ('y',))
     """
 
     A: np.ndarray

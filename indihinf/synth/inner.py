@@ -86,6 +86,19 @@ def loop_model(config: DesignConfig, config_path: Path | None = None,
                attitude_synth: Path | None = None) -> LoopModel:
     """``build_loop_model`` with a position design's inner loop resolved first (see ``resolve_inner_loop``).
 
+    Parameters
+    ----------
+    config : DesignConfig
+        A design config, attitude or position.
+    config_path : Path, optional
+        Its file (a position design's ``plant.inner_loop`` is relative to it).
+    attitude_synth : Path, optional
+        Position designs: the attitude design's synth.json to read the inner controller from.
+
+    Returns
+    -------
+    LoopModel
+
     Examples
     --------
     >>> from indihinf.config import load_design_config
