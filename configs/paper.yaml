@@ -8,11 +8,27 @@ name: paper
 description: "Hachem, Roos, Miquel, Bronz: Improving INDI robustness using robust control in aerial robotics."
 designs:
   simulation/attitude: {config: attitude.yaml}                     # Table I
-  simulation/position: {config: position.yaml, inner_loop: simulation/attitude}   # Table II, PD attitude loop inside
-  experimental/attitude: {config: experimental/attitude.yaml}      # Table III, tau_m = 1/25.65 s
-  experimental/position: {config: experimental/position.yaml, inner_loop: experimental/attitude}
+  # Fig. 8 / Sec. IV-B: G(s) holds the 2nd-order H-infinity attitude loop the vehicle flies with (order 11),
+  # read from the attitude stage's synth.json, not re-tuned
+  simulation/position:                                             # Table II
+    config: position.yaml
+    inner_loop: simulation/attitude
+    override: {plant: {inner_loop: {controller: reduced}}}
+  # the same templates around the PD attitude loop (G(s) order 9): shown for comparison, not flown
+  simulation/position-pd-inner: {config: position.yaml, inner_loop: simulation/attitude}
+  # Sec. V: designed after the identification, with its tau_m (Table III)
+  experimental/attitude: {config: experimental/attitude.yaml, identified: true}
+  experimental/position:
+    config: experimental/position.yaml
+    inner_loop: experimental/attitude
+    override: {plant: {inner_loop: {controller: reduced}}}
+# Sec. V-A: an identification flight of the experimental vehicle (motors of tau_m = 1/25.65 s) with the PD of
+# Table I; its identified.yaml gives the experimental designs their tau_m and the wind flights their INDI model
 identification:
-  scenario: {config: scenarios/identification-flight.yaml, attitude: simulation/attitude}
+  scenario:
+    config: scenarios/identification-flight.yaml
+    attitude: simulation/attitude
+    override: {vehicle: ../vehicles/bebop-experimental.yaml}
 scenarios:
   attitude-step: {config: scenarios/attitude-step.yaml, attitude: simulation/attitude}                       # Fig. 7a
   attitude-disturbance: {config: scenarios/attitude-disturbance.yaml, attitude: simulation/attitude}         # Fig. 7b
@@ -21,10 +37,13 @@ scenarios:
     {config: scenarios/position-disturbance.yaml, attitude: simulation/attitude, position: simulation/position}
   position-input-disturbance:
     {config: scenarios/position-input-disturbance.yaml, attitude: simulation/attitude, position: simulation/position}
+  # Sec. V-B/C: INDI flies with the identified G12, G2 and tau_m (not the vehicle's truth)
   wind-hover:                                                                                                # Fig. 12
-    {config: scenarios/wind-hover.yaml, attitude: experimental/attitude, position: experimental/position}
+    {config: scenarios/wind-hover.yaml, attitude: experimental/attitude, position: experimental/position,
+     identified: true}
   wind-waypoints:                                                                                            # Fig. 13
-    {config: scenarios/wind-waypoints.yaml, attitude: experimental/attitude, position: experimental/position}
+    {config: scenarios/wind-waypoints.yaml, attitude: experimental/attitude, position: experimental/position,
+     identified: true}
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:
@@ -72,13 +91,21 @@ claims:
     at_least: 60
     paper_value: "about 70 %"
     note: "INDI measures the force and rejects most of it itself; linear loops predict 34 %; forces 0.5-1.5 N, as the paper's 6 N cannot be held by a 0.38 kg Bebop at 0.78 rad"
+  - statement: "the pitch angle generated is always below saturation (45 deg = 0.78 rad): time the demanded tilt spends at the clamp"
+    quantity: tilt_limit_s
+    scenarios: [position-disturbance, position-input-disturbance, wind-hover, wind-waypoints]
+    controllers: [pd, reduced, full]
+    at_most: 0.0
+    paper_value: "always below saturation"
+    required: true
+    note: "the guidance law clamps the commanded tilt at indi.max_tilt_rad, so the commanded pitch itself cannot exceed 0.78 rad; the demand stays below saturation exactly when no time is spent at the clamp"
   - statement: "the commanded pitch stays below 0.78 rad in the position flights"
     quantity: max_pitch_cmd_rad
     scenarios: [position-disturbance, position-input-disturbance, wind-hover, wind-waypoints]
     controllers: [pd, reduced, full]
     at_most: 0.78
     paper_value: "< 0.78 rad"
-    required: true
+    note: "bounded by the clamp at 0.78 rad (the row above checks that the clamp is never reached)"
   - statement: "the full-order attitude controller has order 4"
     quantity: controller_order
     design: simulation/attitude
@@ -86,12 +113,15 @@ claims:
     equals: 4
     paper_value: "4"
     required: true
+    by_construction: true
+    note: "the order of P(s): the attitude G(s) (order 3) and the first-order W_e"
   - statement: "the full-order position controller has order 12"
     quantity: controller_order
     design: simulation/position
     controller: full
     equals: 12
     paper_value: "12"
+    by_construction: true
     note: "the paper closes its 2nd-order H-infinity attitude loop inside G(s) (order 11, P(s) 12); ours closes the PD loop as REFERENCE.md does (G(s) order 9, P(s) 10) and adds the KS-corner state of the full-order design (11); plant.inner_loop.controller: reduced gives the paper's G(s)"
   - statement: "the structured attitude controller has order 2"
     quantity: controller_order
@@ -100,6 +130,7 @@ claims:
     equals: 2
     paper_value: "2"
     required: true
+    by_construction: true
   - statement: "the structured position controller has order 2"
     quantity: controller_order
     design: simulation/position
@@ -107,6 +138,7 @@ claims:
     equals: 2
     paper_value: "2"
     required: true
+    by_construction: true
   - statement: "PD and H-infinity attitude loops have a similar rise time (ratio to PD)"
     quantity: rise_time_ratio
     scenario: attitude-step
@@ -136,16 +168,18 @@ claims:
     quantity: improvement_percent
     scenario: wind-hover
     controller: reduced
-    at_least: 30
+    at_least: 50
     paper_value: "0.45 m -> 0.15 m (67 %)"
+    tolerance: "each deviation read off Fig. 12 to +/- 0.05 m: 1 - 0.20/0.40 = 50 %"
     required: true
     note: "the paper flies a real Bebop in front of a wind generator; ours is the simulator with uniform wind steps of the same speeds and a 1 - cos gust"
   - statement: "reduced-order H-infinity reduces the lateral deviation crossing the wind zone against PD (Fig. 13)"
     quantity: improvement_percent
     scenario: wind-waypoints
     controller: reduced
-    at_least: 0
-    paper_value: "smaller deviation (Fig. 13)"
+    at_least: 35
+    paper_value: "0.75 m -> 0.4 m (47 %)"
+    tolerance: "each deviation read off Fig. 13 to +/- 0.05 m: 1 - 0.45/0.70 = 36 %"
     required: true
   - statement: "(not flown in the paper) the full-order position controller in the wind beats PD"
     quantity: improvement_percent
@@ -154,3 +188,195 @@ claims:
     at_least: 0
     paper_value: "-"
     note: "it overshoots each waypoint step by about 9 % and creeps back over about 10 s; the corners of the triangle are such steps"
+  # ---- Sec. V-B: the modal PD and its H-infinity twin ------------------------------------------------------
+  - statement: "the PD tuned with the H-infinity framework (static gains, We and Wu only) has almost exactly the modal gains 5.2 / 13.3"
+    quantity: static_gain_error_percent
+    design: experimental/attitude
+    controller: pd_hinf
+    at_most: 10
+    paper_value: "almost exactly 5.2 / 13.3"
+    tolerance: "10 % on the larger of the two gain errors"
+  - statement: "the modal PD 5.2 / 13.3 places the closed-loop poles at -8.85 and -8.4 +/- 11.2i rad/s"
+    quantity: pd_pole_error_percent
+    design: experimental/attitude
+    controller: pd
+    at_most: 10
+    paper_value: "-8.85, -8.4 +/- 11.2i"
+    tolerance: "10 % of each stated pole's modulus (the gains are given to 2-3 digits)"
+  - statement: "the modal PD meets the We template of Table III (a feasible point of the We/Wu problem)"
+    quantity: goal_value
+    goal: We_S
+    design: experimental/attitude
+    controller: pd
+    at_most: 1.0
+    paper_value: "feasible"
+  # ---- Fig. 6 / Sec. IV-A3: the attitude sensitivities -----------------------------------------------------
+  - statement: "the sensitivity S is below its template for all three attitude controllers (Fig. 6)"
+    quantity: goal_value
+    goal: We_S
+    design: simulation/attitude
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "below the template"
+  - statement: "the attitude control sensitivity KS stays within the actuator limit Wu (Fig. 6)"
+    quantity: goal_value
+    goal: KS
+    design: simulation/attitude
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "within the saturation limits"
+  - statement: "the full-order attitude controller attenuates input disturbances better than the reduced one, by a marginal advantage (|S_di| at 1 rad/s, full / reduced)"
+    quantity: sensitivity_gain
+    channel: S_di
+    frequency_rad_s: 1.0
+    design: simulation/attitude
+    controller: full
+    compare: ratio
+    reference: reduced
+    at_least: 0.5
+    at_most: 1.0
+    paper_value: "superior, marginal advantage (Fig. 6)"
+    tolerance: "'marginal' read as less than 6 dB"
+  - statement: "output disturbances are better rejected than input ones for every attitude controller (|S_do| / |S_di| at 1 rad/s)"
+    quantity: sdo_to_sdi
+    frequency_rad_s: 1.0
+    design: simulation/attitude
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "S_do below S_di"
+  - statement: "the attitude bandwidth of T (omega_BT, where |T| falls below -3 dB), for comparison with the 9 rad/s of S"
+    quantity: bandwidth_T_rad_s
+    design: simulation/attitude
+    controllers: [pd, reduced, full]
+    at_least: 7
+    at_most: 11
+    paper_value: "omega_T ~ 9 rad/s"
+    note: "Fig. 6 plots S, KS, S_di and S_do, not T: the 9 rad/s is read off S, i.e. omega_B (row above); T of the same loops crosses -3 dB near 20 rad/s, so this row is not the paper's quantity and is shown so that the two are not confused"
+  - statement: "the attitude rise time is about 0.2 s (0-100 %: from the step to the first crossing of the new reference)"
+    quantity: rise_time_0_100_s
+    scenario: attitude-step
+    controllers: [pd, reduced, full]
+    at_least: 0.15
+    at_most: 0.25
+    paper_value: "about 0.2 s"
+  - statement: "the reduced-order attitude controller has a very small overshoot (Fig. 7a)"
+    quantity: overshoot_percent
+    scenario: attitude-step
+    controller: reduced
+    at_most: 5
+    paper_value: "very small"
+    tolerance: "'very small' read as at most 5 %"
+  # ---- Fig. 9 / Sec. IV-B: the position loop ---------------------------------------------------------------
+  - statement: "the position sensitivity S is below its template for the three controllers (Fig. 9)"
+    quantity: goal_value
+    goal: We_S
+    design: simulation/position
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "very similar, below the template"
+  - statement: "the position control sensitivity KS is below its template in the entire frequency range (Fig. 9)"
+    quantity: goal_value
+    goal: KS
+    design: simulation/position
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "below the template"
+  - statement: "no steady-state error in position (|S| at 1e-3 rad/s)"
+    quantity: sensitivity_gain
+    channel: S
+    frequency_rad_s: 1.0e-3
+    design: simulation/position
+    controllers: [pd, reduced, full]
+    at_most: 0.01
+    paper_value: "no steady-state error"
+    tolerance: "-40 dB at 1e-3 rad/s"
+  - statement: "the position bandwidth is the same for the three controllers (omega_B of S, ratio to PD)"
+    quantity: bandwidth_ratio
+    design: simulation/position
+    controllers: [reduced, full]
+    at_least: 0.8
+    at_most: 1.25
+    paper_value: "the same"
+    tolerance: "within 25 %"
+  - statement: "INDI improves robustness to output disturbances in the position loop too (|S_do| / |S_di| at 0.1 rad/s)"
+    quantity: sdo_to_sdi
+    frequency_rad_s: 0.1
+    design: simulation/position
+    controllers: [pd, reduced, full]
+    at_most: 1.0
+    paper_value: "S_do below S_di (Fig. 9)"
+  - statement: "the reduced-order position controller has almost the same nominal rise time as PD (Fig. 10a, first waypoint step)"
+    quantity: rise_time_ratio
+    scenario: position-disturbance
+    controller: reduced
+    at_least: 0.8
+    at_most: 1.25
+    paper_value: "almost the same"
+    tolerance: "within 25 %"
+  - statement: "the reduced-order position controller has almost the same nominal overshoot as PD (Fig. 10a, percentage points)"
+    quantity: overshoot_percent
+    scenario: position-disturbance
+    controller: reduced
+    compare: difference
+    at_least: -5
+    at_most: 5
+    paper_value: "almost the same"
+    tolerance: "within 5 percentage points"
+  - statement: "the commanded pitch is only slightly larger with H-infinity than with PD (Fig. 10b, ratio of the peaks)"
+    quantity: max_pitch_cmd_rad
+    scenario: position-disturbance
+    controller: reduced
+    compare: ratio
+    at_least: 1.0
+    at_most: 1.3
+    paper_value: "only slightly larger"
+    tolerance: "'slightly' read as at most 30 % larger"
+  - statement: "(not in the paper) the full-order position controller designed around the PD attitude loop has the order of its P(s)"
+    quantity: controller_order
+    design: simulation/position-pd-inner
+    controller: full
+    equals: 11
+    paper_value: "-"
+    by_construction: true
+    note: "the PD-inside variant: G(s) of order 9, P(s) 10, plus the KS-corner state of the full-order design"
+  # ---- Sec. V-A: identification -----------------------------------------------------------------------------
+  - statement: "the identified actuator time constant is 1/25.65 s (our identification flight of a vehicle with those motors)"
+    quantity: identified_tau_m_s
+    at_least: 0.0351
+    at_most: 0.0429
+    paper_value: "1/25.65 s = 0.0390 s"
+    tolerance: "10 %"
+    note: "a reproduced procedure: the simulated vehicle's motors are given tau_m = 1/25.65 s, and this checks that the identification of eqs. (22)-(24) recovers it from an onboard-style log; the paper's value comes from a real drone"
+  - statement: "the fit between measured and simulated angular accelerations is 37.5 % (ours: the worst axis of our fit on our log)"
+    quantity: identification_fit_percent
+    at_least: 37.5
+    paper_value: "37.5 %"
+    note: "our log is a simulated flight (no vibration, no unmodelled aerodynamics), so a fit well above the paper's is expected; the row checks that the procedure reaches at least the paper's quality"
+  # ---- Sec. V-B: wind hover, Fig. 12 -------------------------------------------------------------------------
+  - statement: "the gust deviation is about 1 m with PD and 0.3 m with H-infinity (Fig. 12, ratio of the peaks during the gust)"
+    quantity: window_peak
+    signal: deviation
+    window_s: [75.0, 85.0]
+    scenario: wind-hover
+    controller: reduced
+    compare: ratio
+    at_most: 0.37
+    paper_value: "1 m -> 0.3 m (ratio 0.3)"
+    tolerance: "each deviation read off Fig. 12 to +/- 0.05 m: 0.35 / 0.95 = 0.37"
+  - statement: "the INDI/PD controller shows a 0.15 m deviation on the y axis in front of the wind generator (Fig. 12b)"
+    quantity: window_peak
+    signal: y
+    window_s: [5.0, 85.0]
+    scenario: wind-hover
+    controller: pd
+    at_least: 0.1
+    paper_value: "0.15 m"
+    tolerance: "read off Fig. 12 to +/- 0.05 m"
+    note: "the paper attributes it to turbulence of the indoor wind generator; the simulated wind is a uniform field along x, which moves y only through the coupling of the axes"
+  # ---- the abstract and the conclusion ------------------------------------------------------------------------
+  - statement: "H-infinity improves the rejection of disturbances by more than 50 % for both the rotational and the translational dynamics (reduced order, physical torque and force)"
+    quantity: improvement_percent
+    scenarios: [attitude-disturbance, position-disturbance]
+    controller: reduced
+    at_least: 50
+    paper_value: "more than 50 %"

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable
 
 from indihinf.config import (canonical_dump, load_design_config, load_identified, load_identify_config,
-                             load_scenario_config, load_vehicle_config)
+                             load_scenario_config, load_vehicle_config, merge)
 from indihinf.config.models import resolve_relative
 from indihinf.config.pipeline import PipelineConfig, ScenarioStage
 from indihinf.errors import IndihinfError, InputError
@@ -85,12 +85,28 @@ def _execute(stage: Stage, out: Path, code: str, force: bool) -> StageRecord:
     return record
 
 
+def _identified_file(out: Path) -> Path:
+    return out / "identification" / "identified.yaml"
+
+
 def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
     from indihinf.synth.design import synthesize_config
     from indihinf.synth.output import write_synth_outputs
 
     config_path = resolve_relative(path, stage.config)
-    design = load_design_config(config_path, stage.override)
+    design = load_design_config(config_path, stage.override)   # validated as written, before any stage runs
+    if stage.identified:
+        # tau_m from this run's identification stage: read when the stage comes up (the file is written then)
+        late = merge(stage.override, {"plant": {"tau_m_s": None, "identified": str(_identified_file(out))}})
+        resolved: dict = {}
+
+        def loaded():
+            if "design" not in resolved:
+                resolved["design"] = load_design_config(config_path, late)
+            return resolved["design"]
+    else:
+        def loaded():
+            return design
     folder = out / "designs" / key
     inner = design.plant.inner_loop
     if stage.inner_loop is not None and inner is None:
@@ -99,7 +115,9 @@ def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Pat
     inner_synth = designs[stage.inner_loop] / "synth.json" if stage.inner_loop is not None else None
 
     def inputs() -> dict[str, str]:
-        found = {"config": content_key(canonical_dump(design))}
+        dump = canonical_dump(loaded())
+        dump["plant"].pop("identified", None)   # a path into the run folder: its tau_m_s is in the dump
+        found = {"config": content_key(dump)}
         if inner is not None:
             inner_path = resolve_relative(config_path, inner.config)
             found["inner_loop"] = content_key(canonical_dump(load_design_config(inner_path)))
@@ -110,14 +128,17 @@ def _design_stage(key: str, stage, path: Path, out: Path, designs: dict[str, Pat
 
     controllers = ["pd"] + (["full"] if design.controllers.full.enabled else []) + list(design.controllers.structured)
     return Stage(f"design:{key}", folder, ", ".join(controllers), inputs,
-                 lambda: write_synth_outputs(synthesize_config(design, config_path, inner_synth), folder),
+                 lambda: write_synth_outputs(synthesize_config(loaded(), config_path, inner_synth), folder),
                  {name: s.seed for name, s in design.controllers.structured.items()})
 
 
-def _scenario_config(name: str, stage: ScenarioStage, base: Path, designs: dict[str, Path]):
+def _scenario_config(name: str, stage: ScenarioStage, base: Path, out: Path, designs: dict[str, Path]):
     """The scenario as flown in this run: its synth files are the run's design stages, its vehicle absolute."""
     path = resolve_relative(base, stage.config)
-    cfg = load_scenario_config(path, stage.override)
+    override = stage.override
+    if stage.identified:  # INDI's model from this run's identification stage, not the vehicle's truth
+        override = merge(override, {"indi": {"model": {"identified": str(_identified_file(out))}}})
+    cfg = load_scenario_config(path, override)
     if cfg.mode == "position" and stage.position is None:
         raise InputError(f"scenarios.{name}: {stage.config} flies the position loop; name its design in "
                          f"'position:'")
@@ -132,6 +153,7 @@ def _scenario_inputs(cfg, path: Path) -> Callable[[], dict[str, str]]:
     def inputs() -> dict[str, str]:
         # the scenario without its file paths (they enter as contents), so a moved run folder keeps its keys
         dump = {k: v for k, v in canonical_dump(cfg).items() if k not in ("synth", "vehicle")}
+        dump["indi"]["model"].pop("identified", None)   # a path: its contents enter below
         vehicle = load_vehicle_config(Path(cfg.vehicle))
         found = {"config": content_key(dump), "vehicle": content_key(canonical_dump(vehicle))}
         for loop in ("attitude", "position"):
@@ -150,7 +172,7 @@ def _flight_stage(name: str, stage: ScenarioStage, path: Path, out: Path, design
     from indihinf.sim.output import write_simulation_outputs
     from indihinf.sim.scenario import run_scenario
 
-    cfg, scenario_path = _scenario_config(name, stage, path, designs)
+    cfg, scenario_path = _scenario_config(name, stage, path, out, designs)
     folder = out / "scenarios" / name
     return Stage(f"scenario:{name}", folder, ", ".join(cfg.pairs()), _scenario_inputs(cfg, scenario_path),
                  lambda: write_simulation_outputs(run_scenario(cfg, scenario_path), folder), {"seed": cfg.seed})
@@ -158,7 +180,7 @@ def _flight_stage(name: str, stage: ScenarioStage, path: Path, out: Path, design
 
 def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
     ident = cfg.identification
-    scenario, scenario_path = _scenario_config("identification", ident.scenario, path, designs)
+    scenario, scenario_path = _scenario_config("identification", ident.scenario, path, out, designs)
     options = load_identify_config(resolve_relative(path, ident.options) if ident.options else None)
     folder = out / "identification"
     flight_inputs = _scenario_inputs(scenario, scenario_path)
@@ -195,9 +217,14 @@ def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     """Every stage of ``cfg``, its config loaded and validated, in the order they run."""
     path, out = Path(path), Path(out).resolve()
     designs = {key: out / "designs" / key for key in cfg.designs}
-    stages = [_design_stage(key, stage, path, out, designs) for key, stage in cfg.designs.items()]
+    late: set[str] = set()   # designs made from the identification (or around such a design) run after it
+    for key, stage in cfg.designs.items():
+        if stage.identified or stage.inner_loop in late:
+            late.add(key)
+    stages = [_design_stage(key, stage, path, out, designs) for key, stage in cfg.designs.items() if key not in late]
     if cfg.identification is not None:
         stages.append(_identification_stage(cfg, path, out, designs))
+    stages += [_design_stage(key, stage, path, out, designs) for key, stage in cfg.designs.items() if key in late]
     stages += [_flight_stage(name, stage, path, out, designs) for name, stage in cfg.scenarios.items()]
     return stages
 

@@ -38,6 +38,17 @@ controllers:
       goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
       starts: 10
       seed: 0
+    pd_hinf:
+      # Sec. V-B: the PD "tuned using the proposed H-infinity design framework": static gains, the templates We
+      # and Wu of the reduced design, the disturbance and noise goals excluded. Started from 1 / 1 (not from the
+      # modal gains it is compared with) and 9 random starts
+      blocks:
+        K_mu: {type: gain, input: e, start: {k: 1.0}}
+        K_Omega: {type: gain, input: K_mu - rate, start: {k: 1.0}}
+      output: K_Omega
+      goals: {We_S: soft, Wd_S_di: off, KS: soft, S_n: off}
+      starts: 10
+      seed: 0
 discretization:
   rate_hz: 500.0
 analysis:

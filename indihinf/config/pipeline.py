@@ -20,6 +20,8 @@ class DesignStage(_Strict):
     config: str = Field(description="design config (.yaml), relative to the pipeline file")
     inner_loop: DesignKey | None = Field(None, description="position designs: the attitude design stage whose "
                                          "synth.json the inner loop's controller is read from (not re-tuned)")
+    identified: bool = Field(False, description="take plant.tau_m_s from the identified.yaml of this run's "
+                             "identification stage (the design then runs after it)")
     override: dict[str, Any] = Field({}, description="keys merged into the design config before validation")
 
 
@@ -27,6 +29,8 @@ class ScenarioStage(_Strict):
     config: str = Field(description="scenario config (.yaml), relative to the pipeline file")
     attitude: DesignKey = Field(description="the design stage whose synth.json the attitude loop flies")
     position: DesignKey | None = Field(None, description="the design stage of the guidance loop, if any")
+    identified: bool = Field(False, description="INDI flies with the G12, G2 and tau_m of this run's "
+                             "identification stage (indi.model.identified), not the vehicle's truth")
     override: dict[str, Any] = Field({}, description="keys merged into the scenario config before validation")
 
 
@@ -37,27 +41,47 @@ class IdentificationStage(_Strict):
     options: str | None = Field(None, description="identify options (.yaml); default: the paper's filter")
 
 
-DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio")
+# where each quantity is read: a design's synth.json (and its loop model), a flight's metrics.json and time
+# series, or the identification stage's identified.yaml
+DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio", "bandwidth_T_rad_s", "goal_value",
+                     "sensitivity_gain", "sdo_to_sdi", "static_gain_error_percent", "pd_pole_error_percent")
+FLIGHT_QUANTITIES = ("improvement_percent", "max_pitch_cmd_rad", "max_tilt_demand_rad", "tilt_limit_s",
+                     "rise_time_s", "rise_time_ratio", "rise_time_0_100_s", "overshoot_percent", "peak_deviation",
+                     "window_peak")
+IDENTIFICATION_QUANTITIES = ("identified_tau_m_s", "identification_fit_percent")
 
 
 class Claim(_Strict):
     """One row of the claims table: the paper's statement and the measured quantity it is checked against."""
 
     statement: str = Field(description="the paper's words")
-    quantity: Literal[
-        "improvement_percent", "max_pitch_cmd_rad", "controller_order", "rise_time_s", "bandwidth_rad_s",
-        "rise_time_ratio", "bandwidth_ratio", "peak_deviation"] = Field(description="what is measured")
+    quantity: Literal[DESIGN_QUANTITIES + FLIGHT_QUANTITIES + IDENTIFICATION_QUANTITIES] = Field(
+        description="what is measured")
     scenario: str | None = Field(None, description="the scenario stage it is measured on")
     scenarios: list[str] | None = Field(None, description="several scenario stages (every one must pass)")
     design: str | None = Field(None, description="the design stage it is read from")
     controller: str | None = None
     controllers: list[str] | None = Field(None, description="several controllers (every one must pass)")
     reference: str | None = Field(None, description="the controller a ratio is taken against (default: pd)")
+    compare: Literal["ratio", "difference"] | None = Field(
+        None, description="check the quantity against the reference controller's: value / reference or "
+                          "value - reference")
+    goal: Literal["We_S", "Wd_S_di", "KS", "S_n"] | None = Field(None, description="goal_value: which goal")
+    channel: Literal["S", "KS", "S_di", "S_do", "S_n", "T"] | None = Field(
+        None, description="sensitivity_gain: which closed-loop transfer")
+    frequency_rad_s: float | None = Field(None, gt=0, description="sensitivity_gain, sdo_to_sdi: where")
+    signal: str | None = Field(None, description="window_peak: the time-series column (minus its _ref column "
+                                                 "when there is one), e.g. deviation, y")
+    window_s: tuple[float, float] | None = Field(None, description="window_peak: the time window")
     at_least: float | None = None
     at_most: float | None = None
     equals: float | None = None
     paper_value: str = Field("", description="the paper's number, as text (never used in a computation)")
+    tolerance: str = Field("", description="what the distance between the paper's number and the threshold "
+                                           "allows for (shown in the report)")
     required: bool = Field(False, description="a failed required check makes `run --check` exit non-zero")
+    by_construction: bool = Field(False, description="the value follows from the configuration (block types, plant "
+                                                     "order): shown as such, not counted as a reproduced result")
     note: str = Field("", description="why ours may differ, shown in the report")
 
     @model_validator(mode="after")
@@ -67,6 +91,11 @@ class Claim(_Strict):
             raise ValueError(f"{name}: give a threshold (at_least, at_most or equals)")
         if self.scenario is not None and self.scenarios is not None:
             raise ValueError(f"{name}: give scenario or scenarios, not both")
+        on_ident = self.quantity in IDENTIFICATION_QUANTITIES
+        if on_ident:
+            if self.controller or self.controllers or self.design or self.scenario or self.scenarios:
+                raise ValueError(f"{name}: {self.quantity} is read from the identification stage only")
+            return self
         if (self.controller is None) == (self.controllers is None):
             raise ValueError(f"{name}: give exactly one of controller and controllers")
         on_design = self.quantity in DESIGN_QUANTITIES
@@ -77,6 +106,11 @@ class Claim(_Strict):
         if on_design and (self.scenario or self.scenarios) or not on_design and self.design:
             raise ValueError(f"{name}: {self.quantity} is measured on a "
                              f"{'design' if on_design else 'scenario'} only")
+        needs = {"goal_value": ("goal",), "sensitivity_gain": ("channel", "frequency_rad_s"),
+                 "sdo_to_sdi": ("frequency_rad_s",), "window_peak": ("signal", "window_s")}
+        for key in needs.get(self.quantity, ()):
+            if getattr(self, key) is None:
+                raise ValueError(f"{name}: {self.quantity} needs {key}")
         return self
 
 
@@ -93,6 +127,17 @@ class PipelineConfig(_Versioned):
     @model_validator(mode="after")
     def _references_exist(self) -> PipelineConfig:
         keys = list(self.designs)
+        uses_ident = [f"designs.{k}" for k, d in self.designs.items() if d.identified] + \
+            [f"scenarios.{k}" for k, sc in self.scenarios.items() if sc.identified]
+        if uses_ident and self.identification is None:
+            raise ValueError(f"{uses_ident[0]}: identified: true needs an identification stage")
+        if self.identification is not None:
+            if self.identification.scenario.identified:
+                raise ValueError("identification.scenario: the identification flight cannot fly with its own result")
+            if self.designs[self.identification.scenario.attitude].identified \
+                    if self.identification.scenario.attitude in self.designs else False:
+                raise ValueError("identification.scenario.attitude: the identification flight cannot fly a design "
+                                 "made from its own result")
         for key, stage in self.designs.items():
             if stage.inner_loop is not None and stage.inner_loop not in keys[:keys.index(key)]:
                 raise ValueError(f"designs.{key}.inner_loop: '{stage.inner_loop}' is not a design listed before "
@@ -103,6 +148,8 @@ class PipelineConfig(_Versioned):
                     raise ValueError(f"scenarios.{name}: design '{loop}' is not among designs "
                                      f"({', '.join(self.designs)})")
         for claim in self.claims:
+            if claim.quantity in IDENTIFICATION_QUANTITIES and self.identification is None:
+                raise ValueError(f"claim '{claim.statement}': {claim.quantity} needs an identification stage")
             for sc in (claim.scenarios or []) + ([claim.scenario] if claim.scenario else []):
                 if sc not in self.scenarios:
                     raise ValueError(f"claim '{claim.statement}': scenario '{sc}' is not among scenarios")

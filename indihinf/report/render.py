@@ -75,8 +75,10 @@ def _check_rows(checks: list[Check]) -> list[list[str]]:
             measured = f"worst {c.worst}: {_fmt(c.measured[c.worst])}{unit} (of {len(c.measured)} flights)"
         else:
             measured = ", ".join(f"{k} {_fmt(v)}{unit}" for k, v in c.measured.items())
-        verdict = ("holds" if c.passed else "does not hold") + (" (required)" if c.required else "")
-        rows.append([c.statement, c.paper_value, measured, c.threshold, verdict, c.note])
+        verdict = ("holds" if c.passed else "does not hold") + (" by construction" if c.by_construction else "") \
+            + (" (required)" if c.required else "")
+        threshold = c.threshold + (f" (tolerance: {c.tolerance})" if c.tolerance else "")
+        rows.append([c.statement, c.paper_value, measured, threshold, verdict, c.note])
     return rows
 
 
@@ -136,6 +138,16 @@ def _identification_section(files: RunFiles) -> Section | None:
                     Figure(Path("identification") / "residual_spectrum.png", "residual spectrum")))
 
 
+def _claims_summary(claims: list[Check]) -> str:
+    """How many of the reproduced claims hold; claims fixed by the configuration are counted apart."""
+    measured = [c for c in claims if not c.by_construction]
+    fixed = [c for c in claims if c.by_construction]
+    return (f"{sum(c.passed for c in measured)} of {len(measured)} reproduced claims hold"
+            + (f"; {sum(c.passed for c in fixed)} of {len(fixed)} more hold by construction (they follow from the "
+               f"configuration, e.g. the block types or the plant's order, and are not counted as reproduced)"
+               if fixed else "") + ". Rise times are 10-90 % unless a row says 0-100 %.")
+
+
 @dataclass(frozen=True)
 class Report:
     title: str
@@ -159,7 +171,7 @@ def build_report(out: Path) -> Report:
              + (f", {len(reused)} reused from an earlier run" if reused else "") +
              ". Every number below is computed from this run's files.")
     header = ["the paper says", "paper", "measured here", "check", "verdict", "why it may differ"]
-    sections = [Section("Claims of the paper", f"{sum(c.passed for c in claims)} of {len(claims)} hold.",
+    sections = [Section("Claims of the paper", _claims_summary(claims),
                         (Table(header, _check_rows(claims), verdict_column=4),)),
                 Section("Design goals", f"{sum(c.passed for c in goals)} of {len(goals)} controllers meet every "
                         f"template they were designed for (the structured ones: their active goals; pd, whose "

@@ -57,6 +57,9 @@ def resolve_inner_loop(config: DesignConfig, config_path: Path | None,
     if synth_path is not None:
         synth = read_synth_file(synth_path, "plant.inner_loop.synth")
         controller = synth.controller(ref.controller, "continuous", where="plant.inner_loop.controller")
+        if synth.config.get("loop") == "attitude":
+            # the loop the controller was designed on (e.g. a tau_m identified in the same run), not the file's
+            att = DesignConfig.model_validate(synth.config)
     elif ref.controller == "pd":
         controller = cascaded_pd(att.controllers.pd.K_angle, att.controllers.pd.K_rate)
     elif ref.controller in att.controllers.structured:
