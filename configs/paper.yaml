@@ -44,6 +44,37 @@ scenarios:
   wind-waypoints:                                                                                            # Fig. 13
     {config: scenarios/wind-waypoints.yaml, attitude: experimental/attitude, position: experimental/position,
      identified: true}
+  # ---- ablations of Fig. 10 and Fig. 7b (the report's ablation tables): what makes 70 % and 50 % ---------
+  ablation-position-heavy:         # the paper's 1.5-6 N on a vehicle that can carry them
+    config: scenarios/position-disturbance.yaml
+    attitude: simulation/attitude
+    position: simulation/position
+    override:
+      name: position-disturbance-heavy
+      vehicle: ../vehicles/bebop-heavy.yaml
+      controllers: [pd, reduced]
+      disturbances:
+        - {kind: force, start_s: 7.0, end_s: 10.0, value: [1.5, 0.0, 0.0]}
+        - {kind: force, start_s: 19.0, end_s: 22.0, value: [-3.0, 0.0, 0.0]}
+        - {kind: force, start_s: 31.0, end_s: 34.0, value: [6.0, 0.0, 0.0]}
+        - {kind: force, start_s: 42.0, end_s: 45.0, value: [-4.5, 0.0, 0.0]}
+  ablation-attitude-rpm:           # INDI with measured rotor speeds in place of the actuator model
+    config: scenarios/attitude-disturbance.yaml
+    attitude: simulation/attitude
+    override: {name: attitude-disturbance-rpm, controllers: [pd, reduced], indi: {actuator_feedback: rpm}}
+ablations:
+  - title: "Fig. 10, reduced-order position H-infinity against PD"
+    paper_value: "about 70 % (forces of 1.5 to 6 N)"
+    rows:
+      - {label: "force on the body, 0.5-1.5 N (the default)", scenario: position-disturbance}
+      - {label: "the paper's 1.5-6 N on a vehicle that can carry them (the Bebop x4, 1.52 kg)", scenario: ablation-position-heavy}
+      - {label: "acceleration added at nu_a (the d_i of the design, which INDI cannot see)", scenario: position-input-disturbance}
+  - title: "Fig. 7b, reduced-order attitude H-infinity against PD"
+    paper_value: "nearly 50 %"
+    rows:
+      - {label: "torque on the body (the default)", scenario: attitude-disturbance}
+      - {label: "torque on the body, INDI with measured rotor speeds", scenario: ablation-attitude-rpm}
+      - {label: "angular acceleration added at nu (the d_i of the design)", scenario: attitude-input-disturbance}
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:
@@ -61,7 +92,7 @@ claims:
     controller: reduced
     at_least: 40
     paper_value: "nearly 50 %"
-    note: "INDI measures a torque and rejects most of it by itself, so less is left to gain; linear loops predict 29 %"
+    note: "INDI measures a torque and rejects most of it by itself, so less is left to gain; linear loops predict 29 %; see the ablation table"
   - statement: "full-order attitude H-infinity attenuates disturbances by more than 70 % against PD (input disturbance)"
     quantity: improvement_percent
     scenario: attitude-input-disturbance
@@ -90,7 +121,7 @@ claims:
     controller: reduced
     at_least: 60
     paper_value: "about 70 %"
-    note: "INDI measures the force and rejects most of it itself; linear loops predict 34 %; forces 0.5-1.5 N, as the paper's 6 N cannot be held by a 0.38 kg Bebop at 0.78 rad"
+    note: "INDI measures the force and rejects most of it itself; forces 0.5-1.5 N, as the paper's 6 N cannot be held by a 0.38 kg Bebop at 0.78 rad; see the ablation table (the paper's 1.5-6 N on a vehicle that carries them)"
   - statement: "the pitch angle generated is always below saturation (45 deg = 0.78 rad): time the demanded tilt spends at the clamp"
     quantity: tilt_limit_s
     scenarios: [position-disturbance, position-input-disturbance, wind-hover, wind-waypoints]
@@ -122,7 +153,7 @@ claims:
     equals: 12
     paper_value: "12"
     by_construction: true
-    note: "the paper closes its 2nd-order H-infinity attitude loop inside G(s) (order 11, P(s) 12); ours closes the PD loop as REFERENCE.md does (G(s) order 9, P(s) 10) and adds the KS-corner state of the full-order design (11); plant.inner_loop.controller: reduced gives the paper's G(s)"
+    note: "with the paper's pairing G(s) has order 11 and P(s) 12, as the paper states; the full-order design adds one state, the KS-corner weight of templates.KS_corner_rad_s (not in the paper; without it no controller has a stacked gamma below Md / Wu = 8.3, see README): 13"
   - statement: "the structured attitude controller has order 2"
     quantity: controller_order
     design: simulation/attitude
@@ -196,6 +227,7 @@ claims:
     at_most: 10
     paper_value: "almost exactly 5.2 / 13.3"
     tolerance: "10 % on the larger of the two gain errors"
+    note: "minimising max(||We S||, ||KS|| / Wu) over two static gains (10 starts, none from the modal gains) gives 7.06 / 25.7, not 5.2 / 13.3: the modal PD is not a feasible point of this problem (||We S|| = 1.21, row below), so the optimum lies elsewhere; the paper may have stopped at the first feasible point or used other templates"
   - statement: "the modal PD 5.2 / 13.3 places the closed-loop poles at -8.85 and -8.4 +/- 11.2i rad/s"
     quantity: pd_pole_error_percent
     design: experimental/attitude
@@ -203,6 +235,7 @@ claims:
     at_most: 10
     paper_value: "-8.85, -8.4 +/- 11.2i"
     tolerance: "10 % of each stated pole's modulus (the gains are given to 2-3 digits)"
+    note: "from tau_m s^3 + s^2 + K_Omega s + K_Omega K_mu = 0 with the identified tau_m: -8.11 +/- 11.06i and -9.42 rad/s. The paper's pair -8.4 +/- 11.2i is the 2nd-order placement (damping 0.6, 14 rad/s) and its -8.85 = -1/tau_m + 2 x 8.4 (the s^2 coefficient); the rounded gains 5.2 / 13.3 move the pair by 0.32 rad/s (2.3 %) and the real pole by 0.57 rad/s (6.5 %)"
   - statement: "the modal PD meets the We template of Table III (a feasible point of the We/Wu problem)"
     quantity: goal_value
     goal: We_S
@@ -210,6 +243,7 @@ claims:
     controller: pd
     at_most: 1.0
     paper_value: "feasible"
+    note: "||We S|| = 1.21: Table III's We (Ms = 2, 1 Hz) asks for more bandwidth than the 14 rad/s placement gives"
   # ---- Fig. 6 / Sec. IV-A3: the attitude sensitivities -----------------------------------------------------
   - statement: "the sensitivity S is below its template for all three attitude controllers (Fig. 6)"
     quantity: goal_value
@@ -218,6 +252,7 @@ claims:
     controllers: [pd, reduced, full]
     at_most: 1.0
     paper_value: "below the template"
+    note: "pd 1.06 (its gains come from [13], not from these templates); full 1.006 (the stacked optimum, 0.6 % over); reduced meets it"
   - statement: "the attitude control sensitivity KS stays within the actuator limit Wu (Fig. 6)"
     quantity: goal_value
     goal: KS
@@ -237,6 +272,7 @@ claims:
     at_most: 1.0
     paper_value: "superior, marginal advantage (Fig. 6)"
     tolerance: "'marginal' read as less than 6 dB"
+    note: "ours is far more than marginal: |S_di| of full is 21 times (26 dB) below reduced at 1 rad/s; with the gyro-noise input Wn_rate the full-order optimum puts much more low-frequency gain on the angle error than the two first-order blocks can"
   - statement: "output disturbances are better rejected than input ones for every attitude controller (|S_do| / |S_di| at 1 rad/s)"
     quantity: sdo_to_sdi
     frequency_rad_s: 1.0
@@ -244,6 +280,7 @@ claims:
     controllers: [pd, reduced, full]
     at_most: 1.0
     paper_value: "S_do below S_di"
+    note: "the ratio is the INDI law's own rejection of a disturbance it measures (the same for every controller: S_do = S_di x (1 - H A))"
   - statement: "the attitude bandwidth of T (omega_BT, where |T| falls below -3 dB), for comparison with the 9 rad/s of S"
     quantity: bandwidth_T_rad_s
     design: simulation/attitude
@@ -259,6 +296,7 @@ claims:
     at_least: 0.15
     at_most: 0.25
     paper_value: "about 0.2 s"
+    note: "neither definition gives 0.2 s for all three: 10-90 % gives 0.09-0.12 s (row above), 0-100 % 0.24-0.63 s (pd creeps to the reference). 0.2 s is the 10-90 % rise of a first-order T of 11 rad/s (2.2 / omega), the paper's '9 rad/s' read as a T bandwidth; ours has omega_BT = 18-24 rad/s"
   - statement: "the reduced-order attitude controller has a very small overshoot (Fig. 7a)"
     quantity: overshoot_percent
     scenario: attitude-step
@@ -274,6 +312,7 @@ claims:
     controllers: [pd, reduced, full]
     at_most: 1.0
     paper_value: "very similar, below the template"
+    note: "pd 1.002 (Table II was tuned to it); reduced 1.031 (the minimax puts all four goals at 1.031: Table II is 3 % too tight for two first-order blocks); full 1.05 (the stacked problem, see README)"
   - statement: "the position control sensitivity KS is below its template in the entire frequency range (Fig. 9)"
     quantity: goal_value
     goal: KS
@@ -281,6 +320,7 @@ claims:
     controllers: [pd, reduced, full]
     at_most: 1.0
     paper_value: "below the template"
+    note: "reduced 1.031 (as above); full 1.23: the stacked full-order optimum, not the eq. (5) goals"
   - statement: "no steady-state error in position (|S| at 1e-3 rad/s)"
     quantity: sensitivity_gain
     channel: S
@@ -331,6 +371,7 @@ claims:
     at_most: 1.3
     paper_value: "only slightly larger"
     tolerance: "'slightly' read as at most 30 % larger"
+    note: "0.617 rad (reduced) against 0.464 rad (pd) on the 1.5 N step: 33 % larger, just over the 30 % read as 'slightly'"
   - statement: "(not in the paper) the full-order position controller designed around the PD attitude loop has the order of its P(s)"
     quantity: controller_order
     design: simulation/position-pd-inner
@@ -347,7 +388,7 @@ claims:
     paper_value: "1/25.65 s = 0.0390 s"
     tolerance: "10 %"
     note: "a reproduced procedure: the simulated vehicle's motors are given tau_m = 1/25.65 s, and this checks that the identification of eqs. (22)-(24) recovers it from an onboard-style log; the paper's value comes from a real drone"
-  - statement: "the fit between measured and simulated angular accelerations is 37.5 % (ours: the worst axis of our fit on our log)"
+  - statement: "the fit between measured and simulated angular accelerations is 37.5 % (ours: the worst of p_dot, q_dot, r_dot of our fit on our log)"
     quantity: identification_fit_percent
     at_least: 37.5
     paper_value: "37.5 %"
@@ -363,6 +404,7 @@ claims:
     at_most: 0.37
     paper_value: "1 m -> 0.3 m (ratio 0.3)"
     tolerance: "each deviation read off Fig. 12 to +/- 0.05 m: 0.35 / 0.95 = 0.37"
+    note: "ours: 0.148 m (pd) and 0.091 m (reduced) in a 9 m/s 1 - cos gust of 2 s over a uniform field; the paper's 1 m / 0.3 m come from a real jet, 7 times our deviations, with turbulence"
   - statement: "the INDI/PD controller shows a 0.15 m deviation on the y axis in front of the wind generator (Fig. 12b)"
     quantity: window_peak
     signal: y
@@ -380,3 +422,4 @@ claims:
     controller: reduced
     at_least: 50
     paper_value: "more than 50 %"
+    note: "torque 32 %, force 55 %: above 50 % for the force and for both disturbances at nu (58 %, 90 %); see the ablation tables"

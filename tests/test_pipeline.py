@@ -321,3 +321,32 @@ def test_the_report_renders_with_its_images_in_headless_chromium(quick_run, tmp_
 
     image = imread(shot)
     assert image.shape[0] == 2400 and image.std() > 0.05  # a rendered page with figures, not a blank one
+
+
+def test_designs_made_from_the_identification_run_after_it(tmp_path):
+    """Sec. V: a design with `identified: true` (and a position design around it) is planned after the
+    identification stage; a flight with `identified: true` flies INDI with that stage's identified.yaml."""
+    from indihinf.config import load_pipeline_config
+    from indihinf.pipeline import plan
+
+    path = quick_pipeline(tmp_path)
+    doc = yaml.safe_load(path.read_text())
+    doc["designs"]["experimental/attitude"] = {"config": str(CONFIGS / "experimental" / "attitude.yaml"),
+                                               "identified": True,
+                                               "override": {"controllers": {"structured": {"reduced": {"starts": 2}}}}}
+    doc["designs"]["experimental/position"] = {"config": str(CONFIGS / "experimental" / "position.yaml"),
+                                               "inner_loop": "experimental/attitude"}
+    doc["scenarios"]["attitude-step"]["identified"] = True
+    path.write_text(yaml.safe_dump(doc))
+    stages = plan(load_pipeline_config(path), path, tmp_path / "out")
+    assert [s.name for s in stages[:4]] == ["design:simulation/attitude", "identification",
+                                            "design:experimental/attitude", "design:experimental/position"]
+    from indihinf.pipeline import _scenario_config
+
+    cfg, _ = _scenario_config("attitude-step", load_pipeline_config(path).scenarios["attitude-step"], path,
+                              (tmp_path / "out").resolve(), {"simulation/attitude": tmp_path})
+    assert cfg.indi.model.identified == str((tmp_path / "out").resolve() / "identification" / "identified.yaml")
+    del doc["identification"]
+    path.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 2 and "identified: true needs an identification stage" in result.output

@@ -114,6 +114,22 @@ class Claim(_Strict):
         return self
 
 
+class AblationRow(_Strict):
+    label: str = Field(description="what this row changes, in words")
+    scenario: str = Field(description="the scenario stage flown")
+    controller: str = "reduced"
+    reference: str = Field("pd", description="the improvement is taken against this controller")
+
+
+class Ablation(_Strict):
+    """A table of the report: one claim of the paper measured on variants of its scenario, each row a flight."""
+
+    title: str
+    paper_value: str = Field(description="the paper's number, as text")
+    rows: list[AblationRow] = Field(min_length=1)
+    note: str = ""
+
+
 class PipelineConfig(_Versioned):
     name: str
     description: str = ""
@@ -121,6 +137,7 @@ class PipelineConfig(_Versioned):
     scenarios: dict[str, ScenarioStage] = {}
     identification: IdentificationStage | None = None
     claims: list[Claim] = []
+    ablations: list[Ablation] = Field([], description="report tables: a claim on variants of its scenario")
     goal_threshold: float = Field(1.0, gt=0, description="a design goal passes when its value is at most this")
     required_goals: list[str] = Field([], description="'<design>/<controller>' whose goals are required checks")
 
@@ -155,6 +172,10 @@ class PipelineConfig(_Versioned):
                     raise ValueError(f"claim '{claim.statement}': scenario '{sc}' is not among scenarios")
             if claim.design is not None and claim.design not in self.designs:
                 raise ValueError(f"claim '{claim.statement}': design '{claim.design}' is not among designs")
+        for table in self.ablations:
+            for row in table.rows:
+                if row.scenario not in self.scenarios:
+                    raise ValueError(f"ablation '{table.title}': scenario '{row.scenario}' is not among scenarios")
         for goal in self.required_goals:
             design = goal.rsplit("/", 1)[0]
             if design not in self.designs:

@@ -219,7 +219,8 @@ def _identification_value(files: RunFiles, claim: dict) -> float | None:
     ident = files.identified()
     if claim["quantity"] == "identified_tau_m_s":
         return ident["tau_m_s"]
-    return min(ident["fit_percent"].values())
+    # the paper validates A(s) on angular accelerations: the worst of the three axes (the a_z fit is the thrust's)
+    return min(v for k, v in ident["fit_percent"].items() if k in ("p_dot", "q_dot", "r_dot"))
 
 
 RATIO_QUANTITIES = {"rise_time_ratio": "ratio", "bandwidth_ratio": "ratio"}

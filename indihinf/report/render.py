@@ -98,6 +98,9 @@ def _design_section(files: RunFiles, design: str) -> Section:
     table = Table(["controller", "structure", "order", "stacked gamma", *GOALS, "GM (dB)", "PM (deg)", "disk margin",
                    "omega_B (rad/s)", "sampled loop stable"], rows)
     inner = f", attitude loop `{doc['inner_controller']}` closed inside" if doc.get("inner_controller") else ""
+    plant = (doc.get("config") or {}).get("plant") or {}
+    if plant.get("identified") and plant.get("tau_m_s"):
+        inner += f", tau_m = {plant['tau_m_s']:.5g} s from this run's identification"
     text = (f"Loop `{doc['loop']}`, design plant order {doc.get('design_plant_order')}{inner}. Goal values are "
             f"the H-infinity norms of eq. (5), recomputed from each returned controller (<= 1 meets the template).")
     paper_figure = {"attitude": "Fig. 6", "position": "Fig. 9"}.get(doc["loop"], "")
@@ -148,6 +151,42 @@ def _claims_summary(claims: list[Check]) -> str:
                if fixed else "") + ". Rise times are 10-90 % unless a row says 0-100 %.")
 
 
+def _setup_text(config: dict) -> str:
+    """The disturbance and the INDI options of a flown scenario, from its resolved config."""
+    steps = config.get("disturbances") or []
+    kinds = sorted({d["kind"] for d in steps})
+    units = {"force": "N", "torque": "N m", "attitude_input": "rad/s^2", "position_input": "m/s^2"}
+    amplitudes = [max(abs(v) for v in d["value"]) for d in steps]
+    text = (f"{'/'.join(kinds)} {min(amplitudes):.3g}-{max(amplitudes):.3g} {units.get(kinds[0], '')}"
+            if steps else "wind")
+    indi = config.get("indi") or {}
+    options = [f"{k} {indi[k]}" for k in ("thrust_estimate", "thrust_increment", "actuator_feedback") if k in indi]
+    return text + (f"; {', '.join(options)}" if options else "")
+
+
+def _ablation_section(files: RunFiles, table: dict) -> Section:
+    """One claim of the paper on variants of its scenario: each row a flight of this run."""
+    rows = []
+    for row in table["rows"]:
+        m = files.metrics(row["scenario"])
+        flown = m["controllers"]
+        c, ref = flown.get(row["controller"]), flown.get(row["reference"])
+        if c is None or ref is None:
+            raise InputError(f"ablation '{table['title']}': scenario {row['scenario']} has no controller "
+                             f"'{row['controller'] if c is None else row['reference']}'")
+        gain = 100 * (1 - c["peak_deviation"] / ref["peak_deviation"]) if ref["peak_deviation"] > 0 else None
+        rows.append([row["label"], f"`{row['scenario']}`", _setup_text(m.get("config") or {}), m["vehicle"],
+                     f"{_fmt(ref['peak_deviation'], 3)} {m['unit']}", f"{_fmt(c['peak_deviation'], 3)} {m['unit']}",
+                     _fmt(gain, 3), _fmt(max(ref["max_pitch_cmd_rad"], c["max_pitch_cmd_rad"]), 3),
+                     _fmt(max(ref["tilt_limit_s"], c["tilt_limit_s"]), 3)])
+    header = ["set-up", "scenario", "disturbance; INDI options", "vehicle", "peak deviation, reference",
+              "peak deviation, controller", "improvement (%)", "max pitch cmd (rad)", "time at the tilt clamp (s)"]
+    text = (f"The paper: {table['paper_value']}. Each row is a flight of this run, the controller against the "
+            f"reference ({table['rows'][0]['controller']} against {table['rows'][0]['reference']}, peak deviation "
+            f"over the disturbance windows)." + (f" {table['note']}" if table.get("note") else ""))
+    return Section(f"Ablation: {table['title']}", text, (Table(header, rows),))
+
+
 @dataclass(frozen=True)
 class Report:
     title: str
@@ -177,6 +216,7 @@ def build_report(out: Path) -> Report:
                         f"template they were designed for (the structured ones: their active goals; pd, whose "
                         f"gains come from [13], and full: all four).",
                         (Table(header, _check_rows(goals), verdict_column=4),))]
+    sections += [_ablation_section(files, t) for t in pipeline.get("ablations", [])]
     sections += [_design_section(files, d) for d in pipeline["designs"]]
     ident = _identification_section(files)
     if ident is not None:
