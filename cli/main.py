@@ -80,25 +80,26 @@ def simulate(
     g12_scale: float = typer.Option(None, min=0.01, help="override indi.model.G12_scale: the controller's G12 is "
                                                          "the truth times this (robustness to modelling error)"),
     tau_m_scale: float = typer.Option(None, min=0.01, help="override indi.model.tau_m_scale"),
+    force: bool = typer.Option(False, "--force", help="write into an --out that holds other files (they are "
+                                                      "kept) and replace an existing --log"),
 ) -> None:
     """Fly every controller of a scenario through the nonlinear 6-DoF quadrotor with INDI at 500 Hz.
 
-    Exit codes: 0 success, 2 bad input, 4 the simulation diverged or broke an invariant (nothing written).
+    Every output path is checked before flying; files simulate did not write are never removed. Exit codes:
+    0 success, 2 bad input, 4 the simulation diverged or broke an invariant (nothing written).
     """
     from indihinf.config import load_scenario_config
-    from indihinf.sim.output import check_log_request, write_simulation_outputs
-    from indihinf.sim.scenario import run_scenario
+    from indihinf.sim.output import check_outputs, write_simulation_outputs
+    from indihinf.sim.scenario import run_scenario, scenario_inputs
 
     try:
-        cfg = load_scenario_config(scenario)
-        if g12_scale is not None or tau_m_scale is not None:
-            model = cfg.indi.model.model_copy(update={k: v for k, v in (("G12_scale", g12_scale),
-                                                                         ("tau_m_scale", tau_m_scale)) if v})
-            cfg = cfg.model_copy(update={"indi": cfg.indi.model_copy(update={"model": model})})
-        if log is not None or log_controller is not None:
-            check_log_request(cfg, log_controller)
+        overrides = {k: v for k, v in (("G12_scale", g12_scale), ("tau_m_scale", tau_m_scale)) if v is not None}
+        cfg = load_scenario_config(scenario, {"indi": {"model": overrides}} if overrides else None)
+        check_outputs(cfg, scenario_inputs(cfg, scenario), out, log, log_controller, force=force)
+        if log is None and log_controller is not None:
+            raise InputError("--log-controller needs --log")
         result = run_scenario(cfg, scenario)
-        write_simulation_outputs(result, out, log=log, log_controller=log_controller)
+        write_simulation_outputs(result, out, log=log, log_controller=log_controller, force=force)
     except IndihinfError as exc:
         _fail(exc)
     metrics = result.metrics()

@@ -214,7 +214,7 @@ def test_log_requests_are_checked_before_flying(scenario, tmp_path):
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d.update(duraton_s=5.0), "unknown key 'duraton_s' (did you mean 'duration_s'?)"),
     (lambda d: d.update(controllers=["pd", "nope"]), "controllers: 'nope' is not a controller of"),
-    (lambda d: d["synth"].update(attitude="missing/synth.json"), "run 'indihinf synth'"),
+    (lambda d: d["synth"].update(attitude="missing/synth.json"), "write it with 'indihinf synth"),
     (lambda d: d.update(reference={"roll_rad": [[1.0, 0.1]]}), "reference.roll_rad: a schedule starts at time 0"),
     (lambda d: d.update(disturbances=[{"kind": "torque", "start_s": 2.0, "end_s": 1.0, "value": [0, 0, 0]}]),
      "end_s (1.0) must be after start_s (2.0)"),

@@ -86,14 +86,18 @@ class ModelErrorConfig(_Strict):
 
     G12_scale: Positive = Field(1.0, description="controller G12 (= G1 + G2) = truth at hover times this")
     tau_m_scale: Positive = Field(1.0, description="controller actuator time constant = truth times this")
-    mass_scale: Positive = Field(1.0, description="mass used by the guidance law, eq. (18)")
+    mass_scale: Positive = Field(1.0, description="controller mass = truth times this: the mass of eq. (18) and of "
+                                                  "the thrust effectiveness (the a_z row of G12 is thrust per "
+                                                  "command over this mass)")
     identified: str | None = Field(None, description="identified.yaml of `indihinf identify` (relative to the "
                                                      "scenario): INDI uses its G12, G2 and tau_m")
 
     @model_validator(mode="after")
     def _one_source(self) -> ModelErrorConfig:
-        if self.identified is not None and (self.G12_scale != 1.0 or self.tau_m_scale != 1.0):
-            raise ValueError("identified replaces G12_scale and tau_m_scale; leave them at 1")
+        if self.identified is not None and (self.G12_scale != 1.0 or self.tau_m_scale != 1.0
+                                            or self.mass_scale != 1.0):
+            raise ValueError("identified replaces G12_scale, tau_m_scale and mass_scale (its G12 is measured in "
+                             "accelerations); leave them at 1")
         return self
 
 
@@ -106,6 +110,13 @@ class IndiConfig(_Strict):
     use_G2: bool = True
     max_tilt_rad: Annotated[float, Field(gt=0, lt=math.pi / 2)] = 0.78
     model: ModelErrorConfig = ModelErrorConfig()
+
+    @model_validator(mode="after")
+    def _model_used(self) -> IndiConfig:
+        if self.actuator_feedback == "rpm" and self.model.tau_m_scale != 1.0:
+            raise ValueError("model.tau_m_scale has no effect with actuator_feedback: rpm (the rotor speeds are "
+                             "measured, not modelled); leave it at 1")
+        return self
 
 
 class SynthFiles(_Strict):

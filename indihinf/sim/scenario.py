@@ -118,6 +118,7 @@ class ScenarioResult:
     controller_model: dict
     wall_time_s: float
     notes: list[str] = field(default_factory=list)
+    inputs: tuple[Path, ...] = ()
 
     def metrics(self) -> dict:
         cfg = self.config
@@ -193,6 +194,17 @@ def _identified_model(path: Path, dt: float) -> tuple[Effectiveness, float]:
     return Effectiveness(G12 - G2, G2_ctrl), ident.tau_m_s
 
 
+def scenario_inputs(cfg: ScenarioConfig, path: Path) -> tuple[Path, ...]:
+    """Every file a flight of ``cfg`` reads (the scenario at ``path``, vehicle, synth files, identified model):
+    an output must never overwrite one of them."""
+    files = [Path(path), resolve_relative(path, cfg.vehicle), resolve_relative(path, cfg.synth.attitude)]
+    if cfg.synth.position is not None:
+        files.append(resolve_relative(path, cfg.synth.position))
+    if cfg.indi.model.identified is not None:
+        files.append(resolve_relative(path, cfg.indi.model.identified))
+    return tuple(files)
+
+
 def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tuple[Batch, VehicleConfig, dict]:
     """The kernel arrays for ``cfg`` (``path`` resolves its relative files)."""
     vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
@@ -218,7 +230,9 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     # INDI's model of the vehicle: the truth at hover with the configured errors (Sec. V-A)
     model = cfg.indi.model
     truth = hover_effectiveness(vehicle, dt)
-    believed = truth.scaled(model.G12_scale)
+    # a wrong mass reaches the motors through the believed thrust effectiveness (thrust per command / mass);
+    # in eqs. (18)-(19) alone it would cancel, as the thrust there comes from the measured specific force
+    believed = truth.scaled(model.G12_scale).thrust_scaled(1.0 / model.mass_scale)
     tau_ctrl = vehicle.motors.tau_m_s * model.tau_m_scale
     if model.identified is not None:
         believed, tau_ctrl = _identified_model(resolve_relative(path, model.identified), dt)
@@ -413,4 +427,4 @@ def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
             f.metrics["step_response"] = step
     return ScenarioResult(config=cfg, config_hash=config_hash(cfg), vehicle=vehicle, flights=flights,
                           windows=_windows(cfg), controller_model=controller_model,
-                          wall_time_s=time.perf_counter() - start)
+                          wall_time_s=time.perf_counter() - start, inputs=scenario_inputs(cfg, path))

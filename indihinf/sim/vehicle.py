@@ -31,6 +31,13 @@ class Effectiveness:
     def scaled(self, factor: float) -> Effectiveness:
         return Effectiveness(self.G1 * factor, self.G2 * factor)
 
+    def thrust_scaled(self, factor: float) -> Effectiveness:
+        """The a_z row (specific force per command: thrust per command over the mass) times ``factor``."""
+        G1, G2 = self.G1.copy(), self.G2.copy()
+        G1[3] *= factor
+        G2[3] *= factor
+        return Effectiveness(G1, G2)
+
 
 def hover_speed_rad_s(vehicle: VehicleConfig) -> float:
     return math.sqrt(vehicle.body.mass_kg * vehicle.gravity_m_s2 / (4 * vehicle.rotors.thrust_coefficient_n_s2))
