@@ -65,7 +65,7 @@ def _batch(duration_s: float):
     # shortened flights keep the scenario's waypoints and forces up to duration_s; the metrics cover all of it
     metrics = cfg.metrics.model_copy(update={"windows": [[0.0, duration_s]]})
     cfg = cfg.model_copy(update={"controllers": ["pd"], "duration_s": duration_s, "metrics": metrics})
-    return build_batch(cfg, SCENARIO)[0]
+    return build_batch(cfg, SCENARIO).batch
 
 
 def _times(fn, repeats: int) -> tuple[list[float], list[float]]:
@@ -171,7 +171,7 @@ def main() -> None:
     t_single_1 = statistics.median(runs_1)
     report["single"] = {
         "flight_s": SINGLE_S, "n_steps": single.n_steps, "dt_s": single.dt, "recording": True,
-        "record_every": int(single.iopt[K.I_REC_EVERY]), "first_call_s": first, "first_call": first_source,
+        "record_every": single.options.rec_every, "first_call_s": first, "first_call": first_source,
         "threads": numba.get_num_threads(), "wall_s_median": t_single, "wall_s_runs": runs, "repeats": args.repeats,
         "real_time_factor": SINGLE_S / t_single, "target_s": 1.0, "meets_target": t_single < 1.0,
         "us_per_step": 1e6 * t_single / single.n_steps,
@@ -185,7 +185,7 @@ def main() -> None:
           f"({SINGLE_S / t_single_1:.0f}x)")
 
     # 2. batches, 10 s, recording off
-    base = _batch(BATCH_S).with_options(I_REC_EVERY=0)
+    base = _batch(BATCH_S).with_options(rec_every=0)
     report["batch"] = {"flight_s": BATCH_S, "n_steps": base.n_steps, "recording": False,
                        "repeats": args.batch_repeats, "target_vehicle_steps_per_s_at_1000": 2e6, "sizes": {}}
     print(f"\nbatch, {BATCH_S:g} s ({base.n_steps} steps), recording off, {numba.get_num_threads()} threads "

@@ -68,9 +68,9 @@ def test_mass_scale_reaches_the_thrust_effectiveness(scenario):
         return lambda d: d.setdefault("indi", {}).update(model={"mass_scale": mass_scale})
 
     path = scenario("attitude-disturbance")
-    nominal = np.array(build_batch(load_scenario_config(path), path)[2]["G12"])
+    nominal = np.array(build_batch(load_scenario_config(path), path).controller_model["G12"])
     path = scenario("attitude-disturbance", edit(1.25))
-    heavy = build_batch(load_scenario_config(path), path)[2]
+    heavy = build_batch(load_scenario_config(path), path).controller_model
     np.testing.assert_allclose(np.array(heavy["G12"])[:3], nominal[:3], rtol=1e-15)
     np.testing.assert_allclose(np.array(heavy["G12"])[3], nominal[3] / 1.25, rtol=1e-15)
     assert heavy["mass_kg"] == pytest.approx(1.25 * 0.381, rel=1e-12)

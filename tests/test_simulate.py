@@ -101,7 +101,7 @@ def test_same_seed_same_flight_and_batch_size_does_not_matter(scenario):
     for name in a.flights:
         np.testing.assert_array_equal(a.flights[name].record, b.flights[name].record)
     # a flight is the same alone or in a batch of 7 (same code path, vehicles never interact)
-    batch, _, _ = build_batch(load_scenario_config(path), path)
+    batch = build_batch(load_scenario_config(path), path).batch
     met, rec = fly(batch.repeated(7))
     np.testing.assert_array_equal(rec[-1], a.flights[batch.names[-1]].record)
     other = _run(scenario("position-disturbance", lambda d: d.update(seed=1)))
@@ -167,7 +167,7 @@ def test_monte_carlo_repeats_draw_their_own_noise(scenario):
 
     path = scenario("attitude-disturbance", lambda d: d.update(controllers=["pd"], duration_s=3.0,
                                                              disturbances=d["disturbances"][:1]))
-    batch, _, _ = build_batch(load_scenario_config(path), path)
+    batch = build_batch(load_scenario_config(path), path).batch
     _, same = fly(batch.repeated(2))
     _, own = fly(batch.repeated(2, seed=5))
     np.testing.assert_array_equal(same[0], same[1])

@@ -21,6 +21,7 @@ it uncompiled, the baseline of the benchmark).
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -36,10 +37,7 @@ P_FILT = 29                               # 6 columns: ZOH H(s) phi00 phi01 phi1
 P_UMAX, P_MAX_TILT = 35, 36
 N_PAR = 37
 
-# ---- options shared by the batch: entries of ``iopt`` / ``fopt`` -----------------------------------------
-I_MODE, I_STEPS, I_SUBSTEPS, I_POS_EVERY, I_RPM_FEEDBACK, I_USE_G2, I_REC_EVERY, I_AXIS = 0, 1, 2, 3, 4, 5, 6, 7
 MODE_ATTITUDE, MODE_POSITION = 0, 1
-F_DT = 0
 
 # ---- controller loops: index of the first axis of K_* ----------------------------------------------------
 LOOP_ROLL, LOOP_PITCH, LOOP_YAW, LOOP_X, LOOP_Y, LOOP_Z = 0, 1, 2, 3, 4, 5
@@ -86,6 +84,34 @@ SIGN_X = (1.0, 1.0, -1.0, -1.0)
 SIGN_Y = (1.0, -1.0, -1.0, 1.0)
 SIGN_YAW = (1.0, -1.0, 1.0, -1.0)
 MOTOR_SX, MOTOR_SY, MOTOR_YAW = np.array(SIGN_X), np.array(SIGN_Y), np.array(SIGN_YAW)
+
+
+# ---- the kernel's inputs and outputs (named tuples: numba compiles their field access away) ---------------
+Fleet = namedtuple("Fleet", ("par", "G12inv", "G2", "K_A", "K_B", "K_C", "K_D", "K_n", "seeds"))
+Fleet.__doc__ = """Per vehicle (first axis): parameters ``par`` (columns P_*); INDI's model G12inv = (G1 + G2)^-1 of
+eq. (14) and G2 (V x 4 x 4; rows p_dot, q_dot, r_dot, a_z; columns motors; per command increment per sample);
+the discrete linear controllers of the six loops K_A, K_B, K_C, K_D (V x 6 x ...; loops LOOP_*) with their
+orders K_n; the noise seed."""
+Schedules = namedtuple("Schedules", ("ref", "window", "d_kind", "d_t0", "d_t1", "d_val",
+                                     "w_t0", "w_t1", "w_vel", "w_shape", "w_box", "w_edge"))
+Schedules.__doc__ = """Shared by the batch: the reference per control step (columns R_*); ``window`` marks the
+steps inside a metric window; disturbances (kind D_*, start, end, value) and wind components (start, end,
+velocity, shape 0 step / 1 gust, region box [x0 x1 y0 y1 z0 z1], edge width)."""
+Options = namedtuple("Options", ("mode", "n_steps", "substeps", "pos_every", "rpm_feedback", "use_g2",
+                                 "rec_every", "axis", "dt"))
+Options.__doc__ = """Shared by the batch: MODE_*, control steps, RK4 steps per step, control steps per position
+sample, 1 for rotor-speed feedback (else the actuator model), 1 to use G2, control steps per recorded row (0:
+no recording), the metric axis (AXIS_*), the control period (s)."""
+Outputs = namedtuple("Outputs", ("met", "rec"))
+Outputs.__doc__ = """Filled by the kernel: online metrics (V x N_MET, columns M_*) and the record (V x rows x
+N_CH, channels CHANNELS)."""
+
+
+def make_options(*, mode: int, n_steps: int, substeps: int, pos_every: int, rpm_feedback: bool, use_g2: bool,
+                 rec_every: int, axis: int, dt: float) -> Options:
+    """Options with the types the compiled kernel is specialised for (a different type would recompile it)."""
+    return Options(int(mode), int(n_steps), int(substeps), int(pos_every), int(rpm_feedback), int(use_g2),
+                   int(rec_every), int(axis), float(dt))
 
 
 # ---- random numbers: splitmix64 + a quantile table, one stream per vehicle ----------------------------------
@@ -177,8 +203,9 @@ def _smooth_box(value, lo, hi, edge):
 
 
 @njit(cache=True)
-def _wind(t, pos, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, out):
+def _wind(t, pos, sch, out):
     """Wind velocity (world, m/s) at time t and position pos: the sum of the configured components."""
+    w_t0, w_t1, w_vel, w_shape, w_box, w_edge = sch.w_t0, sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge
     out[0] = out[1] = out[2] = 0.0
     for j in range(w_t0.size):
         if t < w_t0[j] or t >= w_t1[j]:
@@ -193,7 +220,9 @@ def _wind(t, pos, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, out):
 
 
 @njit(cache=True, inline="always")
-def _disturbance(t, kind, d_kind, d_t0, d_t1, d_val, out):
+def _disturbance(t, kind, sch, out):
+    """Sum of the disturbances of ``kind`` active at t."""
+    d_kind, d_t0, d_t1, d_val = sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val
     out[0] = out[1] = out[2] = 0.0
     for j in range(d_kind.size):
         if d_kind[j] == kind and d_t0[j] <= t < d_t1[j]:
@@ -251,14 +280,14 @@ def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, acc):
 
 
 @njit(cache=True)
-def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, work):
+def _rk4(s, t, h, w_cmd, p, sch, work):
     """One RK4 step of length h; ``work`` holds scratch rows. Force and torque disturbances are taken at the
     middle of the step (they are steps: exact unless an edge falls inside it); the wind at every stage."""
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     f_d, tau_d, wind, acc = work[5, :3], work[5, 3:6], work[5, 6:9], work[5, 9:12]
     wind[:] = 0.0
-    _disturbance(t + h / 2, D_FORCE, d_kind, d_t0, d_t1, d_val, f_d)
-    _disturbance(t + h / 2, D_TORQUE, d_kind, d_t0, d_t1, d_val, tau_d)
+    _disturbance(t + h / 2, D_FORCE, sch, f_d)
+    _disturbance(t + h / 2, D_TORQUE, sch, tau_d)
     for stage in range(4):
         # stage state without temporaries (an allocation per stage would cost more than the derivative)
         if stage == 0:
@@ -281,8 +310,8 @@ def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shap
             for i in range(17):
                 tmp[i] = s[i] + h * k3[i]
             kk = k4
-        if w_t0.size:
-            _wind(ts, tmp[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
+        if sch.w_t0.size:
+            _wind(ts, tmp[0:3], sch, wind)
         _derivative(tmp, w_cmd, f_d, tau_d, wind, p, kk, acc)
     for i in range(17):
         s[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
@@ -316,266 +345,341 @@ def _linear_controller(A, B, C, D, n, x, e, rate, xn):
     return nu
 
 
-@njit(parallel=True, cache=True)
-def simulate_batch(par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds, normals, ref, iopt, fopt,
-                   d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, window, met, rec):
-    """Fly every vehicle of the batch through the same schedules; fills ``met`` and ``rec`` in place.
+# ---- one vehicle's flight, step by step ---------------------------------------------------------------------
+# The controller's memory of one vehicle: filters H(s) in states (y, y_dot), linear controller states, the
+# actuator estimate and the last commands; sensor readings and scratch of the current step.
+Memory = namedtuple("Memory", (
+    "s", "work", "rng", "f_gyro", "f_act", "f_acc", "f_att", "f_fz", "u_act", "u_cmd", "du_prev", "xK", "xn",
+    "incr", "pos_m", "vel_m", "gyro", "acc_b", "q_est", "qc", "eul", "eul_c", "e_att", "nu_att", "nu_pos", "T_c",
+    "dvec", "wind", "acc_w", "R", "R_est"))
 
-    The controller's model: G12inv (V x 4 x 4) = (G1 + G2)^-1 of eq. (14) and G2 (V x 4 x 4; rows p_dot,
-    q_dot, r_dot, a_z; columns motors; per command increment per sample).
-    ``normals`` is NORMAL_TABLE. K_* hold the discrete linear controllers of the six loops (roll, pitch,
-    yaw, x, y, z). ``window`` marks the control steps inside a disturbance window (metrics).
-    """
-    n_veh = par.shape[0]
-    mode, n_steps, substeps = iopt[I_MODE], iopt[I_STEPS], iopt[I_SUBSTEPS]
-    pos_every, rpm_feedback, use_g2 = iopt[I_POS_EVERY], iopt[I_RPM_FEEDBACK], iopt[I_USE_G2]
-    rec_every, axis = iopt[I_REC_EVERY], iopt[I_AXIS]
-    dt = fopt[F_DT]
-    h = dt / substeps
-    for v in prange(n_veh):
-        p = par[v]
-        m, g, umax = p[P_MASS], p[P_G], p[P_UMAX]
-        wmin, wmax = p[P_WMIN], p[P_WMAX]
-        rng = np.zeros(1, dtype=np.uint64)
-        rng[0] = seeds[v]
-        work = np.zeros((6, 17))
-        s = np.zeros(17)
-        # hover trim: level, at the first reference position, rotors at the speed that carries the weight
-        w_hover = math.sqrt(m * g / (4 * p[P_KT]))
-        u_hover = (w_hover - wmin) / (wmax - wmin) * umax
-        s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
-        _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
-                         ref[0, R_YAW], s[6:10])
-        for i in range(4):
-            s[13 + i] = w_hover
-        # controller state, started at the trim so that the filters have no start-up transient
-        f_gyro = np.zeros((3, 2))
-        f_act = np.zeros((4, 2))
-        f_acc = np.zeros((3, 2))       # world acceleration
-        f_att = np.zeros((3, 2))       # Euler angles
-        f_fz = np.zeros(2)             # body-z specific force
-        f_fz[0] = -g
+
+@njit(cache=True)
+def _trim(p, ref, opt, n_ctrl, seed):
+    """Memory at the hover trim: level, at the first reference position, rotors at the speed that carries the
+    weight; the filters start at the trim so that they have no start-up transient."""
+    mode = opt.mode
+    m, g, umax = p[P_MASS], p[P_G], p[P_UMAX]
+    wmin, wmax = p[P_WMIN], p[P_WMAX]
+    rng = np.zeros(1, dtype=np.uint64)
+    rng[0] = seed
+    s = np.zeros(17)
+    w_hover = math.sqrt(m * g / (4 * p[P_KT]))
+    u_hover = (w_hover - wmin) / (wmax - wmin) * umax
+    s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
+    _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
+                     ref[0, R_YAW], s[6:10])
+    for i in range(4):
+        s[13 + i] = w_hover
+    f_att = np.zeros((3, 2))       # Euler angles
+    for a in range(3):
+        f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
+    f_fz = np.zeros(2)             # body-z specific force
+    f_fz[0] = -g
+    f_act = np.zeros((4, 2))
+    for i in range(4):
+        f_act[i, 0] = u_hover
+    return Memory(s=s, work=np.zeros((6, 17)), rng=rng, f_gyro=np.zeros((3, 2)), f_act=f_act,
+                  f_acc=np.zeros((3, 2)), f_att=f_att, f_fz=f_fz, u_act=np.full(4, u_hover),
+                  u_cmd=np.full(4, u_hover), du_prev=np.zeros(4), xK=np.zeros((6, n_ctrl)), xn=np.zeros(n_ctrl),
+                  incr=np.zeros(4), pos_m=s[0:3].copy(), vel_m=s[3:6].copy(), gyro=np.zeros(3), acc_b=np.zeros(3),
+                  q_est=np.zeros(4), qc=np.zeros(4), eul=np.zeros(3), eul_c=np.zeros(3), e_att=np.zeros(3),
+                  nu_att=np.zeros(3), nu_pos=np.zeros(3), T_c=np.zeros(3), dvec=np.zeros(3), wind=np.zeros(3),
+                  acc_w=np.zeros(3), R=np.zeros((3, 3)), R_est=np.zeros((3, 3)))
+
+
+@njit(cache=True)
+def _motor_speeds(p, u_cmd, w_cmd):
+    """Commanded rotor speeds of the commands (linear map)."""
+    wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
+    for i in range(4):
+        w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
+
+
+@njit(cache=True)
+def _sense(k, t, p, sch, opt, normals, mem):
+    """Sensors at t_k: gyro and accelerometer (with bias and noise), position and velocity every pos_every
+    steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)."""
+    s, work, rng, g = mem.s, mem.work, mem.rng, p[P_G]
+    _disturbance(t, D_FORCE, sch, work[5, :3])
+    _disturbance(t, D_TORQUE, sch, work[5, 3:6])
+    _wind(t, s[0:3], sch, mem.wind)
+    w_cmd = work[5, 12:16]
+    _motor_speeds(p, mem.u_cmd, w_cmd)
+    _derivative(s, w_cmd, work[5, :3], work[5, 3:6], mem.wind, p, work[4], mem.acc_w)
+    R, acc_w = mem.R, mem.acc_w
+    _rotation(s[6:10], R)
+    for a in range(3):
+        mem.gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _normal(rng, normals)
+        sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
+        mem.acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _normal(rng, normals)
+    if k % opt.pos_every == 0:
         for a in range(3):
-            f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
-        u_act = np.full(4, u_hover)
-        for i in range(4):
-            f_act[i, 0] = u_hover
-        u_cmd = np.full(4, u_hover)
-        du_prev = np.zeros(4)
-        xK = np.zeros((6, K_A.shape[2]))
-        xn = np.zeros(K_A.shape[2])
-        incr = np.zeros(4)
-        pos_m = s[0:3].copy()
-        vel_m = s[3:6].copy()
-        gyro = np.zeros(3)
-        acc_b = np.zeros(3)
-        q_est = np.zeros(4)
-        qc = np.zeros(4)
-        eul = np.zeros(3)
-        eul_c = np.zeros(3)
-        e_att = np.zeros(3)
-        nu_att = np.zeros(3)
-        nu_pos = np.zeros(3)
-        T_c = np.zeros(3)
-        dvec = np.zeros(3)
-        wind = np.zeros(3)
-        acc_w = np.zeros(3)
-        R = np.zeros((3, 3))
-        R_est = np.zeros((3, 3))
-        met[v, M_MIN_ROTOR] = np.inf
-        met[v, M_MAX_TILT] = -1.0
-        met[v, M_MAX_ROTOR] = 0.0
-        met[v, M_DIVERGED_STEP] = -1.0
-        for k in range(n_steps):
-            t = k * dt
-            # ---- sensors at t_k -------------------------------------------------------------------
-            _disturbance(t, D_FORCE, d_kind, d_t0, d_t1, d_val, work[5, :3])
-            _disturbance(t, D_TORQUE, d_kind, d_t0, d_t1, d_val, work[5, 3:6])
-            _wind(t, s[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
-            w_cmd = work[5, 12:16]
+            mem.pos_m[a] = s[a] + p[P_SIG_POS] * _normal(rng, normals)
+            mem.vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _normal(rng, normals)
+    _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, normals), p[P_SIG_ATT] * _normal(rng, normals),
+             p[P_SIG_ATT] * _normal(rng, normals), mem.q_est)
+    _euler(mem.q_est, mem.eul)
+    _rotation(mem.q_est, mem.R_est)
+
+
+@njit(cache=True)
+def _filter_measurements(p, opt, normals, mem):
+    """The filters H(s), eq. (15): the same filter on every signal the INDI laws increment."""
+    g, R_est, acc_b, f_att = p[P_G], mem.R_est, mem.acc_b, mem.f_att
+    for a in range(3):
+        _filter_step(p, mem.f_gyro[a], mem.gyro[a])
+        aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
+        _filter_step(p, mem.f_acc[a], aw)
+        # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
+        # filtered heading (and b_zf of eq. 17) through zero
+        ang = mem.eul[a]
+        if a == 2:
+            turn = ang - f_att[2, 0]
+            ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
+        _filter_step(p, f_att[a], ang)
+    _filter_step(p, mem.f_fz, acc_b[2])
+    s, u_act = mem.s, mem.u_act
+    wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
+    for i in range(4):
+        if opt.rpm_feedback == 1:
+            w_meas = s[13 + i] + p[P_SIG_RPM] * _normal(mem.rng, normals)
+            u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
+        _filter_step(p, mem.f_act[i], u_act[i])
+
+
+@njit(cache=True)
+def _loop(fleet, v, loop, mem, e, rate):
+    return _linear_controller(fleet.K_A[v, loop], fleet.K_B[v, loop], fleet.K_C[v, loop], fleet.K_D[v, loop],
+                              fleet.K_n[v, loop], mem.xK[loop], e, rate, mem.xn)
+
+
+@njit(cache=True)
+def _guidance(v, t, r, p, fleet, sch, opt, mem):
+    """Virtual accelerations of the position (or vertical) controllers and guidance INDI, eqs. (16)-(20): the
+    commanded attitude (in ``eul_c``); returns the commanded thrust, the filtered thrust and whether the tilt
+    limit acted."""
+    nu_pos, pos_m, vel_m, f_att, f_acc, T_c, eul_c = mem.nu_pos, mem.pos_m, mem.vel_m, mem.f_att, mem.f_acc, \
+        mem.T_c, mem.eul_c
+    g = p[P_G]
+    if opt.mode == MODE_POSITION:
+        for a in range(3):
+            nu_pos[a] = _loop(fleet, v, LOOP_X + a, mem, r[R_X + a] - pos_m[a], vel_m[a])
+    else:
+        nu_pos[0] = nu_pos[1] = 0.0
+        nu_pos[2] = _loop(fleet, v, LOOP_Z, mem, r[R_Z] - pos_m[2], vel_m[2])
+    _disturbance(t, D_POS_INPUT, sch, mem.dvec)
+    for a in range(3):
+        nu_pos[a] += mem.dvec[a]
+    # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
+    # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
+    # model and is in sync with a_f by construction
+    sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
+    sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
+    sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
+    f_Bf = -p[P_CTRL_MASS] * mem.f_fz[0]
+    bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
+    bzf1 = cph * sps * sth - cps * sph
+    bzf2 = cph * cth
+    mc = p[P_CTRL_MASS]
+    T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
+    T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
+    T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
+    psi_c = r[R_YAW]
+    limited = False
+    if opt.mode == MODE_POSITION:
+        # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
+        up = max(-T_c[2], 1e-3 * mc * g)
+        horiz = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2)
+        lim = up * math.tan(p[P_MAX_TILT])
+        if horiz > lim:
+            T_c[0] *= lim / horiz
+            T_c[1] *= lim / horiz
+            limited = True
+        T_c[2] = -up
+        thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
+        bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
+        spc, cpc = math.sin(psi_c), math.cos(psi_c)
+        eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
+        eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
+    else:
+        eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
+        thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))
+    eul_c[2] = psi_c
+    return thrust_c, f_Bf, limited
+
+
+@njit(cache=True)
+def _attitude_loop(v, t, fleet, sch, mem):
+    """Linear controllers on the attitude error and the gyro: the virtual angular accelerations ``nu_att``."""
+    _quat_from_euler(mem.eul_c[0], mem.eul_c[1], mem.eul_c[2], mem.qc)
+    _attitude_error(mem.q_est, mem.qc, mem.e_att)
+    _disturbance(t, D_ATT_INPUT, sch, mem.dvec)
+    for a in range(3):
+        mem.nu_att[a] = _loop(fleet, v, LOOP_ROLL + a, mem, mem.e_att[a], mem.gyro[a]) + mem.dvec[a]
+
+
+@njit(cache=True)
+def _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem):
+    """Stabilisation INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
+    incr, f_act, u_cmd, u_act, du_prev = mem.incr, mem.f_act, mem.u_cmd, mem.u_act, mem.du_prev
+    umax, mc = p[P_UMAX], p[P_CTRL_MASS]
+    for a in range(3):
+        incr[a] = mem.nu_att[a] - mem.f_gyro[a, 1]
+    # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
+    # could never ask for less thrust)
+    incr[3] = -(thrust_c - f_Bf) / mc
+    if opt.use_g2 == 1:
+        for row in range(4):
+            acc2 = 0.0
             for i in range(4):
-                w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
-            _derivative(s, w_cmd, work[5, :3], work[5, 3:6], wind, p, work[4], acc_w)
-            _rotation(s[6:10], R)
-            for a in range(3):
-                gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _normal(rng, normals)
-                sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
-                acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _normal(rng, normals)
-            if k % pos_every == 0:
-                for a in range(3):
-                    pos_m[a] = s[a] + p[P_SIG_POS] * _normal(rng, normals)
-                    vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _normal(rng, normals)
-            # attitude estimate: the truth rotated by a small random error (an ideal AHRS with noise)
-            _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, normals), p[P_SIG_ATT] * _normal(rng, normals),
-                     p[P_SIG_ATT] * _normal(rng, normals), q_est)
-            _euler(q_est, eul)
-            _rotation(q_est, R_est)
-            # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment -----
-            for a in range(3):
-                _filter_step(p, f_gyro[a], gyro[a])
-                aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
-                _filter_step(p, f_acc[a], aw)
-                # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
-                # filtered heading (and b_zf of eq. 17) through zero
-                ang = eul[a]
-                if a == 2:
-                    turn = ang - f_att[2, 0]
-                    ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
-                _filter_step(p, f_att[a], ang)
-            _filter_step(p, f_fz, acc_b[2])
-            for i in range(4):
-                if rpm_feedback == 1:
-                    w_meas = s[13 + i] + p[P_SIG_RPM] * _normal(rng, normals)
-                    u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
-                _filter_step(p, f_act[i], u_act[i])
-            # ---- guidance: virtual accelerations and INDI, eqs. (16)-(20) ---------------------------
-            r = ref[k]
-            if mode == MODE_POSITION:
-                for a in range(3):
-                    loop = LOOP_X + a
-                    nu_pos[a] = _linear_controller(K_A[v, loop], K_B[v, loop], K_C[v, loop], K_D[v, loop],
-                                                   K_n[v, loop], xK[loop], r[R_X + a] - pos_m[a], vel_m[a], xn)
-            else:
-                nu_pos[0] = nu_pos[1] = 0.0
-                nu_pos[2] = _linear_controller(K_A[v, LOOP_Z], K_B[v, LOOP_Z], K_C[v, LOOP_Z], K_D[v, LOOP_Z],
-                                               K_n[v, LOOP_Z], xK[LOOP_Z], r[R_Z] - pos_m[2], vel_m[2], xn)
-            _disturbance(t, D_POS_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
-            for a in range(3):
-                nu_pos[a] += dvec[a]
-            # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
-            # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
-            # model and is in sync with a_f by construction
-            sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
-            sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
-            sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
-            f_Bf = -p[P_CTRL_MASS] * f_fz[0]
-            bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
-            bzf1 = cph * sps * sth - cps * sph
-            bzf2 = cph * cth
-            mc = p[P_CTRL_MASS]
-            T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
-            T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
-            T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
-            psi_c = r[R_YAW]
-            if mode == MODE_POSITION:
-                # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
-                up = max(-T_c[2], 1e-3 * mc * g)
-                horiz = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2)
-                lim = up * math.tan(p[P_MAX_TILT])
-                if horiz > lim:
-                    T_c[0] *= lim / horiz
-                    T_c[1] *= lim / horiz
-                    met[v, M_TILT_LIMIT_STEPS] += 1
-                T_c[2] = -up
-                thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
-                bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
-                spc, cpc = math.sin(psi_c), math.cos(psi_c)
-                eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
-                eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
-            else:
-                eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
-                thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))
-            eul_c[2] = psi_c
-            # ---- attitude loop: linear controllers on the attitude error and the gyro ------------------
-            _quat_from_euler(eul_c[0], eul_c[1], eul_c[2], qc)
-            _attitude_error(q_est, qc, e_att)
-            _disturbance(t, D_ATT_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
-            for a in range(3):
-                loop = LOOP_ROLL + a
-                nu_att[a] = _linear_controller(K_A[v, loop], K_B[v, loop], K_C[v, loop], K_D[v, loop], K_n[v, loop],
-                                               xK[loop], e_att[a], gyro[a], xn) + dvec[a]
-            # ---- stabilisation INDI, eq. (14) --------------------------------------------------------
-            for a in range(3):
-                incr[a] = nu_att[a] - f_gyro[a, 1]
-            # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
-            # could never ask for less thrust)
-            incr[3] = -(thrust_c - f_Bf) / mc
-            if use_g2 == 1:
-                for row in range(4):
-                    acc2 = 0.0
-                    for i in range(4):
-                        acc2 += G2[v, row, i] * du_prev[i]
-                    incr[row] += acc2
-            saturated = False
-            for i in range(4):
-                du = 0.0
-                for row in range(4):
-                    du += G12inv[v, i, row] * incr[row]
-                u = f_act[i, 0] + du
-                if u <= 0.0 or u >= umax:
-                    saturated = True
-                u_cmd[i] = min(umax, max(0.0, u))
-                du_prev[i] = u_cmd[i] - f_act[i, 0]
-                if rpm_feedback == 0:
-                    u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
-            # ---- metrics at t_k ----------------------------------------------------------------------
-            if axis <= AXIS_YAW or rec_every > 0:
-                _euler(s[6:10], eul)
-            if axis == AXIS_CROSS_TRACK:
-                ax, ay = r[R_PREV], r[R_PREV + 1]
-                lx, ly = r[R_X] - ax, r[R_Y] - ay
-                ln = math.sqrt(lx * lx + ly * ly)
-                dev = abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
-            elif axis <= AXIS_YAW:
-                dev = eul[axis] - r[R_ROLL + axis]
-            else:
-                dev = s[axis - AXIS_X] - r[R_X + axis - AXIS_X]
-            if window[k]:
-                met[v, M_PEAK] = max(met[v, M_PEAK], abs(dev))
-                met[v, M_SUMSQ] += dev * dev
-                met[v, M_N] += 1
-            cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
-            met[v, M_MAX_TILT] = max(met[v, M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle below
-            met[v, M_MAX_PITCH_CMD] = max(met[v, M_MAX_PITCH_CMD], abs(eul_c[1]))
-            met[v, M_MAX_ROLL_CMD] = max(met[v, M_MAX_ROLL_CMD], abs(eul_c[0]))
-            if saturated:
-                met[v, M_SAT_STEPS] += 1
-            for i in range(4):
-                met[v, M_MIN_ROTOR] = min(met[v, M_MIN_ROTOR], s[13 + i])
-                met[v, M_MAX_ROTOR] = max(met[v, M_MAX_ROTOR], s[13 + i])
-            if rec_every > 0 and k % rec_every == 0:
-                j = k // rec_every
-                row = rec[v, j]
-                row[0] = t
-                row[1:7] = s[0:6]
-                row[7:10] = eul
-                row[10:13] = s[10:13]
-                row[13:17] = s[13:17]
-                row[17:21] = u_cmd
-                row[21:24] = eul_c
-                row[24] = thrust_c
-                row[25:28] = nu_att
-                row[28:31] = nu_pos
-                row[31], row[32], row[33] = r[R_X], r[R_Y], r[R_Z]
-                row[34], row[35], row[36] = r[R_ROLL], r[R_PITCH], r[R_YAW]
-                row[37:40] = wind
-                row[40:46] = work[5, :6]
-                row[46:49] = gyro
-                row[49:52] = acc_b
-                row[52] = dev
-            # ---- divergence: stop this vehicle and say when and which state --------------------------
-            code = 0
-            for i in range(16, -1, -1):
-                if not math.isfinite(s[i]):
-                    code = DIVERGED_NONFINITE
-                    met[v, M_DIVERGED_STATE] = i
-            if code == 0:
-                if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
-                    code = DIVERGED_RATE
-                elif cos_tilt < 0.0:
-                    code = DIVERGED_FLIPPED
-                else:
-                    err2 = (s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2
-                    if err2 > MAX_POSITION_ERROR_M ** 2:
-                        code = DIVERGED_POSITION
-            if code != 0:
-                met[v, M_DIVERGED_STEP] = k
-                met[v, M_DIVERGED_CODE] = code
-                break
-            # ---- truth from t_k to t_k+1, commands held ----------------------------------------------
-            for i in range(4):
-                w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
-            for sub in range(substeps):
-                _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
-                     w_edge, work)
-        met[v, M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[v, M_MAX_TILT])))
+                acc2 += fleet.G2[v, row, i] * du_prev[i]
+            incr[row] += acc2
+    saturated = False
+    for i in range(4):
+        du = 0.0
+        for row in range(4):
+            du += fleet.G12inv[v, i, row] * incr[row]
+        u = f_act[i, 0] + du
+        if u <= 0.0 or u >= umax:
+            saturated = True
+        u_cmd[i] = min(umax, max(0.0, u))
+        du_prev[i] = u_cmd[i] - f_act[i, 0]
+        if opt.rpm_feedback == 0:
+            u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
+    return saturated
+
+
+@njit(cache=True)
+def _deviation(r, opt, mem):
+    """The metric axis minus its reference at t_k (the truth's Euler angles are left in ``eul``)."""
+    s, eul, axis = mem.s, mem.eul, opt.axis
+    if axis <= AXIS_YAW or opt.rec_every > 0:
+        _euler(s[6:10], eul)
+    if axis == AXIS_CROSS_TRACK:
+        ax, ay = r[R_PREV], r[R_PREV + 1]
+        lx, ly = r[R_X] - ax, r[R_Y] - ay
+        ln = math.sqrt(lx * lx + ly * ly)
+        return abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
+    if axis <= AXIS_YAW:
+        return eul[axis] - r[R_ROLL + axis]
+    return s[axis - AXIS_X] - r[R_X + axis - AXIS_X]
+
+
+@njit(cache=True)
+def _update_metrics(met, in_window, dev, saturated, mem):
+    s, eul_c = mem.s, mem.eul_c
+    if in_window:
+        met[M_PEAK] = max(met[M_PEAK], abs(dev))
+        met[M_SUMSQ] += dev * dev
+        met[M_N] += 1
+    cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
+    met[M_MAX_TILT] = max(met[M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle at the end
+    met[M_MAX_PITCH_CMD] = max(met[M_MAX_PITCH_CMD], abs(eul_c[1]))
+    met[M_MAX_ROLL_CMD] = max(met[M_MAX_ROLL_CMD], abs(eul_c[0]))
+    if saturated:
+        met[M_SAT_STEPS] += 1
+    for i in range(4):
+        met[M_MIN_ROTOR] = min(met[M_MIN_ROTOR], s[13 + i])
+        met[M_MAX_ROTOR] = max(met[M_MAX_ROTOR], s[13 + i])
+
+
+@njit(cache=True)
+def _record(row, t, r, thrust_c, dev, mem):
+    """One row of the record (channels CHANNELS)."""
+    s = mem.s
+    row[0] = t
+    row[1:7] = s[0:6]
+    row[7:10] = mem.eul
+    row[10:13] = s[10:13]
+    row[13:17] = s[13:17]
+    row[17:21] = mem.u_cmd
+    row[21:24] = mem.eul_c
+    row[24] = thrust_c
+    row[25:28] = mem.nu_att
+    row[28:31] = mem.nu_pos
+    row[31], row[32], row[33] = r[R_X], r[R_Y], r[R_Z]
+    row[34], row[35], row[36] = r[R_ROLL], r[R_PITCH], r[R_YAW]
+    row[37:40] = mem.wind
+    row[40:46] = mem.work[5, :6]
+    row[46:49] = mem.gyro
+    row[49:52] = mem.acc_b
+    row[52] = dev
+
+
+@njit(cache=True)
+def _divergence(s, r, met):
+    """0, or the DIVERGED_* code of a state past its limit (a NaN also names its state in ``met``)."""
+    code = 0
+    for i in range(16, -1, -1):
+        if not math.isfinite(s[i]):
+            code = DIVERGED_NONFINITE
+            met[M_DIVERGED_STATE] = i
+    if code == 0:
+        if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
+            code = DIVERGED_RATE
+        elif 1 - 2 * (s[7] ** 2 + s[8] ** 2) < 0.0:
+            code = DIVERGED_FLIPPED
+        else:
+            err2 = (s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2
+            if err2 > MAX_POSITION_ERROR_M ** 2:
+                code = DIVERGED_POSITION
+    return code
+
+
+@njit(cache=True)
+def _fly(v, fleet, sch, opt, normals, met, rec):
+    """One vehicle's flight: sense, filter, guide, stabilise, measure, then integrate the truth to the next
+    step with the commands held."""
+    p = fleet.par[v]
+    mem = _trim(p, sch.ref, opt, fleet.K_A.shape[2], fleet.seeds[v])
+    met[M_MIN_ROTOR] = np.inf
+    met[M_MAX_TILT] = -1.0
+    met[M_MAX_ROTOR] = 0.0
+    met[M_DIVERGED_STEP] = -1.0
+    h = opt.dt / opt.substeps
+    for k in range(opt.n_steps):
+        t = k * opt.dt
+        r = sch.ref[k]
+        _sense(k, t, p, sch, opt, normals, mem)
+        _filter_measurements(p, opt, normals, mem)
+        thrust_c, f_Bf, limited = _guidance(v, t, r, p, fleet, sch, opt, mem)
+        if limited:
+            met[M_TILT_LIMIT_STEPS] += 1
+        _attitude_loop(v, t, fleet, sch, mem)
+        saturated = _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem)
+        dev = _deviation(r, opt, mem)
+        _update_metrics(met, sch.window[k], dev, saturated, mem)
+        if opt.rec_every > 0 and k % opt.rec_every == 0:
+            _record(rec[k // opt.rec_every], t, r, thrust_c, dev, mem)
+        code = _divergence(mem.s, r, met)
+        if code != 0:
+            met[M_DIVERGED_STEP] = k
+            met[M_DIVERGED_CODE] = code
+            break
+        w_cmd = mem.work[5, 12:16]
+        _motor_speeds(p, mem.u_cmd, w_cmd)
+        for sub in range(opt.substeps):
+            _rk4(mem.s, t + sub * h, h, w_cmd, p, sch, mem.work)
+    met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))
+
+
+@njit(parallel=True, cache=True)
+def simulate_batch(fleet, schedules, options, normals, out):
+    """Fly every vehicle of ``fleet`` through the same ``schedules``; fills ``out`` (an Outputs) in place.
+
+    Parameters
+    ----------
+    fleet : Fleet
+        One row per vehicle.
+    schedules : Schedules
+        References, disturbances, wind and metric windows, shared by the batch.
+    options : Options
+        From ``make_options``.
+    normals : ndarray
+        NORMAL_TABLE (quantiles of the standard normal).
+    out : Outputs
+        ``met`` (V x N_MET) zeroed, ``rec`` (V x rows x N_CH).
+    """
+    for v in prange(fleet.par.shape[0]):
+        _fly(v, fleet, schedules, options, normals, out.met[v], out.rec[v])

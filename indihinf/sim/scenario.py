@@ -51,49 +51,45 @@ class FlownController:
 
 @dataclass(frozen=True)
 class Batch:
-    """Everything the kernel needs: one row per vehicle, schedules shared."""
+    """Everything the kernel needs: one row per vehicle (``fleet``), schedules and options shared."""
 
     names: tuple[str, ...]
-    par: np.ndarray
-    G12inv: np.ndarray
-    G2: np.ndarray
-    K_A: np.ndarray
-    K_B: np.ndarray
-    K_C: np.ndarray
-    K_D: np.ndarray
-    K_n: np.ndarray
-    seeds: np.ndarray
-    ref: np.ndarray
-    iopt: np.ndarray
-    fopt: np.ndarray
-    disturbances: tuple[np.ndarray, ...]
-    wind: tuple[np.ndarray, ...]
-    window: np.ndarray
+    fleet: K.Fleet
+    schedules: K.Schedules
+    options: K.Options
 
     @property
     def dt(self) -> float:
-        return float(self.fopt[K.F_DT])
+        return self.options.dt
 
     @property
     def n_steps(self) -> int:
-        return int(self.iopt[K.I_STEPS])
+        return self.options.n_steps
 
     def with_options(self, **changes) -> Batch:
-        """A copy with some kernel options changed (e.g. ``I_REC_EVERY=0`` for a metrics-only sweep)."""
-        iopt = self.iopt.copy()
-        for key, value in changes.items():
-            iopt[getattr(K, key)] = value
-        return replace(self, iopt=iopt)
+        """A copy with some kernel options changed (e.g. ``rec_every=0`` for a metrics-only sweep)."""
+        return replace(self, options=K.make_options(**{**self.options._asdict(), **changes}))
+
+    def with_schedules(self, **changes) -> Batch:
+        return replace(self, schedules=self.schedules._replace(**changes))
 
     def repeated(self, n: int, seed: int | None = None) -> Batch:
         """The same vehicles n times over (n x len(names) vehicles). With ``seed``, every repeat draws its own
         noise (Monte Carlo); without, the repeats are identical flights (benchmarks)."""
-        rep = {k: np.concatenate([getattr(self, k)] * n) for k in
-               ("par", "G12inv", "G2", "K_A", "K_B", "K_C", "K_D", "K_n", "seeds")}
+        fleet = K.Fleet(*(np.concatenate([a] * n) for a in self.fleet))
         if seed is not None:
             per_repeat = np.random.default_rng(seed).integers(0, 2 ** 63, size=n, dtype=np.uint64)
-            rep["seeds"] = np.repeat(per_repeat, len(self.names))
-        return replace(self, **rep, names=self.names * n)
+            fleet = fleet._replace(seeds=np.repeat(per_repeat, len(self.names)))
+        return replace(self, fleet=fleet, names=self.names * n)
+
+
+@dataclass(frozen=True)
+class BuiltBatch:
+    """``build_batch``'s result: the kernel's batch, the vehicle it flies and what INDI believes of it."""
+
+    batch: Batch
+    vehicle: VehicleConfig
+    controller_model: dict
 
 
 @dataclass(frozen=True)
@@ -205,8 +201,22 @@ def scenario_inputs(cfg: ScenarioConfig, path: Path) -> tuple[Path, ...]:
     return tuple(files)
 
 
-def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tuple[Batch, VehicleConfig, dict]:
-    """The kernel arrays for ``cfg`` (``path`` resolves its relative files)."""
+def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> BuiltBatch:
+    """The kernel's inputs for ``cfg``.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The scenario.
+    path : Path
+        Its file (resolves the relative files it names).
+    record : bool
+        Record the channels at ``record_rate_hz`` (else metrics only).
+
+    Returns
+    -------
+    BuiltBatch
+    """
     vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
     dt = 1.0 / cfg.indi.rate_hz
     n_steps = int(round(cfg.duration_s / dt))
@@ -275,22 +285,23 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     ref[:, K.R_PREV:K.R_PREV + 3] = _previous_waypoint(ref[:, K.R_X:K.R_X + 3])
 
     dist = cfg.disturbances
-    disturbances = (np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
-                    np.array([d.start_s for d in dist], dtype=float),
-                    np.array([d.end_s if d.end_s is not None else np.inf for d in dist], dtype=float),
-                    np.array([d.value for d in dist], dtype=float).reshape(len(dist), 3))
     box = np.tile([-np.inf, np.inf], (len(cfg.wind), 3))
     for j, w in enumerate(cfg.wind):
         if w.region is not None:
             for a, lim in enumerate((w.region.x_m, w.region.y_m, w.region.z_m)):
                 if lim is not None:
                     box[j, 2 * a:2 * a + 2] = sorted(lim)
-    wind = (np.array([w.start_s for w in cfg.wind], dtype=float),
-            np.array([w.end_s if w.end_s is not None else np.inf for w in cfg.wind], dtype=float),
-            np.array([w.velocity_m_s for w in cfg.wind], dtype=float).reshape(len(cfg.wind), 3),
-            np.array([1 if w.shape == "gust" else 0 for w in cfg.wind], dtype=np.int64),
-            box.reshape(len(cfg.wind), 6),
-            np.array([w.region.edge_m if w.region else 0.0 for w in cfg.wind], dtype=float))
+    schedule_arrays = dict(
+        d_kind=np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
+        d_t0=np.array([d.start_s for d in dist], dtype=float),
+        d_t1=np.array([d.end_s if d.end_s is not None else np.inf for d in dist], dtype=float),
+        d_val=np.array([d.value for d in dist], dtype=float).reshape(len(dist), 3),
+        w_t0=np.array([w.start_s for w in cfg.wind], dtype=float),
+        w_t1=np.array([w.end_s if w.end_s is not None else np.inf for w in cfg.wind], dtype=float),
+        w_vel=np.array([w.velocity_m_s for w in cfg.wind], dtype=float).reshape(len(cfg.wind), 3),
+        w_shape=np.array([1 if w.shape == "gust" else 0 for w in cfg.wind], dtype=np.int64),
+        w_box=box.reshape(len(cfg.wind), 6),
+        w_edge=np.array([w.region.edge_m if w.region else 0.0 for w in cfg.wind], dtype=float))
 
     t = np.arange(n_steps) * dt
     window = np.zeros(n_steps, dtype=np.bool_)
@@ -301,39 +312,33 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
                          "flight, or disturbances / wind whose windows are)")
 
     rec_every = max(1, int(round(cfg.indi.rate_hz / cfg.record_rate_hz))) if record else 0
-    iopt = np.zeros(8, dtype=np.int64)
-    iopt[K.I_MODE] = K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE
-    iopt[K.I_STEPS] = n_steps
-    iopt[K.I_SUBSTEPS] = cfg.substeps
-    iopt[K.I_POS_EVERY] = max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz)))
-    iopt[K.I_RPM_FEEDBACK] = int(cfg.indi.actuator_feedback == "rpm")
-    iopt[K.I_USE_G2] = int(cfg.indi.use_G2)
-    iopt[K.I_REC_EVERY] = rec_every
-    iopt[K.I_AXIS] = AXIS_CODE[cfg.metrics.axis]
-    fopt = np.array([dt])
+    options = K.make_options(
+        mode=K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE, n_steps=n_steps, substeps=cfg.substeps,
+        pos_every=max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz))),
+        rpm_feedback=cfg.indi.actuator_feedback == "rpm", use_g2=cfg.indi.use_G2, rec_every=rec_every,
+        axis=AXIS_CODE[cfg.metrics.axis], dt=dt)
 
     # identical conditions: every flight draws the same noise sequence
     seed = np.random.default_rng(cfg.seed).integers(0, 2 ** 63, dtype=np.uint64)
     G2 = believed.G2 if cfg.indi.use_G2 else np.zeros((4, 4))
-    batch = Batch(names=tuple(f.name for f in flown), par=np.tile(p, (V, 1)), G12inv=np.tile(G12inv, (V, 1, 1)),
-                  G2=np.tile(G2, (V, 1, 1)), K_A=K_A, K_B=K_B, K_C=K_C, K_D=K_D, K_n=K_n,
-                  seeds=np.full(V, seed, dtype=np.uint64), ref=ref, iopt=iopt, fopt=fopt,
-                  disturbances=disturbances, wind=wind, window=window)
-    return batch, vehicle, controller_model
+    fleet = K.Fleet(par=np.tile(p, (V, 1)), G12inv=np.tile(G12inv, (V, 1, 1)), G2=np.tile(G2, (V, 1, 1)),
+                    K_A=K_A, K_B=K_B, K_C=K_C, K_D=K_D, K_n=K_n, seeds=np.full(V, seed, dtype=np.uint64))
+    batch = Batch(names=tuple(f.name for f in flown), fleet=fleet,
+                  schedules=K.Schedules(ref=ref, window=window, **schedule_arrays), options=options)
+    return BuiltBatch(batch=batch, vehicle=vehicle, controller_model=controller_model)
 
 
 # ---- flying ---------------------------------------------------------------------------------------------
 
-def fly(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
-    """Run the kernel; returns the online metrics (V x N_MET) and the record (V x samples x N_CH)."""
-    rec_every = int(batch.iopt[K.I_REC_EVERY])
+def fly(batch: Batch) -> K.Outputs:
+    """Run the kernel: the online metrics (V x N_MET, columns ``kernel.M_*``) and the record (V x samples x
+    N_CH, channels ``kernel.CHANNELS``; no samples without recording)."""
+    rec_every = batch.options.rec_every
     n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
-    met = np.zeros((len(batch.names), K.N_MET))
-    rec = np.full((len(batch.names), n_rec, K.N_CH), np.nan)
-    K.simulate_batch(batch.par, batch.G12inv, batch.G2, batch.K_A, batch.K_B, batch.K_C, batch.K_D, batch.K_n,
-                     batch.seeds, K.NORMAL_TABLE, batch.ref, batch.iopt, batch.fopt, *batch.disturbances, *batch.wind,
-                     batch.window, met, rec)
-    return met, rec
+    out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
+                    rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
+    K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
+    return out
 
 
 def divergence_message(batch: Batch, met: np.ndarray, v: int) -> str | None:
@@ -385,18 +390,17 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
     """Self-check: with no input (no noise, disturbance, wind or reference change, level start) every flight
     holds its hover trim to 1e-6 m and 1e-6 rad."""
     n = int(round(duration_s / batch.dt))
-    par = batch.par.copy()
+    par = batch.fleet.par.copy()
     par[:, K.P_SIG_GYRO:K.P_SIG_RPM + 1] = 0.0
     par[:, K.P_BIAS_GYRO:K.P_BIAS_ACC + 3] = 0.0
-    ref = np.repeat(batch.ref[:1], n, axis=0)
+    ref = np.repeat(batch.schedules.ref[:1], n, axis=0)
     ref[:, K.R_ROLL] = ref[:, K.R_PITCH] = 0.0
     ref[:, K.R_PREV:] = ref[:, K.R_X:K.R_X + 3]
-    no_disturbance = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
-    no_wind = (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((0, 6)), np.zeros(0))
-    iopt = batch.iopt.copy()
-    iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 10
-    quiet = replace(batch, par=par, ref=ref, disturbances=no_disturbance, wind=no_wind,
-                    window=np.ones(n, dtype=np.bool_), iopt=iopt)
+    quiet = replace(batch.with_schedules(
+        ref=ref, window=np.ones(n, dtype=np.bool_), d_kind=np.zeros(0, dtype=np.int64), d_t0=np.zeros(0),
+        d_t1=np.zeros(0), d_val=np.zeros((0, 3)), w_t0=np.zeros(0), w_t1=np.zeros(0), w_vel=np.zeros((0, 3)),
+        w_shape=np.zeros(0, dtype=np.int64), w_box=np.zeros((0, 6)), w_edge=np.zeros(0)
+    ).with_options(n_steps=n, rec_every=10), fleet=batch.fleet._replace(par=par))
     met, rec = fly(quiet)
     names = [c for c, _ in K.CHANNELS]
     pos = rec[:, :, [names.index(c) for c in ("x", "y", "z")]]
@@ -413,7 +417,8 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
 def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
     """Fly every controller of ``cfg``; raises SimulationError if any diverges or breaks an invariant."""
     start = time.perf_counter()
-    batch, vehicle, controller_model = build_batch(cfg, path)
+    built = build_batch(cfg, path)
+    batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
