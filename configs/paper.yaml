@@ -58,6 +58,12 @@ scenarios:
         - {kind: force, start_s: 19.0, end_s: 22.0, value: [-3.0, 0.0, 0.0]}
         - {kind: force, start_s: 31.0, end_s: 34.0, value: [6.0, 0.0, 0.0]}
         - {kind: force, start_s: 42.0, end_s: 45.0, value: [-4.5, 0.0, 0.0]}
+  ablation-position-accelerometer:  # f_Bf from the accelerometer (Smeur's guidance INDI) in place of eq. (8)
+    config: scenarios/position-disturbance.yaml
+    attitude: simulation/attitude
+    position: simulation/position
+    override: {name: position-disturbance-accelerometer, controllers: [pd, reduced],
+               indi: {thrust_estimate: accelerometer}}
   ablation-attitude-rpm:           # INDI with measured rotor speeds in place of the actuator model
     config: scenarios/attitude-disturbance.yaml
     attitude: simulation/attitude
@@ -65,12 +71,15 @@ scenarios:
 ablations:
   - title: "Fig. 10, reduced-order position H-infinity against PD"
     paper_value: "about 70 % (forces of 1.5 to 6 N)"
+    note: "Not a row, as it cannot fly: eq. (19) as a norm (indi.thrust_increment: norm) never asks for less thrust, and pd climbs away 3 s into the flight (position error past 50 m); the paper's 1.5-6 N on the 0.38 kg Bebop is not a row either: reduced is pushed 50 m away by the 6 N step (it needs 58 deg of tilt). No set-up with a force on the body reaches 70 %; the acceleration at nu_a, which INDI cannot see, exceeds it."
     rows:
-      - {label: "force on the body, 0.5-1.5 N (the default)", scenario: position-disturbance}
+      - {label: "force on the body, 0.5-1.5 N, f_Bf from the rotor speeds by eq. (8) (the default)", scenario: position-disturbance}
+      - {label: "the same, f_Bf from the filtered accelerometer", scenario: ablation-position-accelerometer}
       - {label: "the paper's 1.5-6 N on a vehicle that can carry them (the Bebop x4, 1.52 kg)", scenario: ablation-position-heavy}
       - {label: "acceleration added at nu_a (the d_i of the design, which INDI cannot see)", scenario: position-input-disturbance}
   - title: "Fig. 7b, reduced-order attitude H-infinity against PD"
     paper_value: "nearly 50 %"
+    note: "The torque rows are alike: INDI measures the torque through the gyro-derived angular acceleration, so what is left for the linear controller is the same whatever the actuator estimate; only the disturbance at nu, which INDI cannot see, exceeds 50 %."
     rows:
       - {label: "torque on the body (the default)", scenario: attitude-disturbance}
       - {label: "torque on the body, INDI with measured rotor speeds", scenario: ablation-attitude-rpm}
@@ -130,6 +139,14 @@ claims:
     paper_value: "always below saturation"
     required: true
     note: "the guidance law clamps the commanded tilt at indi.max_tilt_rad, so the commanded pitch itself cannot exceed 0.78 rad; the demand stays below saturation exactly when no time is spent at the clamp"
+  - statement: "the pitch angle generated is always below saturation (45 deg = 0.78 rad): the tilt the guidance law demands, before the clamp"
+    quantity: max_tilt_demand_rad
+    scenarios: [position-disturbance, position-input-disturbance, wind-hover, wind-waypoints]
+    controllers: [pd, reduced, full]
+    at_most: 0.78
+    paper_value: "always below saturation"
+    required: true
+    note: "the tilt of the thrust vector of eq. (18) from the vertical, before indi.max_tilt_rad limits it (the pitch alone is at most this)"
   - statement: "the commanded pitch stays below 0.78 rad in the position flights"
     quantity: max_pitch_cmd_rad
     scenarios: [position-disturbance, position-input-disturbance, wind-hover, wind-waypoints]

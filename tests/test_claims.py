@@ -3,7 +3,8 @@
 The slow test flies the paper's required claims, exactly as ``configs/paper.yaml`` states them (quantity,
 thresholds), on a run whose inputs are flipped: the structured controllers are the PD's gains (a PD in place
 of ``reduced``, attitude gain lowered so that it is also slower), the full-order attitude design gets no
-disturbance weight (Md = 1), and the guidance clamp is lowered to 0.3 rad. Every required claim must then fail;
+disturbance weight (Md = 1), and the guidance clamp is lowered to 0.3 rad under a 2 N force (0.53 g: the
+vehicle is pushed off and the demanded tilt grows past 0.78 rad). Every required claim must then fail;
 the claims that follow from the configuration fail too where the flip reaches them (the structured orders: the
 flipped blocks are static); the full-order controller's order is that of P(s) whatever is flipped.
 The fast tests check the quantities against hand computations.
@@ -135,7 +136,7 @@ def _flipped_pipeline(tmp_path: Path) -> Path:
                 "position": "simulation/position",
                 "override": {**short_position, "controllers": ["pd", "reduced"], "indi": {"max_tilt_rad": 0.3},
                              "disturbances": [{"kind": "force", "start_s": 7.0, "end_s": 10.0,
-                                               "value": [1.0, 0.0, 0.0]}]}},
+                                               "value": [2.0, 0.0, 0.0]}]}},
             "wind-hover": {
                 "config": f"{c}/scenarios/wind-hover.yaml", "attitude": "experimental/attitude",
                 "position": "experimental/position",
@@ -180,8 +181,10 @@ def test_every_required_claim_fails_on_flipped_inputs(tmp_path):
     assert all(c["by_construction"] for c in claims if c["passed"])
     by_id = {c["statement"]: c for c in claims}
     # the clamp: time at 0.3 rad is measured, not inferred
-    clamp = next(v for k, v in by_id.items() if "always below saturation" in k)
+    clamp = next(v for k, v in by_id.items() if "spends at the clamp" in k)
     assert max(v for v in clamp["measured"].values()) > 0.1
+    demand = next(v for k, v in by_id.items() if "before the clamp" in k)
+    assert max(v for v in demand["measured"].values()) > 0.78
     # a PD in place of reduced: the same flight as pd, so no improvement at all
     pd_for_reduced = next(v for k, v in by_id.items() if "wind-generator gusts" in k)
     assert abs(pd_for_reduced["measured"]["reduced"]) < 1.0

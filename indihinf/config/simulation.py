@@ -109,6 +109,12 @@ class IndiConfig(_Strict):
     actuator_feedback: Literal["model", "rpm"] = "model"
     use_G2: bool = True
     max_tilt_rad: Annotated[float, Field(gt=0, lt=math.pi / 2)] = 0.78
+    thrust_estimate: Literal["rotor_speeds", "accelerometer"] = Field(
+        "rotor_speeds", description="f_Bf of the guidance INDI, eqs. (16)-(19): from the rotor speeds by eq. (8) "
+        "(the paper), or from the filtered body-z specific force (Smeur's guidance INDI)")
+    thrust_increment: Literal["signed", "norm"] = Field(
+        "signed", description="the thrust increment: the signed change of |f_B b_z| (can ask for less thrust), or "
+        "the norm of the vector increment as eq. (19) writes it (never negative)")
     model: ModelErrorConfig = ModelErrorConfig()
 
     @model_validator(mode="after")

@@ -35,9 +35,12 @@ P_BIAS_GYRO, P_BIAS_ACC = 21, 24          # 3 columns each
 P_CTRL_MASS, P_ALPHA_ACT = 27, 28         # controller's model: mass (guidance), actuator step alpha
 P_FILT = 29                               # 6 columns: ZOH H(s) phi00 phi01 phi10 phi11 gamma0 gamma1
 P_UMAX, P_MAX_TILT = 35, 36
-N_PAR = 37
+P_CTRL_KT = 37                            # controller's model: thrust coefficient of eq. (8), N/(rad/s)^2
+N_PAR = 38
 
 MODE_ATTITUDE, MODE_POSITION = 0, 1
+THRUST_ACCELEROMETER, THRUST_ROTOR_SPEEDS = 0, 1   # where the guidance INDI's f_Bf comes from
+INCREMENT_SIGNED, INCREMENT_NORM = 0, 1            # the thrust increment: signed, or eq. (19)'s norm
 
 # ---- controller loops: index of the first axis of K_* ----------------------------------------------------
 LOOP_ROLL, LOOP_PITCH, LOOP_YAW, LOOP_X, LOOP_Y, LOOP_Z = 0, 1, 2, 3, 4, 5
@@ -55,7 +58,8 @@ AXIS_ROLL, AXIS_PITCH, AXIS_YAW, AXIS_X, AXIS_Y, AXIS_Z, AXIS_CROSS_TRACK = 0, 1
 # ---- online metrics: columns of ``met`` -----------------------------------------------------------------
 M_PEAK, M_SUMSQ, M_N, M_MAX_TILT, M_MAX_PITCH_CMD, M_MAX_ROLL_CMD, M_SAT_STEPS = 0, 1, 2, 3, 4, 5, 6
 M_MIN_ROTOR, M_MAX_ROTOR, M_TILT_LIMIT_STEPS, M_DIVERGED_STEP, M_DIVERGED_CODE, M_DIVERGED_STATE = 7, 8, 9, 10, 11, 12
-N_MET = 13
+M_MAX_TILT_DEMAND = 13    # the tilt the guidance law asks for before the max_tilt clamp
+N_MET = 14
 DIVERGED_NONFINITE, DIVERGED_RATE, DIVERGED_FLIPPED, DIVERGED_POSITION = 1, 2, 3, 4
 MAX_RATE_RAD_S = 60.0        # beyond any manoeuvre of these scenarios: the vehicle is tumbling
 MAX_POSITION_ERROR_M = 50.0
@@ -98,20 +102,22 @@ Schedules.__doc__ = """Shared by the batch: the reference per control step (colu
 steps inside a metric window; disturbances (kind D_*, start, end, value) and wind components (start, end,
 velocity, shape 0 step / 1 gust, region box [x0 x1 y0 y1 z0 z1], edge width)."""
 Options = namedtuple("Options", ("mode", "n_steps", "substeps", "pos_every", "rpm_feedback", "use_g2",
-                                 "rec_every", "axis", "dt"))
+                                 "rec_every", "axis", "dt", "thrust_estimate", "thrust_increment"))
 Options.__doc__ = """Shared by the batch: MODE_*, control steps, RK4 steps per step, control steps per position
 sample, 1 for rotor-speed feedback (else the actuator model), 1 to use G2, control steps per recorded row (0:
-no recording), the metric axis (AXIS_*), the control period (s)."""
+no recording), the metric axis (AXIS_*), the control period (s), THRUST_* (f_Bf of the guidance INDI) and
+INCREMENT_* (the thrust increment)."""
 Outputs = namedtuple("Outputs", ("met", "rec"))
 Outputs.__doc__ = """Filled by the kernel: online metrics (V x N_MET, columns M_*) and the record (V x rows x
 N_CH, channels CHANNELS)."""
 
 
 def make_options(*, mode: int, n_steps: int, substeps: int, pos_every: int, rpm_feedback: bool, use_g2: bool,
-                 rec_every: int, axis: int, dt: float) -> Options:
+                 rec_every: int, axis: int, dt: float, thrust_estimate: int = THRUST_ROTOR_SPEEDS,
+                 thrust_increment: int = INCREMENT_SIGNED) -> Options:
     """Options with the types the compiled kernel is specialised for (a different type would recompile it)."""
     return Options(int(mode), int(n_steps), int(substeps), int(pos_every), int(rpm_feedback), int(use_g2),
-                   int(rec_every), int(axis), float(dt))
+                   int(rec_every), int(axis), float(dt), int(thrust_estimate), int(thrust_increment))
 
 
 # ---- random numbers: splitmix64 + a quantile table, one stream per vehicle ----------------------------------
@@ -457,8 +463,8 @@ def _loop(fleet, v, loop, mem, e, rate):
 @njit(cache=True)
 def _guidance(v, t, r, p, fleet, sch, opt, mem):
     """Virtual accelerations of the position (or vertical) controllers and guidance INDI, eqs. (16)-(20): the
-    commanded attitude (in ``eul_c``); returns the commanded thrust, the filtered thrust and whether the tilt
-    limit acted."""
+    commanded attitude (in ``eul_c``); returns the commanded thrust, the filtered thrust, whether the tilt
+    limit acted and the tilt asked for before the limit (rad; 0 in attitude mode)."""
     nu_pos, pos_m, vel_m, f_att, f_acc, T_c, eul_c = mem.nu_pos, mem.pos_m, mem.vel_m, mem.f_att, mem.f_acc, \
         mem.T_c, mem.eul_c
     g = p[P_G]
@@ -471,26 +477,29 @@ def _guidance(v, t, r, p, fleet, sch, opt, mem):
     _disturbance(t, D_POS_INPUT, sch, mem.dvec)
     for a in range(3):
         nu_pos[a] += mem.dvec[a]
-    # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
-    # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
-    # model and is in sync with a_f by construction
-    sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
-    sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
-    sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
-    f_Bf = -p[P_CTRL_MASS] * mem.f_fz[0]
-    bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
-    bzf1 = cph * sps * sth - cps * sph
-    bzf2 = cph * cth
+    # filtered thrust vector T_f = -f_Bf b_zf
+    if opt.thrust_estimate == THRUST_ROTOR_SPEEDS:
+        # eq. (8): f_B = K_T sum w_i^2, the speeds from the filtered actuator state (the model or the RPM sensor)
+        f_Bf = 0.0
+        for i in range(4):
+            w_f = p[P_WMIN] + mem.f_act[i, 0] / p[P_UMAX] * (p[P_WMAX] - p[P_WMIN])
+            f_Bf += p[P_CTRL_KT] * w_f * w_f
+    else:
+        # the filtered body-z specific force (Smeur's guidance INDI): no thrust model, in sync with a_f
+        f_Bf = -p[P_CTRL_MASS] * mem.f_fz[0]
+    bzf0, bzf1, bzf2 = _body_z(f_att[0, 0], f_att[1, 0], f_att[2, 0])
     mc = p[P_CTRL_MASS]
     T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
     T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
     T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
     psi_c = r[R_YAW]
     limited = False
+    demand = 0.0
     if opt.mode == MODE_POSITION:
         # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
         up = max(-T_c[2], 1e-3 * mc * g)
         horiz = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2)
+        demand = math.atan2(horiz, up)
         lim = up * math.tan(p[P_MAX_TILT])
         if horiz > lim:
             T_c[0] *= lim / horiz
@@ -506,7 +515,15 @@ def _guidance(v, t, r, p, fleet, sch, opt, mem):
         eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
         thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))
     eul_c[2] = psi_c
-    return thrust_c, f_Bf, limited
+    return thrust_c, f_Bf, limited, demand
+
+
+@njit(cache=True, inline="always")
+def _body_z(phi, theta, psi):
+    """b_z of eq. (17), the body's vertical axis in the world frame."""
+    sph, cph, sth, cth, sps, cps = math.sin(phi), math.cos(phi), math.sin(theta), math.cos(theta), \
+        math.sin(psi), math.cos(psi)
+    return sph * sps + cph * cps * sth, cph * sps * sth - cps * sph, cph * cth
 
 
 @njit(cache=True)
@@ -526,9 +543,15 @@ def _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem):
     umax, mc = p[P_UMAX], p[P_CTRL_MASS]
     for a in range(3):
         incr[a] = mem.nu_att[a] - mem.f_gyro[a, 1]
-    # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
-    # could never ask for less thrust)
-    incr[3] = -(thrust_c - f_Bf) / mc
+    if opt.thrust_increment == INCREMENT_NORM:
+        # eq. (19) as written: the norm of the thrust-vector increment, which can never ask for less thrust
+        bzc0, bzc1, bzc2 = _body_z(mem.eul_c[0], mem.eul_c[1], mem.eul_c[2])
+        bzf0, bzf1, bzf2 = _body_z(mem.f_att[0, 0], mem.f_att[1, 0], mem.f_att[2, 0])
+        incr[3] = -math.sqrt((thrust_c * bzc0 - f_Bf * bzf0) ** 2 + (thrust_c * bzc1 - f_Bf * bzf1) ** 2
+                             + (thrust_c * bzc2 - f_Bf * bzf2) ** 2) / mc
+    else:
+        # body-z specific-force increment of the thrust change, signed
+        incr[3] = -(thrust_c - f_Bf) / mc
     if opt.use_g2 == 1:
         for row in range(4):
             acc2 = 0.0
@@ -643,9 +666,10 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
         r = sch.ref[k]
         _sense(k, t, p, sch, opt, normals, mem)
         _filter_measurements(p, opt, normals, mem)
-        thrust_c, f_Bf, limited = _guidance(v, t, r, p, fleet, sch, opt, mem)
+        thrust_c, f_Bf, limited, demand = _guidance(v, t, r, p, fleet, sch, opt, mem)
         if limited:
             met[M_TILT_LIMIT_STEPS] += 1
+        met[M_MAX_TILT_DEMAND] = max(met[M_MAX_TILT_DEMAND], demand)
         _attitude_loop(v, t, fleet, sch, mem)
         saturated = _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem)
         dev = _deviation(r, opt, mem)

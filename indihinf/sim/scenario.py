@@ -257,6 +257,9 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
     p[K.P_ALPHA_ACT] = 1.0 - math.exp(-dt / tau_ctrl)
     p[K.P_FILT:K.P_FILT + 6] = filter_zoh(omega_n, zeta, dt)
     p[K.P_MAX_TILT] = cfg.indi.max_tilt_rad
+    # eq. (8)'s thrust coefficient as INDI believes it: the believed thrust per command (in N) against the truth's
+    p[K.P_CTRL_KT] = vehicle.rotors.thrust_coefficient_n_s2 * float(
+        believed.G12[3].sum() * p[K.P_CTRL_MASS] / (truth.G12[3].sum() * vehicle.body.mass_kg))
     controller_model = {"G12": believed.G12.tolist(), "G2": believed.G2.tolist(), "G12_truth": truth.G12.tolist(),
                         "G12_scale": model.G12_scale, "tau_m_s": tau_ctrl, "tau_m_truth_s": vehicle.motors.tau_m_s,
                         "mass_kg": p[K.P_CTRL_MASS], "filter": {"omega_n_rad_s": omega_n, "zeta": zeta},
@@ -316,7 +319,9 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
         mode=K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE, n_steps=n_steps, substeps=cfg.substeps,
         pos_every=max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz))),
         rpm_feedback=cfg.indi.actuator_feedback == "rpm", use_g2=cfg.indi.use_G2, rec_every=rec_every,
-        axis=AXIS_CODE[cfg.metrics.axis], dt=dt)
+        axis=AXIS_CODE[cfg.metrics.axis], dt=dt,
+        thrust_estimate=K.THRUST_ROTOR_SPEEDS if cfg.indi.thrust_estimate == "rotor_speeds" else K.THRUST_ACCELEROMETER,
+        thrust_increment=K.INCREMENT_NORM if cfg.indi.thrust_increment == "norm" else K.INCREMENT_SIGNED)
 
     # identical conditions: every flight draws the same noise sequence
     seed = np.random.default_rng(cfg.seed).integers(0, 2 ** 63, dtype=np.uint64)
@@ -362,6 +367,7 @@ def flight_metrics(batch: Batch, met_row: np.ndarray) -> dict:
         "max_roll_cmd_rad": float(met_row[K.M_MAX_ROLL_CMD]),
         "saturation_s": float(met_row[K.M_SAT_STEPS] * batch.dt),
         "tilt_limit_s": float(met_row[K.M_TILT_LIMIT_STEPS] * batch.dt),
+        "max_tilt_demand_rad": float(met_row[K.M_MAX_TILT_DEMAND]),
         "rotor_speed_min_rad_s": float(met_row[K.M_MIN_ROTOR]),
         "rotor_speed_max_rad_s": float(met_row[K.M_MAX_ROTOR]),
     }
