@@ -388,7 +388,7 @@ claims:
     at_most: 1.3
     paper_value: "only slightly larger"
     tolerance: "'slightly' read as at most 30 % larger"
-    note: "0.617 rad (reduced) against 0.464 rad (pd) on the 1.5 N step: 33 % larger, just over the 30 % read as 'slightly'"
+    note: "about 0.59 rad (reduced) against 0.46 rad (pd) on the 1.5 N step, close to the 30 % read as 'slightly' (33 % with f_Bf from the accelerometer)"
   - statement: "(not in the paper) the full-order position controller designed around the PD attitude loop has the order of its P(s)"
     quantity: controller_order
     design: simulation/position-pd-inner
@@ -421,7 +421,7 @@ claims:
     at_most: 0.37
     paper_value: "1 m -> 0.3 m (ratio 0.3)"
     tolerance: "each deviation read off Fig. 12 to +/- 0.05 m: 0.35 / 0.95 = 0.37"
-    note: "ours: 0.148 m (pd) and 0.091 m (reduced) in a 9 m/s 1 - cos gust of 2 s over a uniform field; the paper's 1 m / 0.3 m come from a real jet, 7 times our deviations, with turbulence"
+    note: "ours: about 0.17 m (pd) and 0.11 m (reduced) in a 9 m/s 1 - cos gust of 2 s over a uniform field; the paper's 1 m / 0.3 m come from a real jet, 6 times our deviations, with turbulence"
   - statement: "the INDI/PD controller shows a 0.15 m deviation on the y axis in front of the wind generator (Fig. 12b)"
     quantity: window_peak
     signal: y

@@ -1,5 +1,7 @@
 """The checks of a run: the paper's claims and the design goals, each computed from the run's own files
-(synth.json, metrics.json, identified.yaml), never copied. Rendering is in ``render.py``."""
+(synth.json and the loop model its resolved config describes, metrics.json and the flights' time series,
+identified.yaml), never copied. A claim marked ``by_construction`` is computed the same way but reported apart:
+its value follows from the configuration. Rendering is in ``render.py``."""
 
 from __future__ import annotations
 
@@ -277,8 +279,10 @@ UNITS = {"improvement_percent": "%", "max_pitch_cmd_rad": "rad", "max_tilt_deman
 def _unit(files: RunFiles, claim: dict, scenario: str | None) -> str:
     if claim.get("compare") == "ratio":
         return ""
-    if claim["quantity"] in ("peak_deviation", "window_peak"):
-        return files.metrics(scenario)["unit"] if claim["quantity"] == "peak_deviation" else "m"
+    if claim["quantity"] == "peak_deviation" or claim.get("signal") == "deviation":
+        return files.metrics(scenario)["unit"]
+    if claim["quantity"] == "window_peak":
+        return "m" if claim["signal"] in ("x", "y", "z") else ""
     return UNITS[claim["quantity"]]
 
 

@@ -146,8 +146,8 @@ def _claims_summary(claims: list[Check]) -> str:
     measured = [c for c in claims if not c.by_construction]
     fixed = [c for c in claims if c.by_construction]
     return (f"{sum(c.passed for c in measured)} of {len(measured)} reproduced claims hold"
-            + (f"; {sum(c.passed for c in fixed)} of {len(fixed)} more hold by construction (they follow from the "
-               f"configuration, e.g. the block types or the plant's order, and are not counted as reproduced)"
+            + (f"; {len(fixed)} more rows follow from the configuration (the block types, the order of P(s)) and "
+               f"are not counted as reproduced: {sum(c.passed for c in fixed)} of them hold by construction"
                if fixed else "") + ". Rise times are 10-90 % unless a row says 0-100 %.")
 
 

@@ -257,9 +257,12 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
     p[K.P_ALPHA_ACT] = 1.0 - math.exp(-dt / tau_ctrl)
     p[K.P_FILT:K.P_FILT + 6] = filter_zoh(omega_n, zeta, dt)
     p[K.P_MAX_TILT] = cfg.indi.max_tilt_rad
-    # eq. (8)'s thrust coefficient as INDI believes it: the believed thrust per command (in N) against the truth's
-    p[K.P_CTRL_KT] = vehicle.rotors.thrust_coefficient_n_s2 * float(
-        believed.G12[3].sum() * p[K.P_CTRL_MASS] / (truth.G12[3].sum() * vehicle.body.mass_kg))
+    # eq. (8)'s thrust coefficient as INDI believes it: the vehicle's, or, flying an identified model, scaled as the
+    # identified thrust per command (in N) is to the truth's (Sec. V-B: f_B depends on the estimated G12).
+    # G12_scale is an error of the inverted effectiveness only
+    p[K.P_CTRL_KT] = vehicle.rotors.thrust_coefficient_n_s2
+    if model.identified is not None:
+        p[K.P_CTRL_KT] *= float(believed.G12[3].sum() * p[K.P_CTRL_MASS] / (truth.G12[3].sum() * vehicle.body.mass_kg))
     controller_model = {"G12": believed.G12.tolist(), "G2": believed.G2.tolist(), "G12_truth": truth.G12.tolist(),
                         "G12_scale": model.G12_scale, "tau_m_s": tau_ctrl, "tau_m_truth_s": vehicle.motors.tau_m_s,
                         "mass_kg": p[K.P_CTRL_MASS], "filter": {"omega_n_rad_s": omega_n, "zeta": zeta},
