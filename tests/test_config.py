@@ -52,13 +52,15 @@ def test_shipped_configs_load():
     from indihinf.config import load_pipeline_config
 
     paper = load_pipeline_config(CONFIGS / "paper.yaml")
-    assert set(paper.designs) == {"simulation/attitude", "simulation/position", "experimental/attitude",
-                                  "experimental/position"} and len(paper.scenarios) == 7
+    assert set(paper.designs) == {"simulation/attitude", "simulation/position", "simulation/position-pd-inner",
+                                  "experimental/attitude", "experimental/position"}
+    assert len(paper.scenarios) == 10 and sum(name.startswith("ablation-") for name in paper.scenarios) == 3
     for path in designs:
         cfg = load_design_config(path)
         assert cfg.discretization.rate_hz == 500.0
     for path in (CONFIGS / "vehicles").glob("*.yaml"):
-        assert load_vehicle_config(path).body.mass_kg == 0.381          # JSBSim bebop.xml
+        # JSBSim bebop.xml; the Fig. 10 ablation's Bebop x4
+        assert load_vehicle_config(path).body.mass_kg == (1.524 if path.stem == "bebop-heavy" else 0.381)
     scenarios = sorted(p.stem for p in (CONFIGS / "scenarios").glob("*.yaml"))
     assert len(scenarios) == 8  # the paper's seven and the identification flight
     for name in scenarios:
