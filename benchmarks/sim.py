@@ -109,6 +109,36 @@ def _baseline_child(duration_s: float, repeats: int) -> None:
     print(json.dumps({"n_steps": batch.n_steps, "times_s": times, "met": met.tolist()}))
 
 
+def noise_tails(n_draws: int = 20_000_000, n_flights: int = 2000) -> dict:
+    """The quantile table against the exact normal on tail statistics: the fraction of draws beyond 4 and 4.5
+    sigma (theory: 2 Q(x)), and the p99 / p99.9 of the peak roll deviation of noise-driven hovers (the
+    attitude-disturbance scenario without its torque steps, ``n_flights`` seeds, 4 s)."""
+    import numpy as np
+    from scipy.special import ndtr
+
+    from indihinf.config import load_scenario_config
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import build_batch, fly
+
+    out = {"draws": n_draws}
+    for name, code in (("table", K.NOISE_TABLE), ("exact", K.NOISE_EXACT)):
+        z = np.abs(K.normal_samples(n_draws, 12345, code, K.NORMAL_TABLE))
+        out[name] = {"max_abs": float(z.max()), **{f"beyond_{x}": float((z > x).mean()) for x in (4.0, 4.5)}}
+    out["theory"] = {f"beyond_{x}": float(2 * ndtr(-x)) for x in (4.0, 4.5)}
+    path = ROOT / "configs" / "scenarios" / "attitude-disturbance.yaml"
+    cfg = load_scenario_config(path)
+    cfg = cfg.model_copy(update={"controllers": ["pd"], "duration_s": 4.0, "disturbances": [],
+                                 "metrics": cfg.metrics.model_copy(update={"windows": [[1.0, 4.0]]})})
+    flights = {}
+    for name in ("table", "exact"):
+        batch = build_batch(cfg.model_copy(update={"noise": name}), path, record=False).batch
+        met, _ = fly(batch.repeated(n_flights, seed=7))
+        peak = met[:, K.M_PEAK]
+        flights[name] = {q: float(np.quantile(peak, float(q) / 100)) for q in ("50", "99", "99.9")}
+    out["peak_roll_deviation_rad"] = {"flights": n_flights, **flights}
+    return out
+
+
 def _loadavg() -> list[float] | None:
     try:
         return list(os.getloadavg())
@@ -139,7 +169,11 @@ def main() -> None:
     parser.add_argument("--baseline-s", type=float, default=2.0, help="flight of the plain-Python baseline")
     parser.add_argument("--baseline-repeats", type=int, default=3)
     parser.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--noise-only", action="store_true", help="only the noise-table tail statistics")
     args = parser.parse_args()
+    if args.noise_only:
+        print(json.dumps(noise_tails(), indent=1))
+        return
     if args.baseline_child:
         _baseline_child(args.baseline_s, args.baseline_repeats)
         return
@@ -259,6 +293,10 @@ def main() -> None:
           f"crazyflow (JAX CPU) 1.8e6 (Euler) / 8.8e5 (RK4) vehicle-steps/s for 1000 vehicles")
     print(f"ours ({OUR_MODEL}): {SINGLE_S / t_single:.0f}x real time for one vehicle, {rate_1000:.3g} "
           f"vehicle-steps/s for 1000")
+
+    # 5. noise tails: the quantile table against the exact normal
+    report["noise_tails"] = noise_tails()
+    print(f"\nnoise tails: {json.dumps(report['noise_tails'])}")
 
     report["machine"]["loadavg_end"] = _loadavg()
     args.out.mkdir(parents=True, exist_ok=True)

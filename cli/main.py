@@ -98,7 +98,7 @@ def simulate(
         check_outputs(cfg, scenario_inputs(cfg, scenario), out, log, log_controller, force=force)
         if log is None and log_controller is not None:
             raise InputError("--log-controller needs --log")
-        result = run_scenario(cfg, scenario)
+        result = run_scenario(cfg, scenario, on_compile=lambda note: typer.echo(note, err=True))
         write_simulation_outputs(result, out, log=log, log_controller=log_controller, force=force)
     except IndihinfError as exc:
         _fail(exc)

@@ -238,6 +238,10 @@ class ScenarioConfig(_Versioned):
     metrics: MetricsConfig
     substeps: Annotated[int, Field(ge=1, le=64)] = Field(1, description="RK4 steps per control period")
     record_rate_hz: Positive = 500.0
+    noise: Literal["table", "exact"] = Field(
+        "table", description="normal draws of the sensor noise: 'table' (16-bit quantile table, tails cut at 4.32 "
+                             "sigma; the fastest, and the results published so far) or 'exact' (Box-Muller; for "
+                             "Monte-Carlo statistics of rare events)")
 
     @model_validator(mode="after")
     def _consistent(self) -> ScenarioConfig:

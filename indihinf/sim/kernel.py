@@ -98,31 +98,34 @@ Schedules.__doc__ = """Shared by the batch: the reference per control step (colu
 steps inside a metric window; disturbances (kind D_*, start, end, value) and wind components (start, end,
 velocity, shape 0 step / 1 gust, region box [x0 x1 y0 y1 z0 z1], edge width)."""
 Options = namedtuple("Options", ("mode", "n_steps", "substeps", "pos_every", "rpm_feedback", "use_g2",
-                                 "rec_every", "axis", "dt"))
+                                 "rec_every", "axis", "dt", "noise"))
 Options.__doc__ = """Shared by the batch: MODE_*, control steps, RK4 steps per step, control steps per position
 sample, 1 for rotor-speed feedback (else the actuator model), 1 to use G2, control steps per recorded row (0:
-no recording), the metric axis (AXIS_*), the control period (s)."""
+no recording), the metric axis (AXIS_*), the control period (s), the normal draws (NOISE_*)."""
 Outputs = namedtuple("Outputs", ("met", "rec"))
 Outputs.__doc__ = """Filled by the kernel: online metrics (V x N_MET, columns M_*) and the record (V x rows x
 N_CH, channels CHANNELS)."""
 
 
 def make_options(*, mode: int, n_steps: int, substeps: int, pos_every: int, rpm_feedback: bool, use_g2: bool,
-                 rec_every: int, axis: int, dt: float) -> Options:
+                 rec_every: int, axis: int, dt: float, noise: int = 0) -> Options:
     """Options with the types the compiled kernel is specialised for (a different type would recompile it)."""
     return Options(int(mode), int(n_steps), int(substeps), int(pos_every), int(rpm_feedback), int(use_g2),
-                   int(rec_every), int(axis), float(dt))
+                   int(rec_every), int(axis), float(dt), int(noise))
 
 
-# ---- random numbers: splitmix64 + a quantile table, one stream per vehicle ----------------------------------
+# ---- random numbers: splitmix64, one stream per vehicle ------------------------------------------------------
 # numpy's Generator cannot be stepped per vehicle inside compiled parallel code; this counter-based stream
-# is, and its seed comes from numpy.random.default_rng(config seed). A standard normal is the quantile of 16
-# random bits: 65536 equiprobable values (tails cut at 4.3 sigma, variance 0.99997), ten times cheaper than
-# Box-Muller, which was a third of the simulator's time.
+# is, and its seed comes from numpy.random.default_rng(config seed). Two ways to a standard normal:
+# NOISE_TABLE, the quantile of 16 random bits: 65536 equiprobable values (tails cut at 4.32 sigma, variance
+# 0.99997), ten times cheaper than Box-Muller, which was a third of the simulator's time; NOISE_EXACT,
+# Box-Muller on 53-bit uniforms (both values of each pair used; tails out to 8.6 sigma), for statistics of
+# rare events (the table never draws beyond 4.32 sigma).
+NOISE_TABLE, NOISE_EXACT = 0, 1
 NORMAL_TABLE = ndtri((np.arange(65536) + 0.5) / 65536)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _bits(state):
     state[0] += np.uint64(0x9E3779B97F4A7C15)
     z = state[0]
@@ -131,14 +134,47 @@ def _bits(state):
     return z ^ (z >> np.uint64(31))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _normal(state, table):
     return table[_bits(state) >> np.uint64(48)]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _normal_exact(state, spare):
+    if spare[0] == spare[0]:          # the second value of the last pair
+        z = spare[0]
+        spare[0] = np.nan
+        return z
+    u1 = (float(_bits(state) >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)   # (0, 1), 53 bits
+    u2 = float(_bits(state) >> np.uint64(11)) * (1.0 / 9007199254740992.0)
+    rad = math.sqrt(-2.0 * math.log(u1))
+    spare[0] = rad * math.sin(2 * math.pi * u2)
+    return rad * math.cos(2 * math.pi * u2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _draw(noise, state, spare, table):
+    """One standard normal of the vehicle's stream."""
+    if noise == NOISE_EXACT:
+        return _normal_exact(state, spare)
+    return _normal(state, table)
+
+
+@njit(cache=True, error_model="numpy")
+def normal_samples(n, seed, noise, table):
+    """``n`` draws of the kernel's normal stream from ``seed`` (``noise``: NOISE_TABLE or NOISE_EXACT), for
+    checking its distribution."""
+    state = np.full(1, np.uint64(seed))
+    spare = np.full(1, np.nan)
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = _draw(noise, state, spare, table)
+    return out
+
+
 # ---- rotations ----------------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rotation(q, R):
     """Body-to-world rotation matrix of the unit quaternion q (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -147,7 +183,7 @@ def _rotation(q, R):
     R[2, 0] = 2 * (x * z - w * y); R[2, 1] = 2 * (y * z + w * x); R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _euler(q, out):
     """ZYX Euler angles (phi, theta, psi) of q."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -156,18 +192,23 @@ def _euler(q, out):
     out[2] = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _quat_from_euler(phi, theta, psi, q):
+    _quat_from_euler_cs(phi, theta, math.cos(psi / 2), math.sin(psi / 2), q)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _quat_from_euler_cs(phi, theta, cy, sy, q):
+    """As ``_quat_from_euler``, given cos and sin of psi / 2."""
     cr, sr = math.cos(phi / 2), math.sin(phi / 2)
     cp, sp = math.cos(theta / 2), math.sin(theta / 2)
-    cy, sy = math.cos(psi / 2), math.sin(psi / 2)
     q[0] = cr * cp * cy + sr * sp * sy
     q[1] = sr * cp * cy - cr * sp * sy
     q[2] = cr * sp * cy + sr * cp * sy
     q[3] = cr * cp * sy - sr * sp * cy
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _perturb(q, ex, ey, ez, out):
     """q rotated by the small body-axis angles (ex, ey, ez) (first order), normalised."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -181,7 +222,7 @@ def _perturb(q, ex, ey, ez, out):
         out[i] /= n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _attitude_error(q, qc, e):
     """Body-axis attitude error 2 sign(w) vec(q^-1 qc): ~ (phi_c - phi, theta_c - theta, psi_c - psi) near level."""
     w = q[0] * qc[0] + q[1] * qc[1] + q[2] * qc[2] + q[3] * qc[3]
@@ -194,7 +235,7 @@ def _attitude_error(q, qc, e):
 
 # ---- environment ------------------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _smooth_box(value, lo, hi, edge):
     """1 inside [lo, hi], 0 outside, a linear ramp of width ``edge`` at each side."""
     if edge <= 0:
@@ -202,10 +243,9 @@ def _smooth_box(value, lo, hi, edge):
     return max(0.0, min(1.0, (value - lo) / edge + 0.5, (hi - value) / edge + 0.5))
 
 
-@njit(cache=True)
-def _wind(t, pos, sch, out):
+@njit(cache=True, error_model="numpy")
+def _wind(t, pos, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, out):
     """Wind velocity (world, m/s) at time t and position pos: the sum of the configured components."""
-    w_t0, w_t1, w_vel, w_shape, w_box, w_edge = sch.w_t0, sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge
     out[0] = out[1] = out[2] = 0.0
     for j in range(w_t0.size):
         if t < w_t0[j] or t >= w_t1[j]:
@@ -219,10 +259,9 @@ def _wind(t, pos, sch, out):
             out[a] += s * w_vel[j, a]
 
 
-@njit(cache=True, inline="always")
-def _disturbance(t, kind, sch, out):
+@njit(cache=True, error_model="numpy", inline="always")
+def _disturbance(t, kind, d_kind, d_t0, d_t1, d_val, out):
     """Sum of the disturbances of ``kind`` active at t."""
-    d_kind, d_t0, d_t1, d_val = sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val
     out[0] = out[1] = out[2] = 0.0
     for j in range(d_kind.size):
         if d_kind[j] == kind and d_t0[j] <= t < d_t1[j]:
@@ -232,18 +271,47 @@ def _disturbance(t, kind, sch, out):
 
 # ---- rigid body, rotors and motors: eqs. (6)-(9) -----------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
+def _thrust_axis(s):
+    """Third column of the body-to-world rotation: the thrust direction is -b_z."""
+    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
+    return 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _acceleration(s, thrust, r02, r12, r22, f_d, wind, p, acc):
+    """World acceleration, eq. (6), with aerodynamic drag on the air-relative velocity: quadratic (body) +
+    linear (rotor drag)."""
+    inv_m, g = 1.0 / p[P_MASS], p[P_G]
+    vr0, vr1, vr2 = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
+    c = p[P_DRAG] * math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2) + p[P_DRAG_LIN]
+    acc[0] = (-thrust * r02 - c * vr0 + f_d[0]) * inv_m
+    acc[1] = (-thrust * r12 - c * vr1 + f_d[1]) * inv_m
+    acc[2] = g + (-thrust * r22 - c * vr2 + f_d[2]) * inv_m
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _specific_force_acceleration(s, f_d, wind, p, acc):
+    """The world acceleration alone (what the accelerometer needs): the rotors' thrust, no torques."""
+    kT = p[P_KT]
+    thrust = 0.0
+    for i in range(4):
+        w = s[13 + i]
+        thrust += kT * w * w
+    r02, r12, r22 = _thrust_axis(s)
+    _acceleration(s, thrust, r02, r12, r22, f_d, wind, p, acc)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, acc):
     """ds = f(s) for the 17-state; also returns the world acceleration in ``acc`` (for the accelerometer).
 
     Written out by hand (tuples for the motor signs, only the third column of the rotation, reciprocals):
     this function is evaluated four times per step and is most of the simulator's time."""
-    inv_m, g = 1.0 / p[P_MASS], p[P_G]
     ixx, iyy, izz = p[P_IXX], p[P_IYY], p[P_IZZ]
     kT, kQ, ir, inv_tau = p[P_KT], p[P_KQ], p[P_IR], 1.0 / p[P_TAU]
     qw, qx, qy, qz = s[6], s[7], s[8], s[9]
-    # third column of the body-to-world rotation: the thrust direction is -b_z
-    r02, r12, r22 = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
+    r02, r12, r22 = _thrust_axis(s)
     thrust = tx = ty = tz = 0.0
     h_rotor = 0.0  # rotor angular momentum along body z
     for i in range(4):
@@ -259,12 +327,7 @@ def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, acc):
         h_rotor -= SIGN_YAW[i] * ir * w
     tx *= p[P_LY]
     ty *= p[P_LX]
-    # aerodynamic drag on the air-relative velocity: quadratic (body) + linear (rotor drag)
-    vr0, vr1, vr2 = s[3] - wind[0], s[4] - wind[1], s[5] - wind[2]
-    c = p[P_DRAG] * math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2) + p[P_DRAG_LIN]
-    acc[0] = (-thrust * r02 - c * vr0 + f_d[0]) * inv_m                 # eq. (6)
-    acc[1] = (-thrust * r12 - c * vr1 + f_d[1]) * inv_m
-    acc[2] = g + (-thrust * r22 - c * vr2 + f_d[2]) * inv_m
+    _acceleration(s, thrust, r02, r12, r22, f_d, wind, p, acc)
     ds[0], ds[1], ds[2] = s[3], s[4], s[5]
     ds[3], ds[4], ds[5] = acc[0], acc[1], acc[2]
     wx, wy, wz = s[10], s[11], s[12]
@@ -279,15 +342,15 @@ def _derivative(s, w_cmd, f_d, tau_d, wind, p, ds, acc):
     ds[12] = (tz - (wx * Ly - wy * Lx) + tau_d[2]) / izz
 
 
-@njit(cache=True)
-def _rk4(s, t, h, w_cmd, p, sch, work):
+@njit(cache=True, error_model="numpy")
+def _rk4(s, t, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge, work):
     """One RK4 step of length h; ``work`` holds scratch rows. Force and torque disturbances are taken at the
     middle of the step (they are steps: exact unless an edge falls inside it); the wind at every stage."""
     k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
     f_d, tau_d, wind, acc = work[5, :3], work[5, 3:6], work[5, 6:9], work[5, 9:12]
     wind[:] = 0.0
-    _disturbance(t + h / 2, D_FORCE, sch, f_d)
-    _disturbance(t + h / 2, D_TORQUE, sch, tau_d)
+    _disturbance(t + h / 2, D_FORCE, d_kind, d_t0, d_t1, d_val, f_d)
+    _disturbance(t + h / 2, D_TORQUE, d_kind, d_t0, d_t1, d_val, tau_d)
     for stage in range(4):
         # stage state without temporaries (an allocation per stage would cost more than the derivative)
         if stage == 0:
@@ -310,8 +373,8 @@ def _rk4(s, t, h, w_cmd, p, sch, work):
             for i in range(17):
                 tmp[i] = s[i] + h * k3[i]
             kk = k4
-        if sch.w_t0.size:
-            _wind(ts, tmp[0:3], sch, wind)
+        if w_t0.size:
+            _wind(ts, tmp[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
         _derivative(tmp, w_cmd, f_d, tau_d, wind, p, kk, acc)
     for i in range(17):
         s[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
@@ -322,7 +385,7 @@ def _rk4(s, t, h, w_cmd, p, sch, work):
 
 # ---- discrete controller pieces ------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _filter_step(p, x, u):
     """One ZOH step of H(s) in states (y, y_dot): the filtered value and its derivative stay in x."""
     y, yd = x[0], x[1]
@@ -330,7 +393,7 @@ def _filter_step(p, x, u):
     x[1] = p[P_FILT + 2] * y + p[P_FILT + 3] * yd + p[P_FILT + 5] * u
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _linear_controller(A, B, C, D, n, x, e, rate, xn):
     """nu = C x + D [e, rate]; x <- A x + B [e, rate] (output first, as Paparazzi's hinf modules)."""
     nu = D[0] * e + D[1] * rate
@@ -346,49 +409,16 @@ def _linear_controller(A, B, C, D, n, x, e, rate, xn):
 
 
 # ---- one vehicle's flight, step by step ---------------------------------------------------------------------
-# The controller's memory of one vehicle: filters H(s) in states (y, y_dot), linear controller states, the
-# actuator estimate and the last commands; sensor readings and scratch of the current step.
-Memory = namedtuple("Memory", (
-    "s", "work", "rng", "f_gyro", "f_act", "f_acc", "f_att", "f_fz", "u_act", "u_cmd", "du_prev", "xK", "xn",
-    "incr", "pos_m", "vel_m", "gyro", "acc_b", "q_est", "qc", "eul", "eul_c", "e_att", "nu_att", "nu_pos", "T_c",
-    "dvec", "wind", "acc_w", "R", "R_est"))
+# The steps take their arrays one by one, not as named tuples: reading an array out of a tuple costs a
+# reference-count update, and in this loop those updates took most of the time (measured: 3x slower).
+# The controller's memory of one vehicle (allocated in ``_fly``): the filters H(s) in states (y, y_dot)
+# f_gyro, f_acc (world acceleration), f_att (Euler angles), f_fz (body-z specific force), f_act (actuators);
+# the linear controllers' states xK; the actuator estimate u_act, the commands u_cmd and their increments
+# du_prev; the heading's trig (H_*) and the Euler angles the commanded quaternion was computed for.
+H_PSI, H_COS, H_SIN, H_COS_HALF, H_SIN_HALF = 0, 1, 2, 3, 4
 
 
-@njit(cache=True)
-def _trim(p, ref, opt, n_ctrl, seed):
-    """Memory at the hover trim: level, at the first reference position, rotors at the speed that carries the
-    weight; the filters start at the trim so that they have no start-up transient."""
-    mode = opt.mode
-    m, g, umax = p[P_MASS], p[P_G], p[P_UMAX]
-    wmin, wmax = p[P_WMIN], p[P_WMAX]
-    rng = np.zeros(1, dtype=np.uint64)
-    rng[0] = seed
-    s = np.zeros(17)
-    w_hover = math.sqrt(m * g / (4 * p[P_KT]))
-    u_hover = (w_hover - wmin) / (wmax - wmin) * umax
-    s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
-    _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
-                     ref[0, R_YAW], s[6:10])
-    for i in range(4):
-        s[13 + i] = w_hover
-    f_att = np.zeros((3, 2))       # Euler angles
-    for a in range(3):
-        f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
-    f_fz = np.zeros(2)             # body-z specific force
-    f_fz[0] = -g
-    f_act = np.zeros((4, 2))
-    for i in range(4):
-        f_act[i, 0] = u_hover
-    return Memory(s=s, work=np.zeros((6, 17)), rng=rng, f_gyro=np.zeros((3, 2)), f_act=f_act,
-                  f_acc=np.zeros((3, 2)), f_att=f_att, f_fz=f_fz, u_act=np.full(4, u_hover),
-                  u_cmd=np.full(4, u_hover), du_prev=np.zeros(4), xK=np.zeros((6, n_ctrl)), xn=np.zeros(n_ctrl),
-                  incr=np.zeros(4), pos_m=s[0:3].copy(), vel_m=s[3:6].copy(), gyro=np.zeros(3), acc_b=np.zeros(3),
-                  q_est=np.zeros(4), qc=np.zeros(4), eul=np.zeros(3), eul_c=np.zeros(3), e_att=np.zeros(3),
-                  nu_att=np.zeros(3), nu_pos=np.zeros(3), T_c=np.zeros(3), dvec=np.zeros(3), wind=np.zeros(3),
-                  acc_w=np.zeros(3), R=np.zeros((3, 3)), R_est=np.zeros((3, 3)))
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _motor_speeds(p, u_cmd, w_cmd):
     """Commanded rotor speeds of the commands (linear map)."""
     wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
@@ -396,88 +426,69 @@ def _motor_speeds(p, u_cmd, w_cmd):
         w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
 
 
-@njit(cache=True)
-def _sense(k, t, p, sch, opt, normals, mem):
+@njit(cache=True, error_model="numpy", inline="always")
+def _sense(k, t, p, opt, normals, rng, spare, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
+           w_edge, s, work, wind, acc_w, R, gyro, acc_b, pos_m, vel_m, q_est, eul, R_est):
     """Sensors at t_k: gyro and accelerometer (with bias and noise), position and velocity every pos_every
     steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)."""
-    s, work, rng, g = mem.s, mem.work, mem.rng, p[P_G]
-    _disturbance(t, D_FORCE, sch, work[5, :3])
-    _disturbance(t, D_TORQUE, sch, work[5, 3:6])
-    _wind(t, s[0:3], sch, mem.wind)
-    w_cmd = work[5, 12:16]
-    _motor_speeds(p, mem.u_cmd, w_cmd)
-    _derivative(s, w_cmd, work[5, :3], work[5, 3:6], mem.wind, p, work[4], mem.acc_w)
-    R, acc_w = mem.R, mem.acc_w
+    g, noise = p[P_G], opt.noise
+    _disturbance(t, D_FORCE, d_kind, d_t0, d_t1, d_val, work[5, :3])
+    _disturbance(t, D_TORQUE, d_kind, d_t0, d_t1, d_val, work[5, 3:6])
+    _wind(t, s[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
+    _specific_force_acceleration(s, work[5, :3], wind, p, acc_w)
     _rotation(s[6:10], R)
     for a in range(3):
-        mem.gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _normal(rng, normals)
+        gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _draw(noise, rng, spare, normals)
         sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
-        mem.acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _normal(rng, normals)
+        acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _draw(noise, rng, spare, normals)
     if k % opt.pos_every == 0:
         for a in range(3):
-            mem.pos_m[a] = s[a] + p[P_SIG_POS] * _normal(rng, normals)
-            mem.vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _normal(rng, normals)
-    _perturb(s[6:10], p[P_SIG_ATT] * _normal(rng, normals), p[P_SIG_ATT] * _normal(rng, normals),
-             p[P_SIG_ATT] * _normal(rng, normals), mem.q_est)
-    _euler(mem.q_est, mem.eul)
-    _rotation(mem.q_est, mem.R_est)
+            pos_m[a] = s[a] + p[P_SIG_POS] * _draw(noise, rng, spare, normals)
+            vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _draw(noise, rng, spare, normals)
+    sig = p[P_SIG_ATT]
+    _perturb(s[6:10], sig * _draw(noise, rng, spare, normals), sig * _draw(noise, rng, spare, normals),
+             sig * _draw(noise, rng, spare, normals), q_est)
+    _euler(q_est, eul)
+    _rotation(q_est, R_est)
 
 
-@njit(cache=True)
-def _filter_measurements(p, opt, normals, mem):
+@njit(cache=True, error_model="numpy", inline="always")
+def _filter_measurements(p, opt, normals, rng, spare, s, gyro, acc_b, eul, R_est, u_act,
+                         f_gyro, f_acc, f_att, f_fz, f_act):
     """The filters H(s), eq. (15): the same filter on every signal the INDI laws increment."""
-    g, R_est, acc_b, f_att = p[P_G], mem.R_est, mem.acc_b, mem.f_att
+    g = p[P_G]
     for a in range(3):
-        _filter_step(p, mem.f_gyro[a], mem.gyro[a])
+        _filter_step(p, f_gyro[a], gyro[a])
         aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
-        _filter_step(p, mem.f_acc[a], aw)
+        _filter_step(p, f_acc[a], aw)
         # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
         # filtered heading (and b_zf of eq. 17) through zero
-        ang = mem.eul[a]
+        ang = eul[a]
         if a == 2:
             turn = ang - f_att[2, 0]
             ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
         _filter_step(p, f_att[a], ang)
-    _filter_step(p, mem.f_fz, acc_b[2])
-    s, u_act = mem.s, mem.u_act
+    _filter_step(p, f_fz, acc_b[2])
     wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
     for i in range(4):
         if opt.rpm_feedback == 1:
-            w_meas = s[13 + i] + p[P_SIG_RPM] * _normal(mem.rng, normals)
+            w_meas = s[13 + i] + p[P_SIG_RPM] * _draw(opt.noise, rng, spare, normals)
             u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
-        _filter_step(p, mem.f_act[i], u_act[i])
+        _filter_step(p, f_act[i], u_act[i])
 
 
-@njit(cache=True)
-def _loop(fleet, v, loop, mem, e, rate):
-    return _linear_controller(fleet.K_A[v, loop], fleet.K_B[v, loop], fleet.K_C[v, loop], fleet.K_D[v, loop],
-                              fleet.K_n[v, loop], mem.xK[loop], e, rate, mem.xn)
-
-
-@njit(cache=True)
-def _guidance(v, t, r, p, fleet, sch, opt, mem):
-    """Virtual accelerations of the position (or vertical) controllers and guidance INDI, eqs. (16)-(20): the
-    commanded attitude (in ``eul_c``); returns the commanded thrust, the filtered thrust and whether the tilt
-    limit acted."""
-    nu_pos, pos_m, vel_m, f_att, f_acc, T_c, eul_c = mem.nu_pos, mem.pos_m, mem.vel_m, mem.f_att, mem.f_acc, \
-        mem.T_c, mem.eul_c
+@njit(cache=True, error_model="numpy", inline="always")
+def _guidance(r, p, opt, nu_pos, f_att, f_acc, f_fz, T_c, eul_c, heading):
+    """Guidance INDI, eqs. (16)-(20), given the virtual accelerations ``nu_pos``: the commanded attitude (in
+    ``eul_c``); returns the commanded thrust, the filtered thrust and whether the tilt limit acted."""
     g = p[P_G]
-    if opt.mode == MODE_POSITION:
-        for a in range(3):
-            nu_pos[a] = _loop(fleet, v, LOOP_X + a, mem, r[R_X + a] - pos_m[a], vel_m[a])
-    else:
-        nu_pos[0] = nu_pos[1] = 0.0
-        nu_pos[2] = _loop(fleet, v, LOOP_Z, mem, r[R_Z] - pos_m[2], vel_m[2])
-    _disturbance(t, D_POS_INPUT, sch, mem.dvec)
-    for a in range(3):
-        nu_pos[a] += mem.dvec[a]
     # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
     # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
     # model and is in sync with a_f by construction
     sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
     sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
     sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
-    f_Bf = -p[P_CTRL_MASS] * mem.f_fz[0]
+    f_Bf = -p[P_CTRL_MASS] * f_fz[0]
     bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
     bzf1 = cph * sps * sth - cps * sph
     bzf2 = cph * cth
@@ -486,6 +497,9 @@ def _guidance(v, t, r, p, fleet, sch, opt, mem):
     T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
     T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
     psi_c = r[R_YAW]
+    if psi_c != heading[H_PSI]:
+        heading[H_PSI], heading[H_COS], heading[H_SIN] = psi_c, math.cos(psi_c), math.sin(psi_c)
+        heading[H_COS_HALF], heading[H_SIN_HALF] = math.cos(psi_c / 2), math.sin(psi_c / 2)
     limited = False
     if opt.mode == MODE_POSITION:
         # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
@@ -499,7 +513,7 @@ def _guidance(v, t, r, p, fleet, sch, opt, mem):
         T_c[2] = -up
         thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
         bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
-        spc, cpc = math.sin(psi_c), math.cos(psi_c)
+        spc, cpc = heading[H_SIN], heading[H_COS]
         eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
         eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
     else:
@@ -509,23 +523,20 @@ def _guidance(v, t, r, p, fleet, sch, opt, mem):
     return thrust_c, f_Bf, limited
 
 
-@njit(cache=True)
-def _attitude_loop(v, t, fleet, sch, mem):
-    """Linear controllers on the attitude error and the gyro: the virtual angular accelerations ``nu_att``."""
-    _quat_from_euler(mem.eul_c[0], mem.eul_c[1], mem.eul_c[2], mem.qc)
-    _attitude_error(mem.q_est, mem.qc, mem.e_att)
-    _disturbance(t, D_ATT_INPUT, sch, mem.dvec)
-    for a in range(3):
-        mem.nu_att[a] = _loop(fleet, v, LOOP_ROLL + a, mem, mem.e_att[a], mem.gyro[a]) + mem.dvec[a]
+@njit(cache=True, error_model="numpy", inline="always")
+def _commanded_quaternion(eul_c, heading, qc_of, qc):
+    """qc of the commanded Euler angles, recomputed only when they change."""
+    if eul_c[0] != qc_of[0] or eul_c[1] != qc_of[1] or eul_c[2] != qc_of[2]:
+        _quat_from_euler_cs(eul_c[0], eul_c[1], heading[H_COS_HALF], heading[H_SIN_HALF], qc)
+        qc_of[:] = eul_c
 
 
-@njit(cache=True)
-def _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem):
+@njit(cache=True, error_model="numpy", inline="always")
+def _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act, du_prev):
     """Stabilisation INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
-    incr, f_act, u_cmd, u_act, du_prev = mem.incr, mem.f_act, mem.u_cmd, mem.u_act, mem.du_prev
     umax, mc = p[P_UMAX], p[P_CTRL_MASS]
     for a in range(3):
-        incr[a] = mem.nu_att[a] - mem.f_gyro[a, 1]
+        incr[a] = nu_att[a] - f_gyro[a, 1]
     # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
     # could never ask for less thrust)
     incr[3] = -(thrust_c - f_Bf) / mc
@@ -533,13 +544,13 @@ def _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem):
         for row in range(4):
             acc2 = 0.0
             for i in range(4):
-                acc2 += fleet.G2[v, row, i] * du_prev[i]
+                acc2 += G2[row, i] * du_prev[i]
             incr[row] += acc2
     saturated = False
     for i in range(4):
         du = 0.0
         for row in range(4):
-            du += fleet.G12inv[v, i, row] * incr[row]
+            du += G12inv[i, row] * incr[row]
         u = f_act[i, 0] + du
         if u <= 0.0 or u >= umax:
             saturated = True
@@ -550,10 +561,10 @@ def _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem):
     return saturated
 
 
-@njit(cache=True)
-def _deviation(r, opt, mem):
+@njit(cache=True, error_model="numpy", inline="always")
+def _deviation(r, opt, s, eul):
     """The metric axis minus its reference at t_k (the truth's Euler angles are left in ``eul``)."""
-    s, eul, axis = mem.s, mem.eul, opt.axis
+    axis = opt.axis
     if axis <= AXIS_YAW or opt.rec_every > 0:
         _euler(s[6:10], eul)
     if axis == AXIS_CROSS_TRACK:
@@ -566,9 +577,8 @@ def _deviation(r, opt, mem):
     return s[axis - AXIS_X] - r[R_X + axis - AXIS_X]
 
 
-@njit(cache=True)
-def _update_metrics(met, in_window, dev, saturated, mem):
-    s, eul_c = mem.s, mem.eul_c
+@njit(cache=True, error_model="numpy", inline="always")
+def _update_metrics(met, in_window, dev, saturated, s, eul_c):
     if in_window:
         met[M_PEAK] = max(met[M_PEAK], abs(dev))
         met[M_SUMSQ] += dev * dev
@@ -584,30 +594,29 @@ def _update_metrics(met, in_window, dev, saturated, mem):
         met[M_MAX_ROTOR] = max(met[M_MAX_ROTOR], s[13 + i])
 
 
-@njit(cache=True)
-def _record(row, t, r, thrust_c, dev, mem):
+@njit(cache=True, error_model="numpy")
+def _record(row, t, r, thrust_c, dev, s, eul, u_cmd, eul_c, nu_att, nu_pos, wind, work, gyro, acc_b):
     """One row of the record (channels CHANNELS)."""
-    s = mem.s
     row[0] = t
     row[1:7] = s[0:6]
-    row[7:10] = mem.eul
+    row[7:10] = eul
     row[10:13] = s[10:13]
     row[13:17] = s[13:17]
-    row[17:21] = mem.u_cmd
-    row[21:24] = mem.eul_c
+    row[17:21] = u_cmd
+    row[21:24] = eul_c
     row[24] = thrust_c
-    row[25:28] = mem.nu_att
-    row[28:31] = mem.nu_pos
+    row[25:28] = nu_att
+    row[28:31] = nu_pos
     row[31], row[32], row[33] = r[R_X], r[R_Y], r[R_Z]
     row[34], row[35], row[36] = r[R_ROLL], r[R_PITCH], r[R_YAW]
-    row[37:40] = mem.wind
-    row[40:46] = mem.work[5, :6]
-    row[46:49] = mem.gyro
-    row[49:52] = mem.acc_b
+    row[37:40] = wind
+    row[40:46] = work[5, :6]
+    row[46:49] = gyro
+    row[49:52] = acc_b
     row[52] = dev
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def _divergence(s, r, met):
     """0, or the DIVERGED_* code of a state past its limit (a NaN also names its state in ``met``)."""
     code = 0
@@ -627,12 +636,43 @@ def _divergence(s, r, met):
     return code
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fly(v, fleet, sch, opt, normals, met, rec):
     """One vehicle's flight: sense, filter, guide, stabilise, measure, then integrate the truth to the next
-    step with the commands held."""
-    p = fleet.par[v]
-    mem = _trim(p, sch.ref, opt, fleet.K_A.shape[2], fleet.seeds[v])
+    step with the commands held. It starts at the hover trim: level, at the first reference position, rotors
+    at the speed that carries the weight, the filters at the trim (no start-up transient)."""
+    p, ref, window, mode = fleet.par[v], sch.ref, sch.window, opt.mode
+    d_kind, d_t0, d_t1, d_val = sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val
+    w_t0, w_t1, w_vel, w_shape, w_box, w_edge = sch.w_t0, sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge
+    K_A, K_B, K_C, K_D, K_n = fleet.K_A[v], fleet.K_B[v], fleet.K_C[v], fleet.K_D[v], fleet.K_n[v]
+    G12inv, G2 = fleet.G12inv[v], fleet.G2[v]
+    g = p[P_G]
+    rng = np.full(1, fleet.seeds[v])
+    spare = np.full(1, np.nan)     # the second value of a Box-Muller pair
+    s = np.zeros(17)
+    work = np.zeros((6, 17))
+    w_hover = math.sqrt(p[P_MASS] * g / (4 * p[P_KT]))
+    u_hover = (w_hover - p[P_WMIN]) / (p[P_WMAX] - p[P_WMIN]) * p[P_UMAX]
+    s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
+    _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
+                     ref[0, R_YAW], s[6:10])
+    for i in range(4):
+        s[13 + i] = w_hover
+    f_gyro, f_acc, f_att = np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2))
+    f_fz, f_act = np.zeros(2), np.zeros((4, 2))
+    for a in range(3):
+        f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
+    f_fz[0] = -g
+    for i in range(4):
+        f_act[i, 0] = u_hover
+    u_act, u_cmd, du_prev, incr = np.full(4, u_hover), np.full(4, u_hover), np.zeros(4), np.zeros(4)
+    xK, xn = np.zeros((6, K_A.shape[1])), np.zeros(K_A.shape[1])
+    pos_m, vel_m = s[0:3].copy(), s[3:6].copy()
+    gyro, acc_b, acc_w, wind = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    q_est, qc, eul, eul_c, e_att = np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), np.zeros(3)
+    nu_att, nu_pos, T_c, dvec = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    R, R_est = np.zeros((3, 3)), np.zeros((3, 3))
+    heading, qc_of = np.full(5, np.nan), np.full(3, np.nan)
     met[M_MIN_ROTOR] = np.inf
     met[M_MAX_TILT] = -1.0
     met[M_MAX_ROTOR] = 0.0
@@ -640,31 +680,57 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
     h = opt.dt / opt.substeps
     for k in range(opt.n_steps):
         t = k * opt.dt
-        r = sch.ref[k]
-        _sense(k, t, p, sch, opt, normals, mem)
-        _filter_measurements(p, opt, normals, mem)
-        thrust_c, f_Bf, limited = _guidance(v, t, r, p, fleet, sch, opt, mem)
+        r = ref[k]
+        _sense(k, t, p, opt, normals, rng, spare, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
+               w_edge, s, work, wind, acc_w, R, gyro, acc_b, pos_m, vel_m, q_est, eul, R_est)
+        _filter_measurements(p, opt, normals, rng, spare, s, gyro, acc_b, eul, R_est, u_act,
+                             f_gyro, f_acc, f_att, f_fz, f_act)
+        # position (or vertical) controllers: the virtual accelerations
+        if mode == MODE_POSITION:
+            for a in range(3):
+                loop = LOOP_X + a
+                nu_pos[a] = _linear_controller(K_A[loop], K_B[loop], K_C[loop], K_D[loop], K_n[loop], xK[loop],
+                                               r[R_X + a] - pos_m[a], vel_m[a], xn)
+        else:
+            nu_pos[0] = nu_pos[1] = 0.0
+            nu_pos[2] = _linear_controller(K_A[LOOP_Z], K_B[LOOP_Z], K_C[LOOP_Z], K_D[LOOP_Z], K_n[LOOP_Z],
+                                           xK[LOOP_Z], r[R_Z] - pos_m[2], vel_m[2], xn)
+        _disturbance(t, D_POS_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
+        for a in range(3):
+            nu_pos[a] += dvec[a]
+        thrust_c, f_Bf, limited = _guidance(r, p, opt, nu_pos, f_att, f_acc, f_fz, T_c, eul_c, heading)
         if limited:
             met[M_TILT_LIMIT_STEPS] += 1
-        _attitude_loop(v, t, fleet, sch, mem)
-        saturated = _stabilisation(v, p, fleet, opt, thrust_c, f_Bf, mem)
-        dev = _deviation(r, opt, mem)
-        _update_metrics(met, sch.window[k], dev, saturated, mem)
+        # attitude loop: linear controllers on the attitude error and the gyro
+        _commanded_quaternion(eul_c, heading, qc_of, qc)
+        _attitude_error(q_est, qc, e_att)
+        _disturbance(t, D_ATT_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
+        for a in range(3):
+            loop = LOOP_ROLL + a
+            nu_att[a] = _linear_controller(K_A[loop], K_B[loop], K_C[loop], K_D[loop], K_n[loop], xK[loop],
+                                           e_att[a], gyro[a], xn) + dvec[a]
+        saturated = _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act,
+                                   du_prev)
+        dev = _deviation(r, opt, s, eul)
+        _update_metrics(met, window[k], dev, saturated, s, eul_c)
         if opt.rec_every > 0 and k % opt.rec_every == 0:
-            _record(rec[k // opt.rec_every], t, r, thrust_c, dev, mem)
-        code = _divergence(mem.s, r, met)
+            _record(rec[k // opt.rec_every], t, r, thrust_c, dev, s, eul, u_cmd, eul_c, nu_att, nu_pos, wind, work,
+                    gyro, acc_b)
+        code = _divergence(s, r, met)
         if code != 0:
             met[M_DIVERGED_STEP] = k
             met[M_DIVERGED_CODE] = code
             break
-        w_cmd = mem.work[5, 12:16]
-        _motor_speeds(p, mem.u_cmd, w_cmd)
+        # the truth from t_k to t_k+1, commands held
+        w_cmd = work[5, 12:16]
+        _motor_speeds(p, u_cmd, w_cmd)
         for sub in range(opt.substeps):
-            _rk4(mem.s, t + sub * h, h, w_cmd, p, sch, mem.work)
+            _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge,
+                 work)
     met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy")
 def simulate_batch(fleet, schedules, options, normals, out):
     """Fly every vehicle of ``fleet`` through the same ``schedules``; fills ``out`` (an Outputs) in place.
 

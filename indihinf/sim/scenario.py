@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from indihinf.config import canonical_dump, config_hash, load_identified, load_vehicle_config
@@ -23,6 +25,7 @@ from indihinf.sim.vehicle import (Effectiveness, filter_zoh, hover_command, hove
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.synthfile import SynthFile, read_synth_file
 
+CHUNK_VEHICLES = 8
 AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
              "z": K.AXIS_Z, "cross_track": K.AXIS_CROSS_TRACK}
 # the recorded channel of each metric axis, its reference channel and a plot label
@@ -316,7 +319,7 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
         mode=K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE, n_steps=n_steps, substeps=cfg.substeps,
         pos_every=max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz))),
         rpm_feedback=cfg.indi.actuator_feedback == "rpm", use_g2=cfg.indi.use_G2, rec_every=rec_every,
-        axis=AXIS_CODE[cfg.metrics.axis], dt=dt)
+        axis=AXIS_CODE[cfg.metrics.axis], dt=dt, noise=K.NOISE_EXACT if cfg.noise == "exact" else K.NOISE_TABLE)
 
     # identical conditions: every flight draws the same noise sequence
     seed = np.random.default_rng(cfg.seed).integers(0, 2 ** 63, dtype=np.uint64)
@@ -337,7 +340,10 @@ def fly(batch: Batch) -> K.Outputs:
     n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
     out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
                     rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
-    K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
+    # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
+    # batch per thread leaves the faster thread idle at the end
+    with numba.parallel_chunksize(CHUNK_VEHICLES):
+        K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
     return out
 
 
@@ -414,11 +420,45 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
                                   f"the INDI initial state disagree")
 
 
-def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
-    """Fly every controller of ``cfg``; raises SimulationError if any diverges or breaks an invariant."""
+def kernel_needs_compiling() -> bool:
+    """True when the next flight compiles the kernel (about 30 s): not yet compiled in this process, and no
+    fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
+    if K.simulate_batch.signatures:
+        return False
+    try:
+        # numba's cache index is empty when missing or older than kernel.py
+        return not K.simulate_batch._cache._cache_file._load_index()
+    except (AttributeError, OSError, ValueError):  # another numba: assume the worst, say it may compile
+        return True
+
+
+def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str], None] | None = None
+                 ) -> ScenarioResult:
+    """Fly every controller of ``cfg``.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The scenario.
+    path : Path
+        Its file (resolves the relative files it names).
+    on_compile : callable, optional
+        Called with a one-line notice before a flight that first compiles the kernel (the CLI prints it).
+
+    Returns
+    -------
+    ScenarioResult
+
+    Raises
+    ------
+    SimulationError
+        A flight diverged or broke an invariant (the hover trim check).
+    """
     start = time.perf_counter()
     built = build_batch(cfg, path)
     batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
+    if on_compile is not None and kernel_needs_compiling():
+        on_compile("compiling the simulator kernel (first run only, about 30 s; numba caches it)")
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)

@@ -1,0 +1,66 @@
+"""The simulator's normal draws: the 16-bit quantile table (default) and the exact normal (``noise: exact``),
+against the standard normal's tails (theory: P(|Z| > x) = 2 Q(x), scipy.special.ndtr); and the notice the
+CLI prints before the kernel compiles."""
+
+import numpy as np
+import pytest
+from scipy.special import ndtr
+
+
+def _draws(noise: str, n: int) -> np.ndarray:
+    from indihinf.sim import kernel as K
+
+    code = K.NOISE_EXACT if noise == "exact" else K.NOISE_TABLE
+    return K.normal_samples(n, 2024, code, K.NORMAL_TABLE)
+
+
+def test_exact_normal_has_the_tails_the_table_cuts():
+    n = 4_000_000
+    exact, table = np.abs(_draws("exact", n)), np.abs(_draws("table", n))
+    for x in (3.0, 4.0):
+        expected = 2 * ndtr(-x) * n            # 10799 and 253 draws
+        # binomial counts: within 5 standard deviations
+        assert abs((exact > x).sum() - expected) < 5 * np.sqrt(expected), x
+    assert (exact > 4.5).sum() > 5             # 27 expected
+    # the table never goes past its last quantile, ndtri(1 - 0.5 / 65536) = 4.325
+    assert table.max() == pytest.approx(4.3249, abs=1e-4) and (table > 4.5).sum() == 0
+    assert np.var(_draws("exact", n)) == pytest.approx(1.0, abs=0.005)
+
+
+def test_exact_noise_flies_other_draws_of_the_same_distribution(scenario):
+    from indihinf.config import load_scenario_config
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import build_batch, fly
+
+    def edit(noise):
+        def _edit(doc):
+            doc.update(controllers=["pd"], duration_s=2.0, disturbances=[], noise=noise)
+            doc["metrics"]["windows"] = [[0.5, 2.0]]
+        return _edit
+
+    rms = {}
+    for noise in ("table", "exact"):
+        path = scenario("attitude-disturbance", edit(noise))
+        met, _ = fly(build_batch(load_scenario_config(path), path, record=False).batch.repeated(200, seed=1))
+        rms[noise] = np.sqrt(met[:, K.M_SUMSQ] / met[:, K.M_N])
+    assert not np.array_equal(rms["table"], rms["exact"])
+    # the mean rms roll deviation of 200 noise-driven hovers agrees to 5 % (its spread over seeds is ~10 %)
+    assert rms["exact"].mean() == pytest.approx(rms["table"].mean(), rel=0.05)
+
+
+def test_cli_says_when_it_compiles(scenario, tmp_path, monkeypatch):
+    from indihinf.sim import scenario as sc
+    from indihinf_cli.main import app
+    from typer.testing import CliRunner
+
+    def edit(doc):
+        doc.update(controllers=["pd"], duration_s=1.0)
+        doc["metrics"]["windows"] = [[0.5, 1.0]]
+
+    path = scenario("attitude-step", edit)
+    monkeypatch.setattr(sc, "kernel_needs_compiling", lambda: True)
+    result = CliRunner().invoke(app, ["simulate", str(path), "--out", str(tmp_path / "out")])
+    assert result.exit_code == 0, result.output
+    assert "compiling the simulator kernel" in result.output
+    monkeypatch.undo()
+    assert sc.kernel_needs_compiling() is False     # compiled in this process now
