@@ -8,9 +8,11 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from indihinf.config import canonical_dump, config_hash, load_identified, load_vehicle_config
@@ -23,6 +25,7 @@ from indihinf.sim.vehicle import (Effectiveness, filter_zoh, hover_command, hove
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.synthfile import SynthFile, read_synth_file
 
+CHUNK_VEHICLES = 8
 AXIS_CODE = {"roll": K.AXIS_ROLL, "pitch": K.AXIS_PITCH, "yaw": K.AXIS_YAW, "x": K.AXIS_X, "y": K.AXIS_Y,
              "z": K.AXIS_Z, "cross_track": K.AXIS_CROSS_TRACK}
 # the recorded channel of each metric axis, its reference channel and a plot label
@@ -51,49 +54,45 @@ class FlownController:
 
 @dataclass(frozen=True)
 class Batch:
-    """Everything the kernel needs: one row per vehicle, schedules shared."""
+    """Everything the kernel needs: one row per vehicle (``fleet``), schedules and options shared."""
 
     names: tuple[str, ...]
-    par: np.ndarray
-    G12inv: np.ndarray
-    G2: np.ndarray
-    K_A: np.ndarray
-    K_B: np.ndarray
-    K_C: np.ndarray
-    K_D: np.ndarray
-    K_n: np.ndarray
-    seeds: np.ndarray
-    ref: np.ndarray
-    iopt: np.ndarray
-    fopt: np.ndarray
-    disturbances: tuple[np.ndarray, ...]
-    wind: tuple[np.ndarray, ...]
-    window: np.ndarray
+    fleet: K.Fleet
+    schedules: K.Schedules
+    options: K.Options
 
     @property
     def dt(self) -> float:
-        return float(self.fopt[K.F_DT])
+        return self.options.dt
 
     @property
     def n_steps(self) -> int:
-        return int(self.iopt[K.I_STEPS])
+        return self.options.n_steps
 
     def with_options(self, **changes) -> Batch:
-        """A copy with some kernel options changed (e.g. ``I_REC_EVERY=0`` for a metrics-only sweep)."""
-        iopt = self.iopt.copy()
-        for key, value in changes.items():
-            iopt[getattr(K, key)] = value
-        return replace(self, iopt=iopt)
+        """A copy with some kernel options changed (e.g. ``rec_every=0`` for a metrics-only sweep)."""
+        return replace(self, options=K.make_options(**{**self.options._asdict(), **changes}))
+
+    def with_schedules(self, **changes) -> Batch:
+        return replace(self, schedules=self.schedules._replace(**changes))
 
     def repeated(self, n: int, seed: int | None = None) -> Batch:
         """The same vehicles n times over (n x len(names) vehicles). With ``seed``, every repeat draws its own
         noise (Monte Carlo); without, the repeats are identical flights (benchmarks)."""
-        rep = {k: np.concatenate([getattr(self, k)] * n) for k in
-               ("par", "G12inv", "G2", "K_A", "K_B", "K_C", "K_D", "K_n", "seeds")}
+        fleet = K.Fleet(*(np.concatenate([a] * n) for a in self.fleet))
         if seed is not None:
             per_repeat = np.random.default_rng(seed).integers(0, 2 ** 63, size=n, dtype=np.uint64)
-            rep["seeds"] = np.repeat(per_repeat, len(self.names))
-        return replace(self, **rep, names=self.names * n)
+            fleet = fleet._replace(seeds=np.repeat(per_repeat, len(self.names)))
+        return replace(self, fleet=fleet, names=self.names * n)
+
+
+@dataclass(frozen=True)
+class BuiltBatch:
+    """``build_batch``'s result: the kernel's batch, the vehicle it flies and what INDI believes of it."""
+
+    batch: Batch
+    vehicle: VehicleConfig
+    controller_model: dict
 
 
 @dataclass(frozen=True)
@@ -118,6 +117,7 @@ class ScenarioResult:
     controller_model: dict
     wall_time_s: float
     notes: list[str] = field(default_factory=list)
+    inputs: tuple[Path, ...] = ()
 
     def metrics(self) -> dict:
         cfg = self.config
@@ -193,8 +193,33 @@ def _identified_model(path: Path, dt: float) -> tuple[Effectiveness, float]:
     return Effectiveness(G12 - G2, G2_ctrl), ident.tau_m_s
 
 
-def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tuple[Batch, VehicleConfig, dict]:
-    """The kernel arrays for ``cfg`` (``path`` resolves its relative files)."""
+def scenario_inputs(cfg: ScenarioConfig, path: Path) -> tuple[Path, ...]:
+    """Every file a flight of ``cfg`` reads (the scenario at ``path``, vehicle, synth files, identified model):
+    an output must never overwrite one of them."""
+    files = [Path(path), resolve_relative(path, cfg.vehicle), resolve_relative(path, cfg.synth.attitude)]
+    if cfg.synth.position is not None:
+        files.append(resolve_relative(path, cfg.synth.position))
+    if cfg.indi.model.identified is not None:
+        files.append(resolve_relative(path, cfg.indi.model.identified))
+    return tuple(files)
+
+
+def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> BuiltBatch:
+    """The kernel's inputs for ``cfg``.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The scenario.
+    path : Path
+        Its file (resolves the relative files it names).
+    record : bool
+        Record the channels at ``record_rate_hz`` (else metrics only).
+
+    Returns
+    -------
+    BuiltBatch
+    """
     vehicle = load_vehicle_config(resolve_relative(path, cfg.vehicle))
     dt = 1.0 / cfg.indi.rate_hz
     n_steps = int(round(cfg.duration_s / dt))
@@ -218,7 +243,9 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     # INDI's model of the vehicle: the truth at hover with the configured errors (Sec. V-A)
     model = cfg.indi.model
     truth = hover_effectiveness(vehicle, dt)
-    believed = truth.scaled(model.G12_scale)
+    # a wrong mass reaches the motors through the believed thrust effectiveness (thrust per command / mass);
+    # in eqs. (18)-(19) alone it would cancel, as the thrust there comes from the measured specific force
+    believed = truth.scaled(model.G12_scale).thrust_scaled(1.0 / model.mass_scale)
     tau_ctrl = vehicle.motors.tau_m_s * model.tau_m_scale
     if model.identified is not None:
         believed, tau_ctrl = _identified_model(resolve_relative(path, model.identified), dt)
@@ -233,6 +260,12 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     p[K.P_ALPHA_ACT] = 1.0 - math.exp(-dt / tau_ctrl)
     p[K.P_FILT:K.P_FILT + 6] = filter_zoh(omega_n, zeta, dt)
     p[K.P_MAX_TILT] = cfg.indi.max_tilt_rad
+    # eq. (8)'s thrust coefficient as INDI believes it: the vehicle's, or, flying an identified model, scaled as the
+    # identified thrust per command (in N) is to the truth's (Sec. V-B: f_B depends on the estimated G12).
+    # G12_scale is an error of the inverted effectiveness only
+    p[K.P_CTRL_KT] = vehicle.rotors.thrust_coefficient_n_s2
+    if model.identified is not None:
+        p[K.P_CTRL_KT] *= float(believed.G12[3].sum() * p[K.P_CTRL_MASS] / (truth.G12[3].sum() * vehicle.body.mass_kg))
     controller_model = {"G12": believed.G12.tolist(), "G2": believed.G2.tolist(), "G12_truth": truth.G12.tolist(),
                         "G12_scale": model.G12_scale, "tau_m_s": tau_ctrl, "tau_m_truth_s": vehicle.motors.tau_m_s,
                         "mass_kg": p[K.P_CTRL_MASS], "filter": {"omega_n_rad_s": omega_n, "zeta": zeta},
@@ -261,22 +294,23 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
     ref[:, K.R_PREV:K.R_PREV + 3] = _previous_waypoint(ref[:, K.R_X:K.R_X + 3])
 
     dist = cfg.disturbances
-    disturbances = (np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
-                    np.array([d.start_s for d in dist], dtype=float),
-                    np.array([d.end_s if d.end_s is not None else np.inf for d in dist], dtype=float),
-                    np.array([d.value for d in dist], dtype=float).reshape(len(dist), 3))
     box = np.tile([-np.inf, np.inf], (len(cfg.wind), 3))
     for j, w in enumerate(cfg.wind):
         if w.region is not None:
             for a, lim in enumerate((w.region.x_m, w.region.y_m, w.region.z_m)):
                 if lim is not None:
                     box[j, 2 * a:2 * a + 2] = sorted(lim)
-    wind = (np.array([w.start_s for w in cfg.wind], dtype=float),
-            np.array([w.end_s if w.end_s is not None else np.inf for w in cfg.wind], dtype=float),
-            np.array([w.velocity_m_s for w in cfg.wind], dtype=float).reshape(len(cfg.wind), 3),
-            np.array([1 if w.shape == "gust" else 0 for w in cfg.wind], dtype=np.int64),
-            box.reshape(len(cfg.wind), 6),
-            np.array([w.region.edge_m if w.region else 0.0 for w in cfg.wind], dtype=float))
+    schedule_arrays = dict(
+        d_kind=np.array([DISTURBANCE_CODE[d.kind] for d in dist], dtype=np.int64),
+        d_t0=np.array([d.start_s for d in dist], dtype=float),
+        d_t1=np.array([d.end_s if d.end_s is not None else np.inf for d in dist], dtype=float),
+        d_val=np.array([d.value for d in dist], dtype=float).reshape(len(dist), 3),
+        w_t0=np.array([w.start_s for w in cfg.wind], dtype=float),
+        w_t1=np.array([w.end_s if w.end_s is not None else np.inf for w in cfg.wind], dtype=float),
+        w_vel=np.array([w.velocity_m_s for w in cfg.wind], dtype=float).reshape(len(cfg.wind), 3),
+        w_shape=np.array([1 if w.shape == "gust" else 0 for w in cfg.wind], dtype=np.int64),
+        w_box=box.reshape(len(cfg.wind), 6),
+        w_edge=np.array([w.region.edge_m if w.region else 0.0 for w in cfg.wind], dtype=float))
 
     t = np.arange(n_steps) * dt
     window = np.zeros(n_steps, dtype=np.bool_)
@@ -287,39 +321,38 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> tupl
                          "flight, or disturbances / wind whose windows are)")
 
     rec_every = max(1, int(round(cfg.indi.rate_hz / cfg.record_rate_hz))) if record else 0
-    iopt = np.zeros(8, dtype=np.int64)
-    iopt[K.I_MODE] = K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE
-    iopt[K.I_STEPS] = n_steps
-    iopt[K.I_SUBSTEPS] = cfg.substeps
-    iopt[K.I_POS_EVERY] = max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz)))
-    iopt[K.I_RPM_FEEDBACK] = int(cfg.indi.actuator_feedback == "rpm")
-    iopt[K.I_USE_G2] = int(cfg.indi.use_G2)
-    iopt[K.I_REC_EVERY] = rec_every
-    iopt[K.I_AXIS] = AXIS_CODE[cfg.metrics.axis]
-    fopt = np.array([dt])
+    options = K.make_options(
+        mode=K.MODE_POSITION if cfg.mode == "position" else K.MODE_ATTITUDE, n_steps=n_steps, substeps=cfg.substeps,
+        pos_every=max(1, int(round(cfg.indi.rate_hz / vehicle.sensors.position_rate_hz))),
+        rpm_feedback=cfg.indi.actuator_feedback == "rpm", use_g2=cfg.indi.use_G2, rec_every=rec_every,
+        axis=AXIS_CODE[cfg.metrics.axis], dt=dt, noise=K.NOISE_EXACT if cfg.noise == "exact" else K.NOISE_TABLE,
+        thrust_estimate=K.THRUST_ROTOR_SPEEDS if cfg.indi.thrust_estimate == "rotor_speeds" else K.THRUST_ACCELEROMETER,
+        thrust_increment=K.INCREMENT_NORM if cfg.indi.thrust_increment == "norm" else K.INCREMENT_SIGNED)
 
     # identical conditions: every flight draws the same noise sequence
     seed = np.random.default_rng(cfg.seed).integers(0, 2 ** 63, dtype=np.uint64)
     G2 = believed.G2 if cfg.indi.use_G2 else np.zeros((4, 4))
-    batch = Batch(names=tuple(f.name for f in flown), par=np.tile(p, (V, 1)), G12inv=np.tile(G12inv, (V, 1, 1)),
-                  G2=np.tile(G2, (V, 1, 1)), K_A=K_A, K_B=K_B, K_C=K_C, K_D=K_D, K_n=K_n,
-                  seeds=np.full(V, seed, dtype=np.uint64), ref=ref, iopt=iopt, fopt=fopt,
-                  disturbances=disturbances, wind=wind, window=window)
-    return batch, vehicle, controller_model
+    fleet = K.Fleet(par=np.tile(p, (V, 1)), G12inv=np.tile(G12inv, (V, 1, 1)), G2=np.tile(G2, (V, 1, 1)),
+                    K_A=K_A, K_B=K_B, K_C=K_C, K_D=K_D, K_n=K_n, seeds=np.full(V, seed, dtype=np.uint64))
+    batch = Batch(names=tuple(f.name for f in flown), fleet=fleet,
+                  schedules=K.Schedules(ref=ref, window=window, **schedule_arrays), options=options)
+    return BuiltBatch(batch=batch, vehicle=vehicle, controller_model=controller_model)
 
 
 # ---- flying ---------------------------------------------------------------------------------------------
 
-def fly(batch: Batch) -> tuple[np.ndarray, np.ndarray]:
-    """Run the kernel; returns the online metrics (V x N_MET) and the record (V x samples x N_CH)."""
-    rec_every = int(batch.iopt[K.I_REC_EVERY])
+def fly(batch: Batch) -> K.Outputs:
+    """Run the kernel: the online metrics (V x N_MET, columns ``kernel.M_*``) and the record (V x samples x
+    N_CH, channels ``kernel.CHANNELS``; no samples without recording)."""
+    rec_every = batch.options.rec_every
     n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
-    met = np.zeros((len(batch.names), K.N_MET))
-    rec = np.full((len(batch.names), n_rec, K.N_CH), np.nan)
-    K.simulate_batch(batch.par, batch.G12inv, batch.G2, batch.K_A, batch.K_B, batch.K_C, batch.K_D, batch.K_n,
-                     batch.seeds, K.NORMAL_TABLE, batch.ref, batch.iopt, batch.fopt, *batch.disturbances, *batch.wind,
-                     batch.window, met, rec)
-    return met, rec
+    out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
+                    rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
+    # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
+    # batch per thread leaves the faster thread idle at the end
+    with numba.parallel_chunksize(CHUNK_VEHICLES):
+        K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
+    return out
 
 
 def divergence_message(batch: Batch, met: np.ndarray, v: int) -> str | None:
@@ -343,6 +376,7 @@ def flight_metrics(batch: Batch, met_row: np.ndarray) -> dict:
         "max_roll_cmd_rad": float(met_row[K.M_MAX_ROLL_CMD]),
         "saturation_s": float(met_row[K.M_SAT_STEPS] * batch.dt),
         "tilt_limit_s": float(met_row[K.M_TILT_LIMIT_STEPS] * batch.dt),
+        "max_tilt_demand_rad": float(met_row[K.M_MAX_TILT_DEMAND]),
         "rotor_speed_min_rad_s": float(met_row[K.M_MIN_ROTOR]),
         "rotor_speed_max_rad_s": float(met_row[K.M_MAX_ROTOR]),
     }
@@ -371,18 +405,17 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
     """Self-check: with no input (no noise, disturbance, wind or reference change, level start) every flight
     holds its hover trim to 1e-6 m and 1e-6 rad."""
     n = int(round(duration_s / batch.dt))
-    par = batch.par.copy()
+    par = batch.fleet.par.copy()
     par[:, K.P_SIG_GYRO:K.P_SIG_RPM + 1] = 0.0
     par[:, K.P_BIAS_GYRO:K.P_BIAS_ACC + 3] = 0.0
-    ref = np.repeat(batch.ref[:1], n, axis=0)
+    ref = np.repeat(batch.schedules.ref[:1], n, axis=0)
     ref[:, K.R_ROLL] = ref[:, K.R_PITCH] = 0.0
     ref[:, K.R_PREV:] = ref[:, K.R_X:K.R_X + 3]
-    no_disturbance = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0), np.zeros((0, 3)))
-    no_wind = (np.zeros(0), np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=np.int64), np.zeros((0, 6)), np.zeros(0))
-    iopt = batch.iopt.copy()
-    iopt[K.I_STEPS], iopt[K.I_REC_EVERY] = n, 10
-    quiet = replace(batch, par=par, ref=ref, disturbances=no_disturbance, wind=no_wind,
-                    window=np.ones(n, dtype=np.bool_), iopt=iopt)
+    quiet = replace(batch.with_schedules(
+        ref=ref, window=np.ones(n, dtype=np.bool_), d_kind=np.zeros(0, dtype=np.int64), d_t0=np.zeros(0),
+        d_t1=np.zeros(0), d_val=np.zeros((0, 3)), w_t0=np.zeros(0), w_t1=np.zeros(0), w_vel=np.zeros((0, 3)),
+        w_shape=np.zeros(0, dtype=np.int64), w_box=np.zeros((0, 6)), w_edge=np.zeros(0)
+    ).with_options(n_steps=n, rec_every=10), fleet=batch.fleet._replace(par=par))
     met, rec = fly(quiet)
     names = [c for c, _ in K.CHANNELS]
     pos = rec[:, :, [names.index(c) for c in ("x", "y", "z")]]
@@ -396,10 +429,45 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
                                   f"the INDI initial state disagree")
 
 
-def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
-    """Fly every controller of ``cfg``; raises SimulationError if any diverges or breaks an invariant."""
+def kernel_needs_compiling() -> bool:
+    """True when the next flight compiles the kernel (about 30 s): not yet compiled in this process, and no
+    fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
+    if K.simulate_batch.signatures:
+        return False
+    try:
+        # numba's cache index is empty when missing or older than kernel.py
+        return not K.simulate_batch._cache._cache_file._load_index()
+    except (AttributeError, OSError, ValueError):  # another numba: assume the worst, say it may compile
+        return True
+
+
+def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str], None] | None = None
+                 ) -> ScenarioResult:
+    """Fly every controller of ``cfg``.
+
+    Parameters
+    ----------
+    cfg : ScenarioConfig
+        The scenario.
+    path : Path
+        Its file (resolves the relative files it names).
+    on_compile : callable, optional
+        Called with a one-line notice before a flight that first compiles the kernel (the CLI prints it).
+
+    Returns
+    -------
+    ScenarioResult
+
+    Raises
+    ------
+    SimulationError
+        A flight diverged or broke an invariant (the hover trim check).
+    """
     start = time.perf_counter()
-    batch, vehicle, controller_model = build_batch(cfg, path)
+    built = build_batch(cfg, path)
+    batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
+    if on_compile is not None and kernel_needs_compiling():
+        on_compile("compiling the simulator kernel (first run only, about 30 s; numba caches it)")
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
@@ -413,4 +481,4 @@ def run_scenario(cfg: ScenarioConfig, path: Path) -> ScenarioResult:
             f.metrics["step_response"] = step
     return ScenarioResult(config=cfg, config_hash=config_hash(cfg), vehicle=vehicle, flights=flights,
                           windows=_windows(cfg), controller_model=controller_model,
-                          wall_time_s=time.perf_counter() - start)
+                          wall_time_s=time.perf_counter() - start, inputs=scenario_inputs(cfg, path))
