@@ -15,6 +15,7 @@ from indihinf.config.identification import IdentifiedFile, IdentifyConfig
 from indihinf.config.models import DesignConfig
 from indihinf.config.pipeline import PipelineConfig
 from indihinf.config.simulation import ScenarioConfig, VehicleConfig
+from indihinf.config.sweep import SweepConfig
 from indihinf.errors import InputError
 
 __all__ = ["DesignConfig", "ScenarioConfig", "VehicleConfig", "canonical_dump", "config_hash",
@@ -153,6 +154,11 @@ def load_scenario_config(path: Path, override: dict | None = None) -> ScenarioCo
 
 def load_pipeline_config(path: Path) -> PipelineConfig:
     return _load(path, PipelineConfig)
+
+
+def load_sweep_config(path: Path) -> SweepConfig:
+    """A Monte-Carlo sweep (``configs/sweeps/*.yaml``); its scenario is loaded when the sweep is planned."""
+    return _load(path, SweepConfig)
 
 
 def load_vehicle_config(path: Path) -> VehicleConfig:
