@@ -226,6 +226,74 @@ def run_command(
         _fail(exc)
 
 
+class _SweepBar:
+    """A sweep's progress as a rich bar: chunks done of all, and the engine flying them."""
+
+    def __init__(self, progress):
+        self.progress, self.task = progress, None
+
+    def start(self, total: int, done: int, engine: str) -> None:
+        self.task = self.progress.add_task(f"sweep on {engine}", total=total, completed=done)
+
+    def advance(self, chunk: int) -> None:
+        self.progress.advance(self.task)
+
+
+@app.command()
+def sweep(
+    config: Path = typer.Argument(..., help="sweep config (.yaml), e.g. configs/sweeps/attitude-robustness.yaml"),
+    out: Path = typer.Option(..., "--out", "-o", help="output folder: sweep.json, samples.csv, junit.xml, "
+                                                      "figures, chunks/ (kept for a resumed run)"),
+    scheduler: str = typer.Option(None, "--scheduler", help="address of a running Dask scheduler "
+                                                             "(tcp://HOST:PORT); default: an embedded local cluster"),
+    workers: int = typer.Option(None, "--workers", min=1, help="worker processes of the embedded cluster "
+                                                                "(default: one per core)"),
+    check: bool = typer.Option(False, "--check", help="exit with 5 when a controller's failure rate (upper "
+                                                      "confidence bound) exceeds the config's check.max_failure_rate"),
+) -> None:
+    """Fly every controller of a scenario on many uncertain vehicles, on Dask, and report failure rates.
+
+    The numbers do not depend on the engine or the number of workers. Finished chunks are kept: an interrupted
+    sweep (Ctrl-C, exit 130) or a failed one resumes where it stopped when run again. Exit codes: 0 success,
+    2 bad input (unreachable scheduler included), 4 simulation error, 5 a check failed (with --check),
+    130 interrupted.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from indihinf.config import load_sweep_config
+    from indihinf.errors import CheckFailed
+    from indihinf.sweep.engine import run_sweep
+    from indihinf.sweep.output import failed_checks, write_sweep_outputs
+
+    try:
+        if scheduler is not None and workers is not None:
+            raise InputError("--workers sizes the embedded cluster; with --scheduler the cluster's own workers fly")
+        cfg = load_sweep_config(config)
+        columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TextColumn("chunks"),
+                   TimeElapsedColumn())
+        with Progress(*columns, transient=True) as bar:
+            result = run_sweep(cfg, config, out, scheduler=scheduler, workers=workers, progress=_SweepBar(bar))
+        summary = write_sweep_outputs(result, out)
+        flown = len(result.plan.chunks) - result.chunks_kept
+        typer.echo(f"{cfg.name}: {summary['samples']} samples x {len(summary['controllers'])} controllers in "
+                   f"{result.wall_time_s:.1f} s on {result.engine}; {flown} chunks flown, {result.chunks_kept} kept")
+        for name, c in summary["controllers"].items():
+            r = c["failure_rate"]
+            peak = c["metrics"]["peak_deviation"]
+            p99 = "-" if peak["p99"] is None else f"{peak['p99']:.4g}"
+            typer.echo(f"  {name:16s} failed {r['failures']:6d} of {r['flights']}  rate {r['rate']:.4f}  "
+                       f"{r['confidence']:.0%} [{r['lower']:.4f}, {r['upper']:.4f}]  peak p99 {p99}")
+        typer.echo(f"wrote {out}/sweep.json, samples.csv, junit.xml")
+        failed = failed_checks(summary)
+        if check and failed:
+            raise CheckFailed("; ".join(failed) + f"; see {out}/junit.xml")
+    except KeyboardInterrupt:
+        typer.echo("error: interrupted (finished chunks are kept; run the same command again)", err=True)
+        raise typer.Exit(code=130) from None
+    except IndihinfError as exc:
+        _fail(exc)
+
+
 @app.command()
 def report(
     run_dir: Path = typer.Argument(..., help="the folder of an 'indihinf run'"),

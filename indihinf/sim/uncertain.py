@@ -28,12 +28,12 @@ FLIGHT_PARAMETERS = tuple(f"effectiveness_scale.{a}" for a in ROWS) + ("tau_m_ra
                                                                         "inertia_scale")
 
 
-def check_flight_parameters(names: tuple[str, ...]) -> None:
-    """Refuse a parameter the simulator cannot vary (one line naming it)."""
+def check_flight_parameters(names: tuple[str, ...], where: object = None) -> None:
+    """Refuse a parameter the simulator cannot vary (one line naming it and, if given, the file ``where``)."""
     for name in names:
         if name not in FLIGHT_PARAMETERS:
-            raise InputError(f"uncertainty.{name}: the simulator cannot vary it per flight (it varies "
-                             f"{', '.join(FLIGHT_PARAMETERS)})")
+            raise InputError(f"{where}: " * (where is not None) + f"uncertainty.{name}: the simulator cannot vary "
+                             f"it per flight (it varies {', '.join(FLIGHT_PARAMETERS)})")
 
 
 def uncertain_batch(batch: Batch, names: tuple[str, ...], values: np.ndarray, seeds: np.ndarray) -> Batch:

@@ -11,7 +11,10 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import time
+import types
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +44,12 @@ class SweepInterrupted(IndihinfError):
     exit_code = 130
 
 
+class SweepIncomplete(IndihinfError):
+    """The engine failed part-way (a lost scheduler, a chunk that killed its workers); finished chunks are kept."""
+
+    exit_code = 1
+
+
 @dataclass(frozen=True)
 class SweepPlan:
     """Everything a sweep flies, resolved and checked before anything runs.
@@ -60,7 +69,8 @@ class SweepPlan:
     batch : Batch
         The nominal flight of every controller, metrics only (the chunks perturb it).
     key : str
-        A hash of all of the above and of the code: chunks of another key are never reused.
+        A hash of all of the above that the flights depend on, and of the code: chunks of another key are never
+        reused.
     """
 
     config: SweepConfig
@@ -80,6 +90,8 @@ class SweepPlan:
 def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
     """Resolve the scenario, the box and the samples of ``config`` (read from ``path``)."""
     scenario_path = resolve_relative(path, config.scenario)
+    if config.uncertainty is not None:  # refused before the scenario and its designs are read
+        check_flight_parameters(tuple(resolve_uncertainty(config.uncertainty, path)), path)
     override = dict(config.override)
     if config.controllers is not None:
         override["controllers"] = list(config.controllers)
@@ -95,13 +107,15 @@ def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
         raise InputError(f"{path}: no uncertainty to sweep over: give an uncertainty: section here or in "
                          f"{scenario_path}")
     parameters = [flat[name] for name in sorted(flat)]
-    check_flight_parameters(tuple(p.name for p in parameters))
+    check_flight_parameters(tuple(p.name for p in parameters), where)
     batch, _, _ = build_batch(scenario, scenario_path, record=False)
     batch = batch.with_options(I_REC_EVERY=0)
     samples = draw_samples(parameters, config.samples, config.sampler, config.seed)
     synth_files = {loop: synth_hash(resolve_relative(scenario_path, getattr(scenario.synth, loop)))
                    for loop in ("attitude", "position") if getattr(scenario.synth, loop)}
-    key = content_key(code_version(), canonical_dump(config), canonical_dump(scenario), synth_files,
+    # what the flights depend on: a new check limit or description keeps the chunks
+    flown = {k: v for k, v in canonical_dump(config).items() if k not in ("check", "description")}
+    key = content_key(code_version(), flown, canonical_dump(scenario), synth_files,
                       [p.to_dict() for p in parameters])
     return SweepPlan(config=config, scenario=scenario, controllers=batch.names, parameters=parameters,
                      samples=samples, batch=batch, key=key)
@@ -171,12 +185,36 @@ def _save_chunk(out: Path, index: int, rows: np.ndarray) -> None:
     os.replace(tmp, path)  # a kill leaves the chunk whole or absent
 
 
+def _probe(scheduler: str) -> None:
+    """Refuse at once an address nothing listens on (Dask itself retries a refused connection until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if "://" not in scheduler:
+        raise InputError(f"--scheduler {scheduler}: give a Dask address, e.g. tcp://127.0.0.1:8786")
+    parts = urlsplit(scheduler)
+    if parts.scheme != "tcp":
+        return  # tls://, ucx://, inproc://: left to Dask
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if not parts.hostname or port is None:
+        raise InputError(f"--scheduler {scheduler}: give host and port, e.g. tcp://127.0.0.1:8786")
+    try:
+        socket.create_connection((parts.hostname, port), timeout=5).close()
+    except OSError as exc:
+        raise InputError(f"--scheduler {scheduler}: no Dask scheduler answers there ({exc.strerror or exc})"
+                         ) from None
+
+
 def _client(scheduler: str | None, workers: int | None):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
+        _probe(scheduler)
         try:
-            return Client(scheduler, timeout="10s"), None, f"scheduler {scheduler}"
+            return Client(scheduler, timeout="20s"), None, f"Dask scheduler {scheduler}"
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                              f"({type(exc).__name__}: {str(exc).splitlines()[0][:160] if str(exc) else 'timed out'})"
@@ -184,7 +222,24 @@ def _client(scheduler: str | None, workers: int | None):
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=50)
-    return Client(cluster), cluster, f"local cluster of {n} worker process(es)"
+    return Client(cluster), cluster, f"Dask local cluster, {n} worker process{'es' if n > 1 else ''}"
+
+
+@contextmanager
+def _main_module_hidden(hide: bool):
+    """The embedded cluster's worker processes are started by the spawn method, which imports the parent's main
+    script again in each of them: a script calling ``run_sweep`` at its top level, without an
+    ``if __name__ == "__main__":`` guard, would start a sweep in every worker. A chunk needs only indihinf, so
+    the main module is hidden from multiprocessing while the cluster lives (workers restarted after a crash
+    included) and any script works, guarded or not."""
+    main = sys.modules.get("__main__")
+    if hide and main is not None:
+        sys.modules["__main__"] = types.ModuleType("__main__")
+    try:
+        yield
+    finally:
+        if hide and main is not None:
+            sys.modules["__main__"] = main
 
 
 def fly_missing(plan: SweepPlan, out: Path, missing: list[int], *, scheduler: str | None = None,
@@ -196,35 +251,48 @@ def fly_missing(plan: SweepPlan, out: Path, missing: list[int], *, scheduler: st
         return "none (every chunk was kept from an earlier run)"
     from distributed import as_completed
 
-    client, cluster, engine = _client(scheduler, workers)
+    client = cluster = None
     futures = []
-    try:
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
-        threads = max(1, (os.cpu_count() or 1) // n_workers) if scheduler is None else 0
-        progress.start(len(plan.chunks), len(plan.chunks) - len(missing), engine)
-        batch = client.scatter(plan.batch, broadcast=True)
-        cfg, s = plan.config, plan.samples
-        for index in missing:
-            a, b = plan.chunks[index]
-            futures.append(client.submit(fly_chunk, batch, s.names, s.values[a:b], s.seeds[a:b],
-                                         cfg.failure.max_tilt_rad, cfg.failure.max_saturated_s, threads,
-                                         key=f"indihinf-sweep-{plan.key}-{index}", retries=2))
-        index_of = {f.key: i for f, i in zip(futures, missing)}
-        for future in as_completed(futures):
-            index = index_of[future.key]
-            _save_chunk(out, index, future.result())
-            progress.advance(index)
-    except KeyboardInterrupt:
-        raise SweepInterrupted(f"interrupted: {len(plan.chunks) - len(_prepare_missing(out, plan))} of "
-                               f"{len(plan.chunks)} chunks are kept in {out / CHUNKS}; run the same command again "
-                               f"to fly the rest") from None
-    finally:
-        for f in futures:
-            f.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    with _main_module_hidden(scheduler is None):
+        try:
+            client, cluster, engine = _client(scheduler, workers)
+            n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
+            threads = max(1, (os.cpu_count() or 1) // n_workers) if scheduler is None else 0
+            progress.start(len(plan.chunks), len(plan.chunks) - len(missing), engine)
+            batch = client.scatter(plan.batch, broadcast=True)
+            cfg, s = plan.config, plan.samples
+            for index in missing:
+                a, b = plan.chunks[index]
+                futures.append(client.submit(fly_chunk, batch, s.names, s.values[a:b], s.seeds[a:b],
+                                             cfg.failure.max_tilt_rad, cfg.failure.max_saturated_s, threads,
+                                             key=f"indihinf-sweep-{plan.key}-{index}", retries=2))
+            index_of = {f.key: i for f, i in zip(futures, missing)}
+            for future in as_completed(futures):
+                index = index_of[future.key]
+                _save_chunk(out, index, future.result())
+                progress.advance(index)
+        except KeyboardInterrupt:
+            raise SweepInterrupted(f"interrupted: {_kept(out, plan)}; run the same command again to fly the "
+                                   f"rest") from None
+        except IndihinfError:
+            raise
+        except Exception as exc:  # a lost scheduler, a chunk that killed every worker it ran on
+            first = str(exc).splitlines()[0][:200] if str(exc) else ""
+            raise SweepIncomplete(f"the Dask engine failed ({type(exc).__name__}: {first}); {_kept(out, plan)}; "
+                                  f"run the same command again to fly the rest") from None
+        finally:
+            for f in futures:
+                f.cancel()
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
     return engine
+
+
+def _kept(out: Path, plan: SweepPlan) -> str:
+    done = len(plan.chunks) - len(_prepare_missing(out, plan))
+    return f"{done} of {len(plan.chunks)} chunks are kept in {out / CHUNKS}"
 
 
 def _prepare_missing(out: Path, plan: SweepPlan) -> list[int]:
@@ -275,6 +343,8 @@ def run_sweep(config: SweepConfig, path: Path, out: Path, *, scheduler: str | No
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {out}: is a file, not a folder")
+    if scheduler is not None:
+        _probe(scheduler)   # before anything is written
     missing = _prepare(out, plan)
     engine = fly_missing(plan, out, missing, scheduler=scheduler, workers=workers, progress=progress)
     return SweepRun(plan=plan, flights=load_chunks(plan, out), engine=engine,
