@@ -25,6 +25,9 @@ scenarios:
     {config: scenarios/wind-hover.yaml, attitude: experimental/attitude, position: experimental/position}
   wind-waypoints:                                                                                            # Fig. 13
     {config: scenarios/wind-waypoints.yaml, attitude: experimental/attitude, position: experimental/position}
+sweeps:   # Monte-Carlo robustness (indihinf sweep): a tenth of configs/sweeps/attitude-robustness.yaml
+  attitude-robustness:
+    {config: sweeps/attitude-robustness.yaml, attitude: simulation/attitude, override: {samples: 1024, chunk_size: 256}}
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:

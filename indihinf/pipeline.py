@@ -22,7 +22,7 @@ from typing import Callable
 from indihinf.config import (canonical_dump, load_design_config, load_identified, load_identify_config,
                              load_scenario_config, load_vehicle_config)
 from indihinf.config.models import resolve_relative
-from indihinf.config.pipeline import PipelineConfig, ScenarioStage
+from indihinf.config.pipeline import PipelineConfig, ScenarioStage, SweepStage
 from indihinf.errors import IndihinfError, InputError
 from indihinf.runfolder import (PIPELINE_FILE, MANIFEST_FILE, STAGE_FILE, StageRecord, code_version, content_key,
                                 is_cached, now, output_hashes, synth_hash, write_json_atomic, write_manifest,
@@ -191,6 +191,32 @@ def _identification_stage(cfg: PipelineConfig, path: Path, out: Path, designs: d
     return Stage("identification", folder, f"{scenario.name} -> identify", inputs, work, {"seed": scenario.seed})
 
 
+def _sweep_stage(name: str, stage: SweepStage, path: Path, out: Path, designs: dict[str, Path]) -> Stage:
+    """A Monte-Carlo sweep on the run's designs; its chunks stay in the folder (an interrupted run resumes)."""
+    from indihinf.config import load_sweep_config
+    from indihinf.sweep.engine import run_sweep, sweep_scenario
+    from indihinf.sweep.output import write_sweep_outputs
+
+    sweep_path = resolve_relative(path, stage.config)
+    synth = {"attitude": str(designs[stage.attitude] / "synth.json"),
+             "position": str(designs[stage.position] / "synth.json") if stage.position else None}
+    cfg = load_sweep_config(sweep_path, {**stage.override, "synth": synth})
+    scenario, scenario_path = sweep_scenario(cfg, sweep_path)
+    scenario = scenario.model_copy(update={"vehicle": str(resolve_relative(scenario_path, scenario.vehicle).resolve())})
+    flight_inputs = _scenario_inputs(scenario, scenario_path)
+    folder = out / "sweeps" / name
+
+    def inputs() -> dict[str, str]:
+        dump = {k: v for k, v in canonical_dump(cfg).items() if k not in ("synth", "scenario")}
+        return {**flight_inputs(), "sweep": content_key(dump)}
+
+    def work() -> None:
+        write_sweep_outputs(run_sweep(cfg, sweep_path, folder), folder)
+
+    return Stage(f"sweep:{name}", folder, f"{cfg.samples} samples x {', '.join(list(scenario.controllers))}", inputs,
+                 work, {"seed": cfg.seed})
+
+
 def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     """Every stage of ``cfg``, its config loaded and validated, in the order they run."""
     path, out = Path(path), Path(out).resolve()
@@ -199,6 +225,7 @@ def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     if cfg.identification is not None:
         stages.append(_identification_stage(cfg, path, out, designs))
     stages += [_flight_stage(name, stage, path, out, designs) for name, stage in cfg.scenarios.items()]
+    stages += [_sweep_stage(name, stage, path, out, designs) for name, stage in cfg.sweeps.items()]
     return stages
 
 

@@ -46,7 +46,7 @@ def test_shipped_configs_load():
 
     from indihinf.config import load_scenario_config, load_vehicle_config
 
-    designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles")
+    designs = [p for p in CONFIGS.rglob("*.yaml") if p.parent.name not in ("scenarios", "vehicles", "sweeps")
                and p.name not in ("identify.yaml", "paper.yaml")]
     assert len(designs) == 4
     from indihinf.config import load_pipeline_config

@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -298,3 +299,85 @@ def test_unreachable_scheduler_one_line_exit_2(small_sweep, tmp_path):
     _one_line(runner.invoke(app, ["sweep", str(small_sweep), "--out", str(tmp_path / "o"), "--scheduler", address]),
               2, address)
     assert not (tmp_path / "o").exists() and not (tmp_path / "lib").exists()
+
+
+# ---- the command delay the sweeps vary: a second route through the identification ------------------------
+
+@pytest.mark.slow
+def test_command_delay_is_what_the_identification_measures(synth_dirs, tmp_path):
+    """The identification flight (PD, the noise of bebop.yaml, 30 s) flown with no delay, 2 ms (one control
+    period) and 3 ms (one and a half: the fractional part held as the period's mean); ``identify`` fits the
+    delay of the logged commands independently of the kernel. Bounds: a quarter of a period (0.5 ms)."""
+    from conftest import resolved_scenario
+
+    from indihinf.config import load_identify_config, load_scenario_config
+    from indihinf.identify.log import read_log
+    from indihinf.identify.method import identify
+    from indihinf.sim import kernel as K
+    from indihinf.sim.output import LOG_COLUMNS
+    from indihinf.sim.scenario import build_batch, fly
+
+    doc = resolved_scenario("identification-flight", synth_dirs)
+    doc["duration_s"] = 30.0
+    path = tmp_path / "identification-flight.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    batch = build_batch(load_scenario_config(path), path).batch.repeated(3)
+    delays = np.array([0.0, 0.002, 0.003])
+    par = batch.fleet.par.copy()
+    par[:, K.P_DELAY] = delays
+    rec = fly(replace(batch, fleet=batch.fleet._replace(par=par))).rec
+    channels = [c for c, _ in K.CHANNELS]
+    for v, delay in enumerate(delays):
+        log = tmp_path / f"log-{v}.csv"
+        data = np.column_stack([rec[v, :, channels.index(ch)] for _, ch in LOG_COLUMNS])
+        np.savetxt(log, data, delimiter=",", header=",".join(c for c, _ in LOG_COLUMNS), comments="")
+        fit = identify(read_log(log), load_identify_config(None)).fit
+        assert fit.delay_s == pytest.approx(delay, abs=0.5e-3), (delay, fit.delay_s)
+
+
+# ---- the sweep stage of the main job and its report section ----------------------------------------------
+
+@pytest.mark.slow
+def test_pipeline_stage_reuses_chunks_by_content_and_the_report_reads_it(small_sweep, reference, attitude_synth_dir,
+                                                                         tmp_path):
+    from indihinf.config.pipeline import SweepStage
+    from indihinf.pipeline import _sweep_stage
+    from indihinf.report.render import _sweep_section
+
+    design = tmp_path / "run" / "designs" / "simulation" / "attitude"
+    shutil.copytree(attitude_synth_dir, design)          # the same design at another path
+    stage = _sweep_stage("small", SweepStage(config=str(small_sweep), attitude="simulation/attitude"), small_sweep,
+                         tmp_path / "run", {"simulation/attitude": design})
+    assert stage.folder == tmp_path / "run" / "sweeps" / "small" and stage.detail == "24 samples x pd, full, reduced"
+    shutil.copytree(reference / "chunks", stage.folder / "chunks")   # the key ignores paths: nothing is flown
+    stage.work()
+    doc, ref = (json.loads((d / "sweep.json").read_text()) for d in (stage.folder, reference))
+    assert doc["key"] == ref["key"] and doc["controllers"] == ref["controllers"]
+    section = _sweep_section(tmp_path / "run", "small")
+    rows = {row[0]: row for row in section.tables[0].rows}
+    for name, c in ref["controllers"].items():
+        assert rows[name][1] == f"{c['failure_rate']['failures']} of 24"
+    assert rows["pd"][-1] in ("holds", "does not hold") and rows["reduced"][-1] == ""
+    assert [f.path.name for f in section.figures] == ["cdf.png", "failure_vs_parameters.png"]
+    assert all((tmp_path / "run" / f.path).stat().st_size > 10_000 for f in section.figures)
+
+
+def test_pipeline_sweep_names_an_unknown_design(tmp_path):
+    from indihinf.config import load_pipeline_config
+
+    doc = yaml.safe_load((ROOT / "configs" / "paper.yaml").read_text())
+    doc["sweeps"]["attitude-robustness"]["attitude"] = "simulation/nope"
+    path = tmp_path / "paper.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(InputError, match="sweeps.attitude-robustness: design 'simulation/nope' is not among"):
+        load_pipeline_config(path)
+
+
+def test_the_shipped_sweep_is_the_box_of_the_issue():
+    cfg = load_sweep_config(ROOT / "configs" / "sweeps" / "attitude-robustness.yaml")
+    u = cfg.uncertainty
+    assert cfg.samples == 10_000 and len(cfg.controllers) == 3 and cfg.override == {}
+    assert (u.effectiveness_scale.roll.min, u.effectiveness_scale.roll.max) == (0.7, 1.3)
+    assert (u.effectiveness_scale.pitch.min, u.effectiveness_scale.pitch.max) == (0.7, 1.3)
+    assert (u.tau_m_ratio.min, u.tau_m_ratio.max) == (1.0, 2.0)
+    assert (u.command_delay_s.min, u.command_delay_s.max) == (0.0, 0.004)

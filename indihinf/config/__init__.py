@@ -156,9 +156,10 @@ def load_pipeline_config(path: Path) -> PipelineConfig:
     return _load(path, PipelineConfig)
 
 
-def load_sweep_config(path: Path) -> SweepConfig:
-    """A Monte-Carlo sweep (``configs/sweeps/*.yaml``); its scenario is loaded when the sweep is planned."""
-    return _load(path, SweepConfig)
+def load_sweep_config(path: Path, override: dict | None = None) -> SweepConfig:
+    """A Monte-Carlo sweep (``configs/sweeps/*.yaml``), ``override`` merged in; its scenario is loaded when the
+    sweep is planned."""
+    return _load(path, SweepConfig, override)
 
 
 def load_vehicle_config(path: Path) -> VehicleConfig:

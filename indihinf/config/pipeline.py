@@ -37,6 +37,16 @@ class IdentificationStage(_Strict):
     options: str | None = Field(None, description="identify options (.yaml); default: the paper's filter")
 
 
+class SweepStage(_Strict):
+    """A Monte-Carlo sweep (``indihinf sweep``) flown on the run's designs, into ``sweeps/<name>/``."""
+
+    config: str = Field(description="sweep config (.yaml), relative to the pipeline file")
+    attitude: DesignKey = Field(description="the design stage whose synth.json the attitude loop flies")
+    position: DesignKey | None = Field(None, description="the design stage of the guidance loop, if any")
+    override: dict[str, Any] = Field({}, description="keys merged into the sweep config before validation "
+                                     "(e.g. fewer samples than the sweep file's)")
+
+
 DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio")
 
 
@@ -86,6 +96,7 @@ class PipelineConfig(_Versioned):
     designs: dict[DesignKey, DesignStage]
     scenarios: dict[str, ScenarioStage] = {}
     identification: IdentificationStage | None = None
+    sweeps: dict[str, SweepStage] = {}
     claims: list[Claim] = []
     goal_threshold: float = Field(1.0, gt=0, description="a design goal passes when its value is at most this")
     required_goals: list[str] = Field([], description="'<design>/<controller>' whose goals are required checks")
@@ -101,6 +112,11 @@ class PipelineConfig(_Versioned):
             for loop in (stage.attitude, stage.position):
                 if loop is not None and loop not in self.designs:
                     raise ValueError(f"scenarios.{name}: design '{loop}' is not among designs "
+                                     f"({', '.join(self.designs)})")
+        for name, stage in self.sweeps.items():
+            for loop in (stage.attitude, stage.position):
+                if loop is not None and loop not in self.designs:
+                    raise ValueError(f"sweeps.{name}: design '{loop}' is not among designs "
                                      f"({', '.join(self.designs)})")
         for claim in self.claims:
             for sc in (claim.scenarios or []) + ([claim.scenario] if claim.scenario else []):

@@ -128,6 +128,40 @@ def _identification_section(files: RunFiles) -> Section | None:
                     Figure(Path("identification") / "residual_spectrum.png", "residual spectrum")))
 
 
+def _sweep_section(out: Path, name: str) -> Section:
+    """A Monte-Carlo sweep: failure rates with their exact intervals, percentiles, the worst sample, two figures."""
+    path = out / "sweeps" / name / "sweep.json"
+    try:
+        doc = json.loads(path.read_text())
+        controllers = doc["controllers"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(f"{path}: unreadable sweep result ({type(exc).__name__}); run the pipeline again") from None
+    rows = []
+    for ctrl, c in controllers.items():
+        r, peak = c["failure_rate"], c["metrics"]["peak_deviation"]
+        verdict = "" if "check" not in c else ("holds" if c["check"]["passed"] else "does not hold")
+        rows.append([ctrl, f"{r['failures']} of {r['flights']}", _fmt(r["rate"], 3),
+                     f"[{_fmt(r['lower'], 3)}, {_fmt(r['upper'], 3)}]",
+                     *(_fmt(peak[q], 3) for q in ("p50", "p95", "p99", "max")),
+                     "" if "check" not in c else f"upper <= {c['check']['max_failure_rate']}", verdict])
+    confidence = next(iter(controllers.values()))["failure_rate"]["confidence"] if controllers else 0.95
+    table = Table(["controller", "failed", "rate", f"{confidence:.0%} interval (Clopper-Pearson)", "peak p50",
+                   "peak p95", "peak p99", "peak max", "check", "verdict"], rows, verdict_column=9)
+    box = ", ".join(f"{k} [{_fmt(v['min'], 3)}, {_fmt(v['max'], 3)}]" for k, v in doc["parameters"].items())
+    f = doc["failure"]
+    worst = "; ".join(f"{ctrl}: sample {c['worst_sample']['index']} ("
+                      + ", ".join(f"{k} {_fmt(v, 3)}" for k, v in c["worst_sample"]["parameters"].items()) + ")"
+                      for ctrl, c in controllers.items())
+    text = (f"{doc['samples']} {doc['sampler']} samples (seed {doc['seed']}) of `{doc['scenario']}` over {box}; "
+            f"every sample flies every controller with the same noise. A flight fails when it diverges, tilts above "
+            f"{_fmt(f['max_tilt_rad'], 3)} rad or is saturated longer than {_fmt(f['max_saturated_s'], 3)} s "
+            f"(peak deviation percentiles over the flights that did not diverge). Worst samples: {worst}.")
+    folder = Path("sweeps") / name
+    return Section(f"Sweep {name}", text, (table,),
+                   (Figure(folder / "cdf.png", f"{name}: distribution of the peak deviation per controller"),
+                    Figure(folder / "failure_vs_parameters.png", f"{name}: failure rate against each parameter")))
+
+
 @dataclass(frozen=True)
 class Report:
     title: str
@@ -162,6 +196,7 @@ def build_report(out: Path) -> Report:
     if ident is not None:
         sections.append(ident)
     sections += [_scenario_section(files, s) for s in pipeline["scenarios"]]
+    sections += [_sweep_section(out, s) for s in pipeline.get("sweeps", {})]
     stage_rows = [[s["name"], "reused" if s["reused"] else "computed", f"{s['wall_time_s']:.2f}", s["key"]]
                   for s in stages]  # the report itself is not a stage: it is rendered every time
     sections.append(Section("Stages", "", (Table(["stage", "status", "wall time (s)", "input key"], stage_rows),)))

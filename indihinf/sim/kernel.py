@@ -12,10 +12,10 @@ Motor commands are in Paparazzi's command unit, 0..u_max (9600), mapped linearly
 State (17): position (3, m), velocity (3, m/s), quaternion (4), body rates (3, rad/s), rotor speeds (4, rad/s).
 
 The truth is integrated by RK4 with ``substeps`` steps per control period, the motor commands held
-(zero-order hold) over the period. Why numba: the controller is sequential in time at 500 Hz, so numpy
-cannot vectorise across steps, and its per-call overhead (~1 us) times a few hundred operations per step
-is 100x slower than compiled code; numba compiles this same Python source (``simulate_batch.py_func`` runs
-it uncompiled, the baseline of the benchmark).
+(zero-order hold) over the period after a per-vehicle transport delay (``P_DELAY``). Why numba: the controller
+is sequential in time at 500 Hz, so numpy cannot vectorise across steps, and its per-call overhead (~1 us) times
+a few hundred operations per step is 100x slower than compiled code; numba compiles this same Python source
+(``simulate_batch.py_func`` runs it uncompiled, the baseline of the benchmark).
 """
 
 from __future__ import annotations
@@ -35,7 +35,8 @@ P_BIAS_GYRO, P_BIAS_ACC = 21, 24          # 3 columns each
 P_CTRL_MASS, P_ALPHA_ACT = 27, 28         # controller's model: mass (guidance), actuator step alpha
 P_FILT = 29                               # 6 columns: ZOH H(s) phi00 phi01 phi10 phi11 gamma0 gamma1
 P_UMAX, P_MAX_TILT = 35, 36
-N_PAR = 37
+P_DELAY = 37                              # transport delay of the motor commands, s (INDI ignores it)
+N_PAR = 38
 
 MODE_ATTITUDE, MODE_POSITION = 0, 1
 
@@ -351,7 +352,7 @@ def _linear_controller(A, B, C, D, n, x, e, rate, xn):
 Memory = namedtuple("Memory", (
     "s", "work", "rng", "f_gyro", "f_act", "f_acc", "f_att", "f_fz", "u_act", "u_cmd", "du_prev", "xK", "xn",
     "incr", "pos_m", "vel_m", "gyro", "acc_b", "q_est", "qc", "eul", "eul_c", "e_att", "nu_att", "nu_pos", "T_c",
-    "dvec", "wind", "acc_w", "R", "R_est"))
+    "dvec", "wind", "acc_w", "R", "R_est", "u_hist", "u_applied"))
 
 
 @njit(cache=True)
@@ -385,7 +386,8 @@ def _trim(p, ref, opt, n_ctrl, seed):
                   incr=np.zeros(4), pos_m=s[0:3].copy(), vel_m=s[3:6].copy(), gyro=np.zeros(3), acc_b=np.zeros(3),
                   q_est=np.zeros(4), qc=np.zeros(4), eul=np.zeros(3), eul_c=np.zeros(3), e_att=np.zeros(3),
                   nu_att=np.zeros(3), nu_pos=np.zeros(3), T_c=np.zeros(3), dvec=np.zeros(3), wind=np.zeros(3),
-                  acc_w=np.zeros(3), R=np.zeros((3, 3)), R_est=np.zeros((3, 3)))
+                  acc_w=np.zeros(3), R=np.zeros((3, 3)), R_est=np.zeros((3, 3)),
+                  u_hist=np.full((int(p[P_DELAY] / opt.dt) + 2, 4), u_hover), u_applied=np.full(4, u_hover))
 
 
 @njit(cache=True)
@@ -397,6 +399,23 @@ def _motor_speeds(p, u_cmd, w_cmd):
 
 
 @njit(cache=True)
+def _delayed_commands(k, p, opt, mem):
+    """The commands the motors receive over [t_k, t_k+1) (``u_applied``) under the transport delay
+    d = (n + f) dt: the delayed zero-order hold switches from u_(k-n-1) to u_(k-n) at t_k + f dt, and its mean
+    over the period, (1 - f) u_(k-n) + f u_(k-n-1), is held (the impulse each period delivers is exact;
+    d = 0 gives u_k itself)."""
+    hist = mem.u_hist
+    n_hist = hist.shape[0]
+    hist[k % n_hist, :] = mem.u_cmd
+    lag = p[P_DELAY] / opt.dt
+    n = int(lag)
+    f = lag - n
+    now, before = hist[(k - n) % n_hist], hist[(k - n - 1) % n_hist]   # the trim before the first step
+    for i in range(4):
+        mem.u_applied[i] = now[i] if f == 0.0 else (1.0 - f) * now[i] + f * before[i]
+
+
+@njit(cache=True)
 def _sense(k, t, p, sch, opt, normals, mem):
     """Sensors at t_k: gyro and accelerometer (with bias and noise), position and velocity every pos_every
     steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)."""
@@ -405,7 +424,7 @@ def _sense(k, t, p, sch, opt, normals, mem):
     _disturbance(t, D_TORQUE, sch, work[5, 3:6])
     _wind(t, s[0:3], sch, mem.wind)
     w_cmd = work[5, 12:16]
-    _motor_speeds(p, mem.u_cmd, w_cmd)
+    _motor_speeds(p, mem.u_applied, w_cmd)      # what the motors received over the last period
     _derivative(s, w_cmd, work[5, :3], work[5, 3:6], mem.wind, p, work[4], mem.acc_w)
     R, acc_w = mem.R, mem.acc_w
     _rotation(s[6:10], R)
@@ -658,7 +677,8 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
             met[M_DIVERGED_CODE] = code
             break
         w_cmd = mem.work[5, 12:16]
-        _motor_speeds(p, mem.u_cmd, w_cmd)
+        _delayed_commands(k, p, opt, mem)
+        _motor_speeds(p, mem.u_applied, w_cmd)
         for sub in range(opt.substeps):
             _rk4(mem.s, t + sub * h, h, w_cmd, p, sch, mem.work)
     met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))

@@ -7,6 +7,9 @@ What each parameter changes (k = truth / model throughout):
   increment INDI commands moves the vehicle k times as much as it expects (the loop gain is k);
 * ``tau_m_ratio``: the true motor time constant is the modelled one times the ratio (INDI's actuator model,
   the one its increments are computed with, is kept);
+* ``command_delay_s``: a transport delay between the motor commands and the motors, s (the kernel's
+  ``P_DELAY``; INDI's actuator model does not know it, as the filter-synchronised INDI of the paper assumes
+  none);
 * ``mass_scale``, ``inertia_scale``: the true mass and inertia (the guidance law's mass model is kept).
 
 The samples are the rows of ``values`` in the order of ``names``; every controller of a sample flies the same
@@ -24,8 +27,8 @@ from indihinf.sim import kernel as K
 from indihinf.sim.scenario import Batch
 
 ROWS = {"roll": 0, "pitch": 1, "yaw": 2, "thrust": 3}   # rows p_dot, q_dot, r_dot, a_z of G12
-FLIGHT_PARAMETERS = tuple(f"effectiveness_scale.{a}" for a in ROWS) + ("tau_m_ratio", "mass_scale",
-                                                                        "inertia_scale")
+FLIGHT_PARAMETERS = tuple(f"effectiveness_scale.{a}" for a in ROWS) + ("tau_m_ratio", "command_delay_s",
+                                                                        "mass_scale", "inertia_scale")
 
 
 def check_flight_parameters(names: tuple[str, ...], where: object = None) -> None:
@@ -46,7 +49,7 @@ def uncertain_batch(batch: Batch, names: tuple[str, ...], values: np.ndarray, se
     names : tuple of str
         The uncertain parameters, the columns of ``values`` (see ``FLIGHT_PARAMETERS``).
     values : ndarray, shape (n_samples, len(names))
-        One vehicle per row, in the parameters' own units (ratios truth / model).
+        One vehicle per row, in the parameters' own units (ratios truth / model; the delay in s).
     seeds : ndarray of uint64, shape (n_samples,)
         The noise seed of each sample (shared by its controllers).
 
@@ -60,7 +63,8 @@ def uncertain_batch(batch: Batch, names: tuple[str, ...], values: np.ndarray, se
     n_ctrl = len(batch.names)
     out = batch.repeated(len(seeds))
     per_vehicle = np.repeat(values, n_ctrl, axis=0)          # (n_samples * n_ctrl, n_params)
-    par, G12inv, G2 = out.par.copy(), out.G12inv.copy(), out.G2.copy()
+    fleet = out.fleet
+    par, G12inv, G2 = fleet.par.copy(), fleet.G12inv.copy(), fleet.G2.copy()
     for j, name in enumerate(names):
         k = per_vehicle[:, j]
         if name.startswith("effectiveness_scale."):
@@ -70,8 +74,11 @@ def uncertain_batch(batch: Batch, names: tuple[str, ...], values: np.ndarray, se
             G2[:, row, :] /= k[:, None]
         elif name == "tau_m_ratio":
             par[:, K.P_TAU] *= k
+        elif name == "command_delay_s":
+            par[:, K.P_DELAY] = k
         elif name == "mass_scale":
             par[:, K.P_MASS] *= k
         elif name == "inertia_scale":
             par[:, K.P_IXX:K.P_IZZ + 1] *= k[:, None]
-    return replace(out, par=par, G12inv=G12inv, G2=G2, seeds=np.repeat(np.asarray(seeds, dtype=np.uint64), n_ctrl))
+    seeds = np.repeat(np.asarray(seeds, dtype=np.uint64), n_ctrl)
+    return replace(out, fleet=fleet._replace(par=par, G12inv=G12inv, G2=G2, seeds=seeds))

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from indihinf.config import canonical_dump, load_scenario_config
+from indihinf.config import canonical_dump, load_scenario_config, load_vehicle_config
 from indihinf.config.models import resolve_relative
 from indihinf.config.simulation import ScenarioConfig
 from indihinf.config.sweep import SweepConfig
@@ -87,8 +87,8 @@ class SweepPlan:
         return [(a, min(a + size, n)) for a in range(0, n, size)]
 
 
-def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
-    """Resolve the scenario, the box and the samples of ``config`` (read from ``path``)."""
+def sweep_scenario(config: SweepConfig, path: Path) -> tuple[ScenarioConfig, Path]:
+    """The scenario a sweep flies (its override, controllers and synth files applied) and the scenario's file."""
     scenario_path = resolve_relative(path, config.scenario)
     if config.uncertainty is not None:  # refused before the scenario and its designs are read
         check_flight_parameters(tuple(resolve_uncertainty(config.uncertainty, path)), path)
@@ -99,7 +99,12 @@ def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
              if v is not None}
     if synth:
         override["synth"] = synth
-    scenario = load_scenario_config(scenario_path, override)
+    return load_scenario_config(scenario_path, override), scenario_path
+
+
+def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
+    """Resolve the scenario, the box and the samples of ``config`` (read from ``path``)."""
+    scenario, scenario_path = sweep_scenario(config, path)
     box = config.uncertainty if config.uncertainty is not None else scenario.uncertainty
     where = path if config.uncertainty is not None else scenario_path
     flat = resolve_uncertainty(box, where)
@@ -108,15 +113,18 @@ def plan_sweep(config: SweepConfig, path: Path) -> SweepPlan:
                          f"{scenario_path}")
     parameters = [flat[name] for name in sorted(flat)]
     check_flight_parameters(tuple(p.name for p in parameters), where)
-    batch, _, _ = build_batch(scenario, scenario_path, record=False)
-    batch = batch.with_options(I_REC_EVERY=0)
+    batch = build_batch(scenario, scenario_path, record=False).batch.with_options(rec_every=0)
     samples = draw_samples(parameters, config.samples, config.sampler, config.seed)
     synth_files = {loop: synth_hash(resolve_relative(scenario_path, getattr(scenario.synth, loop)))
                    for loop in ("attitude", "position") if getattr(scenario.synth, loop)}
-    # what the flights depend on: a new check limit or description keeps the chunks
-    flown = {k: v for k, v in canonical_dump(config).items() if k not in ("check", "description")}
-    key = content_key(code_version(), flown, canonical_dump(scenario), synth_files,
-                      [p.to_dict() for p in parameters])
+    # what the flights depend on, files by content (a moved folder, a new check limit or description keeps
+    # the chunks)
+    flown = {k: v for k, v in canonical_dump(config).items() if k not in ("check", "description", "synth",
+                                                                          "scenario")}
+    vehicle = load_vehicle_config(resolve_relative(scenario_path, scenario.vehicle))
+    key = content_key(code_version(), flown, {k: v for k, v in canonical_dump(scenario).items()
+                                              if k not in ("synth", "vehicle")},
+                      canonical_dump(vehicle), synth_files, [p.to_dict() for p in parameters])
     return SweepPlan(config=config, scenario=scenario, controllers=batch.names, parameters=parameters,
                      samples=samples, batch=batch, key=key)
 
@@ -129,7 +137,7 @@ def fly_chunk(batch: Batch, names: tuple[str, ...], values: np.ndarray, seeds: n
 
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     flights = uncertain_batch(batch, names, values, seeds)
-    met, _ = fly(flights)
+    met = fly(flights).met
     diverged = met[:, K.M_DIVERGED_STEP] >= 0
     saturated = met[:, K.M_SAT_STEPS] * flights.dt
     tilt = np.where(diverged, np.inf, met[:, K.M_MAX_TILT])
