@@ -62,7 +62,7 @@ def structure_params(plant) -> int:
 
 
 def _goal(plant) -> list[Goal]:
-    return [Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)))]
+    return [Goal("T_wz", outputs=plant.z, inputs=plant.w)]
 
 
 def main() -> None:

@@ -36,7 +36,7 @@ def attitude_plant() -> GeneralizedPlant:
 
 
 def _eq5_goals(plant, hard=()):
-    return [Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=name in hard)
+    return [Goal(name, outputs=(z,), inputs=(w,), hard=name in hard)
             for name, (w, z, _) in GOAL_CHANNELS.items()]
 
 
@@ -100,8 +100,8 @@ def test_goal_subgradients_match_finite_differences(attitude_plant, inner):
 def test_mimo_state_space_subgradient_matches_finite_differences():
     plant = load_plant_file(DATA / "compleib" / "AC8.npz")  # 5 measurements, MIMO T_wz (10 x 2)
     structure = output_feedback_structure(plant, 2)
-    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", tuple(range(plant.nz)),
-                                                                      tuple(range(plant.nw)))])
+    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", outputs=plant.z,
+                                                                      inputs=plant.w)])
     result = tune(plant, structure, list(problem.goals), starts=2, seed=0, workers=1)
     x = problem.x_from_theta(result.theta) + 1e-2 * np.random.default_rng(0).normal(size=problem.n_free)
     ev = problem.evaluate(x)
@@ -176,7 +176,7 @@ def _random_plant(seed, nx=3, nw=2, nz=2, nu=1, ny=2, d22=True):
 def test_plant_feedthrough_d22_is_handled_in_gradients_and_verification():
     plant = _random_plant(3)
     structure = output_feedback_structure(plant, 1)
-    goal = [Goal("T_wz", (0, 1), (0, 1))]
+    goal = [Goal("T_wz", outputs=("z1", "z2"), inputs=("w1", "w2"))]
     problem = TuningProblem(structure.augment(plant), structure, goal)
     x = problem.x_from_theta(np.array([-2.0, 0.3, -0.2, 0.5, 0.1, -0.3]))
     ev = problem.evaluate(x)
@@ -191,7 +191,7 @@ def test_upper_bound_only_mapping_has_the_right_derivative():
     plant = _random_plant(5, ny=1, nw=1, nz=1, d22=False)
     gain = StaticGain("K", 1, 1, [-1.0]).set_bounds({"k": (None, -0.2)})
     structure = ControllerStructure((gain,), {"K": "y"}, {"u1": "K"}, plant.y)
-    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", (0,), (0,))])
+    problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", outputs=("z1",), inputs=("w1",))])
     x = problem.x_from_theta(np.array([-1.0]))
     if not problem.evaluate(x).stable:
         pytest.skip("random plant not stabilised by k = -1")
@@ -207,7 +207,7 @@ def test_a_channel_that_is_identically_zero_has_norm_zero():
     P = GeneralizedPlant(A=plant.A, B1=plant.B1, B2=plant.B2, C1=np.vstack([plant.C1[:1], 0 * plant.C1[1:]]),
                          C2=plant.C2, D11=np.vstack([plant.D11[:1], 0 * plant.D11[1:]]), D12=plant.D12,
                          D21=plant.D21, D22=plant.D22)
-    problem = TuningProblem(structure.augment(P), structure, [Goal("KS", (1,), (0, 1))])
+    problem = TuningProblem(structure.augment(P), structure, [Goal("KS", outputs=("z2",), inputs=("w1", "w2"))])
     ev = problem.evaluate(problem.x_from_theta(np.zeros(2)))
     assert ev.stable and ev.goal_values[0] == 0.0
 
@@ -215,7 +215,7 @@ def test_a_channel_that_is_identically_zero_has_norm_zero():
 def test_same_seed_same_controller_on_one_or_two_cores():
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")
     structure = output_feedback_structure(plant, 1)
-    goal = [Goal("T_wz", (0, 1), (0, 1))]
+    goal = [Goal("T_wz", outputs=("z1", "z2"), inputs=("w1", "w2"))]
     serial = tune(plant, structure, goal, starts=4, seed=3, workers=1)
     parallel = tune(plant, structure, goal, starts=4, seed=3, workers=2)
     assert np.array_equal(serial.theta, parallel.theta)
@@ -262,7 +262,8 @@ def test_static_feedback_cannot_stabilise_a_double_integrator_measured_in_positi
 def test_unreachable_unstable_mode_is_named():
     P = _plant(np.diag([1.0, -2.0]), np.array([[0.0], [1.0]]), np.array([[1.0, 1.0]]))
     with pytest.raises(DesignError, match=r"plant pole \+1.*not reachable"):
-        tune(P, output_feedback_structure(P, 0), [Goal("T_wz", (0, 1), (0,))], starts=2, workers=1)
+        tune(P, output_feedback_structure(P, 0), [Goal("T_wz", outputs=("z1", "z2"), inputs=("w1",))], starts=2,
+             workers=1)
 
 
 def test_structure_naming_an_unknown_signal_is_a_design_error(write_config, tmp_path):
@@ -291,8 +292,8 @@ def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new,
 def test_static_output_feedback_matches_hifoo(name):
     """gamma within 5 % of HIFOO 3.5 (index.json), a stabilising K, recomputed independently."""
     plant = load_plant_file(DATA / "compleib" / f"{name}.npz")
-    result = tune(plant, output_feedback_structure(plant, 0), [Goal("T_wz", tuple(range(plant.nz)),
-                                                                    tuple(range(plant.nw)))], starts=6, seed=0)
+    result = tune(plant, output_feedback_structure(plant, 0), [Goal("T_wz", outputs=plant.z,
+                                                                    inputs=plant.w)], starts=6, seed=0)
     K = result.controller
     cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
     recomputed = hinf_norm(cl.A, cl.B, cl.C, cl.D)
@@ -305,7 +306,8 @@ def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
     """AC4 (D12, D21 full rank: the optimum is attained by a finite controller): within 1 %."""
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")
     lmi = lmi_hinf_synthesis(*plant.matrices())
-    result = tune(plant, output_feedback_structure(plant, plant.nx), [Goal("T_wz", (0, 1), (0, 1))],
+    goal = Goal("T_wz", outputs=("z1", "z2"), inputs=("w1", "w2"))
+    result = tune(plant, output_feedback_structure(plant, plant.nx), [goal],
                   starts=6, seed=0)
     assert result.gamma <= 1.01 * lmi.gamma
 

@@ -319,7 +319,7 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
         warn = _verify(info["gamma_lmi"], gamma)
         structure = "full"
     else:
-        goal = Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)), channel="w->z")
+        goal = Goal("T_wz", outputs=plant.z, inputs=plant.w, channel="w->z")
         result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed,
                       options=OptimizerOptions(max_iter=max_iterations))
         K = result.controller

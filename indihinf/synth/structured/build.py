@@ -80,7 +80,7 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
         if kind == "off":
             continue
         w, z, _ = GOAL_CHANNELS[name]
-        goals.append(Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=kind == "hard", channel=f"{w}->{z}"))
+        goals.append(Goal(name, outputs=(z,), inputs=(w,), hard=kind == "hard"))
     text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
                      for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"
     return StructuredSpec(structure=structure, goals=goals, description=text)

@@ -69,8 +69,11 @@ class Certificate:
                 "model_decrease": self.model_decrease, "active_pieces": self.active_pieces}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class LocalResult:
+    """The end of one local run: its point, the evaluation there (None when it did not stabilise), the soft
+    maximum and hard violation reached, the work done and why it stopped."""
+
     x: np.ndarray
     evaluation: Evaluation | None
     stable: bool
@@ -343,13 +346,11 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
         x, ok, alpha, stab_iters, n = stabilize(problem, x, options)
         evals += n
         if not ok:
-            return LocalResult(x, None, False, alpha, np.inf, np.inf, 0, stab_iters, evals, "not stabilised", None,
-                               time.perf_counter() - start)
+            return _unstabilised(x, alpha, stab_iters, evals, start)
         ev = problem.evaluate(x)
         evals += 1
         if not ev.stable:  # the decay test of evaluate and the eigenvalue phase disagree at the boundary
-            return LocalResult(x, None, False, ev.abscissa, np.inf, np.inf, 0, stab_iters, evals,
-                               "not stabilised", None, time.perf_counter() - start)
+            return _unstabilised(x, ev.abscissa, stab_iters, evals, start)
     mu = options.penalty
     offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
     H = _initial_metric(x, ev.piece_grads)
@@ -409,5 +410,12 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
             break
     cert = certificate(ev, options.certificate_window, decrease)
     ev.materialize()
-    return LocalResult(x, ev, True, ev.abscissa, ev.soft_max, ev.hard_max, it, stab_iters, evals, status, cert,
-                       time.perf_counter() - start, tuple(history))
+    return LocalResult(x=x, evaluation=ev, stable=True, abscissa=ev.abscissa, soft=ev.soft_max, hard=ev.hard_max,
+                       iterations=it, stabilize_iterations=stab_iters, evaluations=evals, status=status,
+                       certificate=cert, time_s=time.perf_counter() - start, history=tuple(history))
+
+
+def _unstabilised(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:
+    return LocalResult(x=x, evaluation=None, stable=False, abscissa=abscissa, soft=np.inf, hard=np.inf, iterations=0,
+                       stabilize_iterations=stab_iters, evaluations=evals, status="not stabilised", certificate=None,
+                       time_s=time.perf_counter() - start)

@@ -33,15 +33,98 @@ STABILITY_RTOL = 1e-10
 
 
 @dataclass(frozen=True)
-class Goal:
-    """||T_{w->z}||_inf * scale as a goal: soft goals are minimised (their maximum), hard ones kept <= 1."""
+class GoalChannel:
+    """Where a goal's channel sits in a plant: row indices of its outputs in z, column indices of its
+    inputs in w."""
 
-    name: str
     z: tuple[int, ...]
     w: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Goal:
+    """||T_{inputs -> outputs}||_inf * scale as a goal: soft goals are minimised (their maximum), hard ones
+    kept <= 1.
+
+    Parameters
+    ----------
+    name : str
+        The goal's name (reported in synth.json).
+    outputs : tuple of str
+        Performance outputs of the channel, by name (the plant's ``z``).
+    inputs : tuple of str
+        Exogenous inputs of the channel, by name (the plant's ``w``).
+    hard : bool
+        Keep <= 1 (True) or minimise with the other soft goals (False).
+    scale : float
+        Factor on the channel's norm (a margin goal's 1/alpha bound is a scale).
+    channel : str
+        One-line label of the channel; ``inputs->outputs`` when not given.
+
+    Examples
+    --------
+    >>> Goal("We_S", outputs=("z1",), inputs=("r",)).channel
+    'r->z1'
+    """
+
+    name: str
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
     hard: bool = False
     scale: float = 1.0
     channel: str = ""
+
+    def __post_init__(self) -> None:
+        for part in ("outputs", "inputs"):
+            value = getattr(self, part)
+            names = (value,) if isinstance(value, str) else tuple(value)
+            if not names:
+                raise InputError(f"goal {self.name}: no {part} named")
+            object.__setattr__(self, part, names)
+        if not self.channel:
+            object.__setattr__(self, "channel", f"{','.join(self.inputs)}->{','.join(self.outputs)}")
+
+    def resolve(self, plant: GeneralizedPlant) -> GoalChannel:
+        """The channel's indices in ``plant`` (an error naming the signal the plant does not have)."""
+        for part, names, have in (("output", self.outputs, plant.z), ("input", self.inputs, plant.w)):
+            missing = [s for s in names if s not in have]
+            if missing:
+                raise InputError(f"goal {self.name}: the plant has no {part} {', '.join(missing)} "
+                                 f"({part}s: {', '.join(have)})")
+        return GoalChannel(z=tuple(plant.z.index(s) for s in self.outputs),
+                           w=tuple(plant.w.index(s) for s in self.inputs))
+
+
+@dataclass(frozen=True)
+class PieceModel:
+    """The pieces of the max function at one point: each active peak of each goal and each block
+    constraint, with its value (a hard goal's minus 1) and gradient in the optimiser's coordinates."""
+
+    values: np.ndarray        # (pieces,)
+    goal: np.ndarray          # (pieces,) index of the piece's goal, -1 for a block constraint
+    hard: np.ndarray          # (pieces,) bool
+    grads: np.ndarray         # (pieces, n_free)
+    goal_grads: np.ndarray    # (goals, n_free): each goal's gradient at its global peak
+
+    @classmethod
+    def empty(cls, n_goals: int, n_free: int) -> PieceModel:
+        return cls(np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, n_free)),
+                   np.zeros((n_goals, n_free)))
+
+
+@dataclass(frozen=True)
+class LoopMatrices:
+    """The closed loop at one Omega, and the factors of the gradient formula (module docstring):
+    ``Bv``, ``Dzv`` from a signal added to v~; ``Cy``, ``Dyw`` to y~."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    Bv: np.ndarray
+    Dzv: np.ndarray
+    Cy: np.ndarray
+    Dyw: np.ndarray
 
 
 @dataclass
@@ -60,9 +143,9 @@ class Evaluation:
     goal_hard: np.ndarray                 # which goals are hard (<= 1)
     block_values: np.ndarray              # block constraints (<= 0 wanted): block abscissae, upper bounds
     goal_peaks: list = field(default_factory=list)   # peak frequencies per goal (warm start)
-    model_source: object = None           # callable returning the model (see ``_model``)
+    model_source: object = None           # callable returning the PieceModel (see ``model``)
     rejected: bool = False                # evaluation stopped early: a soft goal exceeds ``reject_above``
-    _model_data: tuple | None = None
+    _model_data: PieceModel | None = None
 
     @property
     def soft_max(self) -> float:
@@ -79,40 +162,41 @@ class Evaluation:
     def block_abscissa(self) -> float:
         return float(self.block_values.max()) if self.block_values.size else -np.inf
 
-    def _model(self) -> tuple:
+    @property
+    def model(self) -> PieceModel:
         if self._model_data is None:
             self._model_data = self.model_source()
         return self._model_data
 
     def materialize(self) -> Evaluation:
         """Build the model now and drop the closure (results cross process boundaries)."""
-        self._model()
+        _ = self.model
         self.model_source = None
         return self
 
     @property
     def piece_values(self) -> np.ndarray:
         """Value of each piece: a goal's peak (minus 1 for a hard goal) or a block constraint."""
-        return self._model()[0]
+        return self.model.values
 
     @property
     def piece_goal(self) -> np.ndarray:
         """Index of the goal of each piece, -1 for a block constraint."""
-        return self._model()[1]
+        return self.model.goal
 
     @property
     def piece_hard(self) -> np.ndarray:
-        return self._model()[2]
+        return self.model.hard
 
     @property
     def piece_grads(self) -> np.ndarray:
         """Gradient of each piece (rows), in the optimiser's coordinates x."""
-        return self._model()[3]
+        return self.model.grads
 
     @property
     def goal_grads(self) -> np.ndarray:
         """Gradient of each goal at its global peak (rows)."""
-        return self._model()[4]
+        return self.model.goal_grads
 
 
 class _Reparam:
@@ -164,10 +248,8 @@ class TuningProblem:
         if not goals:
             raise InputError("structured synthesis needs at least one goal")
         nz, nw = plant.C1.shape[0], plant.B1.shape[1]
-        for g in goals:
-            if not g.z or not g.w or max(g.z) >= nz or max(g.w) >= nw:
-                raise InputError(f"goal {g.name}: channel indices outside the plant's w/z")
         self.plant, self.structure, self.goals = plant, structure, list(goals)
+        self.channels = [g.resolve(plant) for g in self.goals]
         self.min_decay = float(min_decay)
         # plant modes no block sees or moves stay closed-loop poles: exempt from the decay requirement
         self.fixed_modes = fixed_modes(plant)
@@ -215,8 +297,8 @@ class TuningProblem:
             Om[np.ix_(rows, cols)] = blk.omega(th)
         return Om
 
-    def closed_loop(self, Om: np.ndarray):
-        """A_cl, B_cl, C_cl, D_cl and the factors of the gradient formula (module docstring)."""
+    def closed_loop(self, Om: np.ndarray) -> LoopMatrices:
+        """The closed loop at ``Om`` and the factors of the gradient formula (module docstring)."""
         if self.has_D0:
             E = np.linalg.inv(np.eye(self.D0.shape[0]) - self.D0 @ Om)
             F = np.linalg.inv(np.eye(Om.shape[0]) - Om @ self.D0)
@@ -227,9 +309,8 @@ class TuningProblem:
         B = self.B1t + self.B0 @ OmE @ self.D21t
         C = self.C1t + self.D12t @ OmE @ self.C0
         D = self.plant.D11 + self.D12t @ OmE @ self.D21t
-        Bv, Dzv = self.B0 @ F, self.D12t @ F
-        Cy, Dyw = E @ self.C0, E @ self.D21t
-        return A, B, C, D, Bv, Dzv, Cy, Dyw
+        return LoopMatrices(A=A, B=B, C=C, D=D, Bv=self.B0 @ F, Dzv=self.D12t @ F, Cy=E @ self.C0,
+                            Dyw=E @ self.D21t)
 
     def _chain(self, G_omega: np.ndarray, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """d/dx of a function whose gradient with respect to Omega is ``G_omega``."""
@@ -299,8 +380,8 @@ class TuningProblem:
     def _evaluate(self, x: np.ndarray, warm: list | None, reject_above: float = np.inf,
                   goal_order=None) -> Evaluation:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
-        Om = self.omega(theta)
-        A, B, C, D, Bv, Dzv, Cy, Dyw = self.closed_loop(Om)
+        cl = self.closed_loop(self.omega(theta))
+        A = cl.A
         if not np.all(np.isfinite(A)):
             poles, modal = np.array([np.inf + 0j]), None
         elif A.size:
@@ -314,14 +395,14 @@ class TuningProblem:
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
         margin = STABILITY_RTOL * max(1.0, float(np.abs(poles).max())) if poles.size else 0.0
         if alpha >= -margin or (self.min_decay > 0 and self._decay_violated(poles, margin)):
-            empty = (np.zeros(0), np.zeros(0, int), np.zeros(0, bool), np.zeros((0, nxf)), np.zeros((n_goals, nxf)))
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
-                              goal_hard=goal_hard, block_values=np.array(b_vals), _model_data=empty)
+                              goal_hard=goal_hard, block_values=np.array(b_vals),
+                              _model_data=PieceModel.empty(n_goals, nxf))
         channels = [None] * n_goals
         for k in (goal_order if goal_order is not None else range(n_goals)):
             goal = self.goals[k]
-            zi, wi = list(goal.z), list(goal.w)
-            Bg, Cg, Dg = B[:, wi], goal.scale * C[zi], goal.scale * D[np.ix_(zi, wi)]
+            zi, wi = list(self.channels[k].z), list(self.channels[k].w)
+            Bg, Cg, Dg = cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)]
             peaks = ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal,
                                  stop_above=np.inf if goal.hard else reject_above)
             if peaks.exceeded:
@@ -333,14 +414,15 @@ class TuningProblem:
         goal_values = np.array([c[4].value for c in channels])
 
         def model():
-            return self._model(theta, dtheta, A, poles, modal, Bv, Dzv, Cy, Dyw, channels, b_vals, b_grads, nxf)
+            return self._model(theta, dtheta, cl, poles, modal, channels, b_vals, b_grads, nxf)
 
         return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=goal_values, goal_hard=goal_hard,
                           block_values=np.array(b_vals), goal_peaks=[c[4].warm for c in channels],
                           model_source=model)
 
-    def _model(self, theta, dtheta, A, poles, modal, Bv, Dzv, Cy, Dyw, channels, b_vals, b_grads, nxf):
+    def _model(self, theta, dtheta, cl: LoopMatrices, poles, modal, channels, b_vals, b_grads, nxf) -> PieceModel:
         """Every piece of the max function with its subgradient (formula of the module docstring)."""
+        A, Bv, Dzv, Cy, Dyw = cl.A, cl.Bv, cl.Dzv, cl.Cy, cl.Dyw
         values, owner, hard, grads = [], [], [], []
         goal_grads = np.zeros((len(self.goals), nxf))
         n = A.shape[0]
@@ -376,15 +458,15 @@ class TuningProblem:
         owner += [-1] * len(b_vals)
         hard += [True] * len(b_vals)
         grads += b_grads
-        return (np.array(values), np.array(owner, dtype=int), np.array(hard, dtype=bool),
-                np.array(grads).reshape(len(grads), nxf), goal_grads)
+        return PieceModel(values=np.array(values), goal=np.array(owner, dtype=int), hard=np.array(hard, dtype=bool),
+                          grads=np.array(grads).reshape(len(grads), nxf), goal_grads=goal_grads)
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
         """Real parts of the rightmost closed-loop poles (within ``active`` x scale) and their gradients:
         the pieces of the stabilisation phase; and the abscissa ``evaluate`` needs for stability."""
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
-        Om = self.omega(theta)
-        A, _, _, _, Bv, _, Cy, _ = self.closed_loop(Om)
+        cl = self.closed_loop(self.omega(theta))
+        A, Bv, Cy = cl.A, cl.Bv, cl.Cy
         if not np.all(np.isfinite(A)):
             return np.array([np.inf]), np.zeros((1, x.size)), -self.min_decay
         lam, L, R = _eig_left_right(A)

@@ -99,8 +99,9 @@ def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) 
     try:
         return minimize(problem, x0, options)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
-        return LocalResult(np.asarray(x0), None, False, np.inf, np.inf, np.inf, 0, 0, 0,
-                           f"error: {type(exc).__name__}: {exc}", None, 0.0)
+        return LocalResult(x=np.asarray(x0), evaluation=None, stable=False, abscissa=np.inf, soft=np.inf, hard=np.inf,
+                           iterations=0, stabilize_iterations=0, evaluations=0,
+                           status=f"error: {type(exc).__name__}: {exc}", certificate=None, time_s=0.0)
 
 
 def start_points(structure: ControllerStructure, problem: TuningProblem, starts: int, seed: int,
@@ -183,7 +184,8 @@ def _verify(plant: GeneralizedPlant, K: Controller, goals: list[Goal], best: Loc
     out, notes = {}, []
     level = best.soft if np.isfinite(best.soft) else 0.0
     for k, goal in enumerate(goals):
-        zi, wi = list(goal.z), list(goal.w)
+        channel = goal.resolve(plant)
+        zi, wi = list(channel.z), list(channel.w)
         norm = hinf_norm(cl.A, cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)])
         if not norm.stable:
             raise DesignError("the tuned controller does not stabilise the plant when re-checked independently "
