@@ -199,8 +199,22 @@ class BlockConfig(_Strict):
         return self
 
 
+class DiskMarginGoalConfig(_Strict):
+    """The balanced disk margin at the plant input nu: alpha >= min, an H-infinity goal min ||S - 1/2|| <= 1
+    (synth/structured/margin.py). The PD of attitude.yaml has 0.76 (gain margin 5.6 dB, phase margin 41.7 deg
+    of the disk)."""
+
+    min: Annotated[float, Field(gt=0, lt=2)] = Field(description="the disk margin alpha wanted (0 < alpha < 2)")
+    kind: Literal["hard", "soft"] = "hard"
+
+
 class StructuredConfig(_Strict):
-    """A low-order controller tuned by nonsmooth H-infinity optimisation against the goals of eq. (5)."""
+    """A low-order controller tuned by nonsmooth H-infinity optimisation against the goals of eq. (5).
+
+    ``models``: ``nominal`` tunes on the design plant alone; ``vertices`` also on the plant at each vertex of the
+    config's ``uncertainty:`` box, an integer N on N points drawn from it (``seed``); every goal is then taken as
+    its worst over the models.
+    """
 
     enabled: bool = True
     blocks: dict[Annotated[str, Field(pattern=_SIGNAL)], BlockConfig]
@@ -212,6 +226,8 @@ class StructuredConfig(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
     max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
+    disk_margin: DiskMarginGoalConfig | None = None
+    models: Literal["nominal", "vertices"] | Annotated[int, Field(ge=1, le=200)] = "nominal"
 
     @field_validator("goals", mode="before")
     @classmethod
@@ -225,7 +241,7 @@ class StructuredConfig(_Strict):
     def _usable(self) -> StructuredConfig:
         if not self.blocks:
             raise ValueError("a structured controller needs at least one block")
-        if all(v == "off" for v in self.goals.values()):
+        if all(v == "off" for v in self.goals.values()) and self.disk_margin is None:
             raise ValueError("at least one goal must be soft or hard")
         for name in self.blocks:
             if name in ("e", "rate"):

@@ -230,8 +230,9 @@ def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
     if spec is None:
         spec = structured_from_config(cfg, plant, config.residualize_above_rad_s, where=where)
     try:
-        return tune(plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
-                    min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations))
+        return tune(spec.plant or plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
+                    min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations),
+                    models=spec.models)
     except DesignError as exc:
         raise DesignError(f"{where}: {exc}") from None
 

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -11,6 +12,7 @@ from indihinf.errors import DesignError, InputError
 from indihinf.lti.analysis import GOAL_CHANNELS
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain, TunableBlock
+from indihinf.synth.structured.margin import disk_margin_goal, with_input_margin_channel
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import ControllerStructure
 
@@ -27,11 +29,18 @@ class StructuredSpec:
         The active goals (``off`` ones left out), soft or hard.
     description : str
         One line for summaries: each block's type and input, and what drives the plant input.
+    plant : GeneralizedPlant, optional
+        The nominal plant the goals are resolved on: the loop's design plant, with the disk-margin channel when
+        the section asks for a margin (``None``: the design plant as given).
+    models : tuple of GeneralizedPlant
+        The other models of a multi-model design (with the same channels), empty for a nominal one.
     """
 
     structure: ControllerStructure
     goals: list[Goal]
     description: str
+    plant: GeneralizedPlant | None = None
+    models: tuple[GeneralizedPlant, ...] = field(default_factory=tuple)
 
 
 def _block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
@@ -55,11 +64,12 @@ def _unbounded_block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
 
 
 def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf,
-                where: str = "controllers.structured") -> StructuredSpec:
+                where: str = "controllers.structured", models: Sequence[GeneralizedPlant] = ()) -> StructuredSpec:
     """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
 
     ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit);
-    ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message.
+    ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message; ``models`` are the other
+    plants of a multi-model design (``model_plants``), with the signals of ``plant``.
     """
     try:
         blocks = tuple(_block(name, spec, max_pole_rad_s) for name, spec in cfg.blocks.items())
@@ -81,9 +91,18 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
             continue
         w, z, _ = GOAL_CHANNELS[name]
         goals.append(Goal(name, outputs=(z,), inputs=(w,), hard=kind == "hard"))
+    plants = [plant, *models]
+    if cfg.disk_margin is not None:
+        goals.append(disk_margin_goal(plant.u[0], cfg.disk_margin.min, cfg.disk_margin.kind == "hard"))
+        plants = [with_input_margin_channel(p, plant.u[0]) for p in plants]
     text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
                      for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"
-    return StructuredSpec(structure=structure, goals=goals, description=text)
+    if cfg.disk_margin is not None:
+        text += f"; disk margin >= {cfg.disk_margin.min:g} ({cfg.disk_margin.kind})"
+    if models:
+        text += f"; {len(models) + 1} models (nominal and {cfg.models if cfg.models == 'vertices' else 'samples'})"
+    return StructuredSpec(structure=structure, goals=goals, description=text, plant=plants[0],
+                          models=tuple(plants[1:]))
 
 
 __all__ = ["StructuredSpec", "from_config"]

@@ -523,3 +523,81 @@ def _eig_left_right(A: np.ndarray):
 
 def _abscissa_gradient(l: np.ndarray, r: np.ndarray) -> np.ndarray:
     return np.real(np.outer(l.conj(), r) / np.vdot(l, r))
+
+
+class MultiModelProblem:
+    """The same structure and goals on several plants (systune over a plant array): each goal counts on every
+    model, so the soft maximum is the worst soft goal over all models and a hard goal must hold on each.
+
+    Goal ``k`` of model ``m`` is goal ``m * len(goals) + k`` of the evaluations; the block constraints depend on
+    the parameters alone and are taken once. The interface is ``TuningProblem``'s (the optimiser cannot tell).
+
+    Parameters
+    ----------
+    problems : list of TuningProblem
+        One per model, built with the same structure and goals (the first is the nominal model).
+    """
+
+    def __init__(self, problems: list[TuningProblem]):
+        if not problems:
+            raise InputError("multi-model tuning needs at least one model")
+        first = problems[0]
+        for p in problems[1:]:
+            if p.structure is not first.structure or [g.name for g in p.goals] != [g.name for g in first.goals]:
+                raise InputError("multi-model tuning: every model must carry the same structure and goals")
+        self.problems = list(problems)
+        self.structure, self.reparam, self.min_decay = first.structure, first.reparam, first.min_decay
+        self.n_goals = len(first.goals)
+        self.goals = [g for p in problems for g in p.goals]
+        self.fixed_modes = np.concatenate([p.fixed_modes for p in problems])
+
+    @property
+    def n_free(self) -> int:
+        return self.problems[0].n_free
+
+    def x_from_theta(self, theta: np.ndarray) -> np.ndarray:
+        return self.problems[0].x_from_theta(theta)
+
+    def evaluate(self, x: np.ndarray, warm: list | None = None, reject_above: float = np.inf,
+                 goal_order=None) -> Evaluation:
+        """As ``TuningProblem.evaluate``; the models whose goals come first in ``goal_order`` are evaluated
+        first, so that a trial point of a line search is rejected on its worst model."""
+        n = self.n_goals
+        order = list(range(len(self.problems)))
+        if goal_order is not None:
+            order = list(dict.fromkeys(int(k) // n for k in goal_order))
+        evaluations: dict[int, Evaluation] = {}
+        for m in order:
+            sub_order = None if goal_order is None else [int(k) - m * n for k in goal_order if int(k) // n == m]
+            ev = self.problems[m].evaluate(x, warm[m * n:(m + 1) * n] if warm else None, reject_above, sub_order)
+            if not ev.stable or ev.rejected:
+                values = np.full(n * len(self.problems), np.inf)
+                values[m * n:(m + 1) * n] = ev.goal_values
+                return Evaluation(x=ev.x, theta=ev.theta, stable=ev.stable, abscissa=ev.abscissa, goal_values=values,
+                                  goal_hard=np.tile(ev.goal_hard, len(self.problems)), block_values=ev.block_values,
+                                  rejected=ev.rejected,
+                                  _model_data=PieceModel.empty(n * len(self.problems), ev.x.size))
+            evaluations[m] = ev
+        evs = [evaluations[m] for m in range(len(self.problems))]
+
+        def model() -> PieceModel:
+            parts = [ev.model for ev in evs]
+            keep = [np.ones(p.values.size, bool) if m == 0 else p.goal >= 0 for m, p in enumerate(parts)]
+            return PieceModel(
+                values=np.concatenate([p.values[k] for p, k in zip(parts, keep)]),
+                goal=np.concatenate([np.where(p.goal[k] >= 0, p.goal[k] + m * n, -1)
+                                     for m, (p, k) in enumerate(zip(parts, keep))]),
+                hard=np.concatenate([p.hard[k] for p, k in zip(parts, keep)]),
+                grads=np.vstack([p.grads[k] for p, k in zip(parts, keep)]),
+                goal_grads=np.vstack([p.goal_grads for p in parts]))
+
+        return Evaluation(x=evs[0].x, theta=evs[0].theta, stable=True, abscissa=max(ev.abscissa for ev in evs),
+                          goal_values=np.concatenate([ev.goal_values for ev in evs]),
+                          goal_hard=np.concatenate([ev.goal_hard for ev in evs]), block_values=evs[0].block_values,
+                          goal_peaks=[pk for ev in evs for pk in ev.goal_peaks], model_source=model)
+
+    def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
+        """The rightmost poles of every model (the stabilisation phase stabilises them all)."""
+        parts = [p.abscissa_pieces(x, active) for p in self.problems]
+        return (np.concatenate([v for v, _, _ in parts]), np.vstack([g for _, g, _ in parts]),
+                min(t for _, _, t in parts))

@@ -12,6 +12,7 @@ import multiprocessing
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -21,7 +22,7 @@ from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 from indihinf.synth.structured.optimizer import Certificate, LocalResult, OptimizerOptions, minimize
-from indihinf.synth.structured.problem import Goal, TuningProblem
+from indihinf.synth.structured.problem import Goal, MultiModelProblem, TuningProblem
 from indihinf.synth.structured.structure import ControllerStructure
 
 # optimiser's and recomputed goal values may differ by this much (relative) before the result says so
@@ -47,11 +48,15 @@ class StartSummary:
 
 @dataclass(frozen=True)
 class GoalResult:
+    """A goal recomputed at the tuned controller: its worst value over the models, where it peaks, and on
+    which model (0 is the nominal plant)."""
+
     value: float
     peak_frequency_rad_s: float
     hard: bool
     active: bool
     channel: str
+    model: int = 0
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -125,15 +130,46 @@ def _rank(r: LocalResult, index: int):
 
 def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Goal], *, starts: int = 10,
          seed: int = 0, initial: list[np.ndarray] | None = None, min_decay: float = 0.0,
-         workers: int | None = None, options: OptimizerOptions = OptimizerOptions()) -> StructuredResult:
-    """Tune ``structure`` on ``plant`` against ``goals``; see the module docstring."""
+         workers: int | None = None, options: OptimizerOptions = OptimizerOptions(),
+         models: Sequence[GeneralizedPlant] = ()) -> StructuredResult:
+    """Tune ``structure`` on ``plant`` against ``goals``; see the module docstring.
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The nominal plant (its signal names resolve the structure and the goals).
+    structure : ControllerStructure
+        The tunable blocks and their wiring.
+    goals : list of Goal
+        Soft goals (their maximum is minimised) and hard ones (each kept <= 1).
+    starts, seed : int
+        The given start(s) and ``starts`` minus those random ones drawn from ``seed``.
+    initial : list of numpy.ndarray, optional
+        More given starts (block parameters).
+    min_decay : float
+        Closed-loop poles must have real part <= -min_decay (rad/s).
+    workers : int, optional
+        Processes for the starts (default: the cores).
+    options : OptimizerOptions
+        The local method's settings.
+    models : sequence of GeneralizedPlant
+        More plants with the signals of ``plant`` (multi-model tuning): every goal counts on each of them too, as
+        its worst over the models.
+
+    Returns
+    -------
+    StructuredResult
+        The best start's controller, its goals recomputed independently (worst over the models), every start.
+    """
     t0 = time.perf_counter()
     if starts < 1:
         raise DesignError("structured synthesis needs at least one start")
     # with hard goals only, their maximum is minimised (and must end <= 1): the optimiser needs an objective
     all_hard = all(g.hard for g in goals)
     tuned_goals = [replace(g, hard=False) for g in goals] if all_hard else goals
-    problem = TuningProblem(structure.augment(plant), structure, tuned_goals, min_decay=min_decay)
+    plants = [plant, *models]
+    problems = [TuningProblem(structure.augment(p), structure, tuned_goals, min_decay=min_decay) for p in plants]
+    problem = problems[0] if len(problems) == 1 else MultiModelProblem(problems)
     _check_fixed_modes(problem)
     points, kinds = start_points(structure, problem, starts, seed, initial)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), len(points)))
@@ -159,7 +195,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
             + "; the structure may be too restrictive for this plant (raise the order, free fixed parameters, "
               "allow block poles with 'poles: any') or more starts are needed")
     controller = structure.controller(best.evaluation.theta, tuple(plant.u))
-    goal_results, notes = _verify(plant, controller, goals, best)
+    goal_results, notes = _verify(plants, controller, goals, best)
     soft = [g.value for g, goal in zip(goal_results.values(), goals) if not goal.hard]
     hard = [g.value for g, goal in zip(goal_results.values(), goals) if goal.hard]
     gamma = max(soft) if soft else max(hard)
@@ -178,24 +214,34 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
         seed=seed, workers=n_workers, notes=tuple(notes))
 
 
-def _verify(plant: GeneralizedPlant, K: Controller, goals: list[Goal], best: LocalResult):
-    """Every goal recomputed from the assembled controller with lti.norms (AB13DD + level-set cross-check)."""
-    cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
+def _verify(plants: list[GeneralizedPlant], K: Controller, goals: list[Goal], best: LocalResult):
+    """Every goal recomputed on every model from the assembled controller with lti.norms (AB13DD + level-set
+    cross-check); a goal's value is its worst over the models."""
     out, notes = {}, []
     level = best.soft if np.isfinite(best.soft) else 0.0
+    claimed_all = best.evaluation.goal_values.reshape(len(plants), len(goals))
+    norms = []
+    for m, plant in enumerate(plants):
+        cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
+        row = []
+        for goal in goals:
+            channel = goal.resolve(plant)
+            zi, wi = list(channel.z), list(channel.w)
+            norm = hinf_norm(cl.A, cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)])
+            if not norm.stable:
+                where = "" if len(plants) == 1 else f" on model {m}"
+                raise DesignError("the tuned controller does not stabilise the plant when re-checked independently "
+                                  f"(goal {goal.name}{where}); the optimiser's point is not trustworthy")
+            row.append(norm)
+        norms.append(row)
     for k, goal in enumerate(goals):
-        channel = goal.resolve(plant)
-        zi, wi = list(channel.z), list(channel.w)
-        norm = hinf_norm(cl.A, cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)])
-        if not norm.stable:
-            raise DesignError("the tuned controller does not stabilise the plant when re-checked independently "
-                              f"(goal {goal.name}); the optimiser's point is not trustworthy")
-        claimed = best.evaluation.goal_values[k]
+        m = max(range(len(plants)), key=lambda i: norms[i][k].value)
+        norm, claimed = norms[m][k], float(claimed_all[:, k].max())
         if abs(norm.value - claimed) > AGREEMENT_RTOL * max(norm.value, 1e-12):
             notes.append(f"goal {goal.name}: optimiser value {claimed:.6g}, recomputed {norm.value:.6g}; the "
                          "recomputed value is reported")
         active = (goal.hard and norm.value >= 1 - 1e-3) or (not goal.hard and norm.value >= level * (1 - 1e-3))
-        out[goal.name] = GoalResult(norm.value, norm.peak_frequency, goal.hard, bool(active), goal.channel)
+        out[goal.name] = GoalResult(norm.value, norm.peak_frequency, goal.hard, bool(active), goal.channel, m)
     return out, notes
 
 
