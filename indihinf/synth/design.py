@@ -18,13 +18,14 @@ from indihinf.config import DesignConfig, canonical_dump, config_hash
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, bandwidths, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
-from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
+from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured import StructuredSpec
 from indihinf.synth.structured import from_config as structured_from_config
+from indihinf.synth.structured.build import model_plants
 from indihinf.synth.structured.optimizer import OptimizerOptions
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import output_feedback_structure
@@ -206,7 +207,7 @@ def _discretise(model: LoopModel, name: str, structure: str, K: Controller, anal
 
 
 def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
-                    spec: StructuredSpec | None = None) -> StructuredResult:
+                    spec: StructuredSpec | None = None, inner: InnerLoop | None = None) -> StructuredResult:
     """Tune ``controllers.structured.<name>`` of ``config`` on ``plant`` (its loop's design plant).
 
     Parameters
@@ -218,7 +219,9 @@ def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
     plant : GeneralizedPlant
         The loop's design plant (``build_loop_model(config, ...).design``).
     spec : StructuredSpec, optional
-        The structure and goals already built from the config (built here when not given).
+        The structure, goals and models already built from the config (built here when not given).
+    inner : InnerLoop, optional
+        A position design's attitude loop, for the models of a multi-model design (when ``spec`` is not given).
 
     Returns
     -------
@@ -228,7 +231,8 @@ def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
     cfg = config.controllers.structured[name]
     where = f"controllers.structured.{name}"
     if spec is None:
-        spec = structured_from_config(cfg, plant, config.residualize_above_rad_s, where=where)
+        spec = structured_from_config(cfg, plant, config.residualize_above_rad_s, where=where,
+                                      models=model_plants(config, name, inner))
     try:
         return tune(spec.plant or plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
                     min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations),
@@ -243,11 +247,12 @@ def _structured_info(result: StructuredResult, structure_text: str) -> dict:
     return info
 
 
-def _structures(model: LoopModel, config: DesignConfig) -> dict:
-    """Every enabled structured controller's structure and goals, built before any synthesis runs, so a
+def _structures(model: LoopModel, config: DesignConfig, inner: InnerLoop | None, config_path: Path | None) -> dict:
+    """Every enabled structured controller's structure, goals and models, built before any synthesis runs, so a
     mistyped signal fails at once."""
     return {name: structured_from_config(cfg, model.design, config.residualize_above_rad_s,
-                                         where=f"controllers.structured.{name}")
+                                         where=f"controllers.structured.{name}",
+                                         models=model_plants(config, name, inner, config_path))
             for name, cfg in config.controllers.structured.items() if cfg.enabled}
 
 
@@ -286,7 +291,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None,
     start = time.perf_counter()
     inner = resolve_inner_loop(config, config_path, inner_synth) if config.loop == "position" else None
     model = build_loop_model(config, inner)
-    structures = _structures(model, config)
+    structures = _structures(model, config, inner, config_path)
     designed: dict[str, DesignedController] = {}
 
     pd_cfg = config.controllers.pd

@@ -4,12 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from indihinf.config.models import StructuredConfig
+from indihinf.config.models import DesignConfig, StructuredConfig
+from indihinf.config.uncertainty import design_loop_box
 from indihinf.errors import DesignError, InputError
 from indihinf.lti.analysis import GOAL_CHANNELS
+from indihinf.lti.loops import InnerLoop
+from indihinf.lti.mismatch import Mismatch, mismatch_loop_model
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain, TunableBlock
 from indihinf.synth.structured.margin import disk_margin_goal, with_input_margin_channel
@@ -105,4 +109,40 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
                           models=tuple(plants[1:]))
 
 
-__all__ = ["StructuredSpec", "from_config"]
+def model_plants(config: DesignConfig, name: str, inner: InnerLoop | None = None,
+                 config_path: Path | None = None) -> tuple[GeneralizedPlant, ...]:
+    """The other models of ``controllers.structured.<name>`` (its ``models`` key): the loop's design plant at each
+    vertex of the config's ``uncertainty:`` box, or at ``models`` points drawn from it with the section's seed.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The design config (its ``uncertainty:`` section gives the box).
+    name : str
+        The structured controller's key.
+    inner : InnerLoop, optional
+        A position design's attitude loop: the box applies inside it.
+    config_path : Path, optional
+        The config's file (an ``uncertainty.from_identified`` path is relative to it).
+
+    Returns
+    -------
+    tuple of GeneralizedPlant
+        Empty for ``models: nominal``; the nominal design plant is not among them.
+    """
+    cfg = config.controllers.structured[name]
+    if cfg.models == "nominal":
+        return ()
+    where = f"controllers.structured.{name}.models"
+    box = design_loop_box(config.uncertainty, config_path, config.plant.tau_m_s)
+    if not box.parameters:
+        raise InputError(f"{where}: {cfg.models!r} needs the uncertainty: section of the config (a box to draw "
+                         "the models from)")
+    if config.loop == "position" and inner is None:
+        raise InputError(f"{where}: a position design's models need its inner attitude loop")
+    points = box.vertices() if cfg.models == "vertices" else box.sample(int(cfg.models),
+                                                                         np.random.default_rng(cfg.seed))
+    return tuple(mismatch_loop_model(config, Mismatch.from_point(p, box.pade_order), inner).design for p in points)
+
+
+__all__ = ["StructuredSpec", "from_config", "model_plants"]
