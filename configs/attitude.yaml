@@ -56,6 +56,30 @@ controllers:
       goals: {We_S: soft, Wd_S_di: off, KS: hard, S_n: soft}
       starts: 10
       seed: 0
+    reduced_robust:
+      # the structure of reduced, designed for a vehicle off its model: every point of the uncertainty box below
+      # (effectiveness k in [0.7, 1.3], true/modelled motor time constant in [1, 2]; the paper's identification
+      # found 2.1) must stay stable with a peak roll after an input-disturbance step at most half the PD's there,
+      # and the nominal disk margin must be at least the PD's 0.76 (reduced has 0.50 and loses stability at a
+      # time-constant ratio of 1.68). Multi-model: the plant at the box's four vertices besides the nominal one;
+      # S_di and S_n count on every model, the tracking/control-effort trade-off (We_S, KS) and the margin on the
+      # nominal one (off-nominal, they would only tie the nominal design to the worst vertex's |S| and |KS|)
+      blocks:
+        K_mu: {type: first_order, input: e, start: {b1: 10.7, b0: 107.0, a0: 10.0}}
+        K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 28.0, b0: 280.0, a0: 10.0}}
+      output: K_Omega
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      disk_margin: {min: 0.76, kind: hard}
+      models: vertices
+      nominal_only: [We_S, KS, disk_margin]
+      # the PD start alone: on this problem the random starts end without integral action (Wd_S_di ~ 1e4), and
+      # ten starts take eight times as long for the same point (the PD's, soft maximum 1.389)
+      starts: 1
+      seed: 0
+uncertainty:
+  # the vehicle relative to the design model (robust analysis and the multi-model design of reduced_robust)
+  effectiveness_scale: {roll: [0.7, 1.3]}   # k = G12_true / G12_model
+  tau_m_ratio: [1.0, 2.0]                   # true over modelled actuator time constant
 discretization:
   rate_hz: 500.0          # Sec. V-A: Tustin at 500 Hz
 analysis:

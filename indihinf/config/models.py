@@ -215,7 +215,8 @@ class StructuredConfig(_Strict):
 
     ``models``: ``nominal`` tunes on the design plant alone; ``vertices`` also on the plant at each vertex of the
     config's ``uncertainty:`` box, an integer N on N points drawn from it (``seed``); every goal is then taken as
-    its worst over the models.
+    its worst over the models. ``nominal_only`` names the goals (``disk_margin`` among them) that count on the
+    nominal model alone, as systune's per-goal Models.
     """
 
     enabled: bool = True
@@ -230,6 +231,7 @@ class StructuredConfig(_Strict):
     max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
     disk_margin: DiskMarginGoalConfig | None = None
     models: Literal["nominal", "vertices"] | Annotated[int, Field(ge=1, le=200)] = "nominal"
+    nominal_only: list[Literal["We_S", "Wd_S_di", "KS", "S_n", "disk_margin"]] = Field(default_factory=list)
 
     @field_validator("goals", mode="before")
     @classmethod
@@ -245,6 +247,12 @@ class StructuredConfig(_Strict):
             raise ValueError("a structured controller needs at least one block")
         if all(v == "off" for v in self.goals.values()) and self.disk_margin is None:
             raise ValueError("at least one goal must be soft or hard")
+        if self.nominal_only and self.models == "nominal":
+            raise ValueError("nominal_only needs a multi-model design (models: vertices or a number of samples)")
+        for goal in self.nominal_only:
+            if (goal == "disk_margin" and self.disk_margin is None) or self.goals.get(goal, "off") == "off" \
+                    and goal != "disk_margin":
+                raise ValueError(f"nominal_only: {goal} is not a goal of this controller")
         for name in self.blocks:
             if name in ("e", "rate"):
                 raise ValueError(f"block name '{name}' is a measured signal; choose another")

@@ -94,10 +94,11 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
         if kind == "off":
             continue
         w, z, _ = GOAL_CHANNELS[name]
-        goals.append(Goal(name, outputs=(z,), inputs=(w,), hard=kind == "hard"))
+        goals.append(Goal(name, outputs=(z,), inputs=(w,), hard=kind == "hard", nominal_only=name in cfg.nominal_only))
     plants = [plant, *models]
     if cfg.disk_margin is not None:
-        goals.append(disk_margin_goal(plant.u[0], cfg.disk_margin.min, cfg.disk_margin.kind == "hard"))
+        goals.append(disk_margin_goal(plant.u[0], cfg.disk_margin.min, cfg.disk_margin.kind == "hard",
+                                      nominal_only="disk_margin" in cfg.nominal_only))
         plants = [with_input_margin_channel(p, plant.u[0]) for p in plants]
     text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
                      for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"

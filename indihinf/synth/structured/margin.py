@@ -70,7 +70,7 @@ def with_input_margin_channel(plant: GeneralizedPlant, u: str) -> GeneralizedPla
                             D22=plant.D22, w=plant.w + (d_name,), u=plant.u, z=plant.z + (z_name,), y=plant.y)
 
 
-def disk_margin_goal(u: str, minimum: float, hard: bool, name: str = "disk_margin") -> Goal:
+def disk_margin_goal(u: str, minimum: float, hard: bool, name: str = "disk_margin", nominal_only: bool = False) -> Goal:
     """The goal alpha >= ``minimum`` at plant input ``u``: ``minimum * ||S - 1/2||_inf <= 1``.
 
     Parameters
@@ -83,6 +83,8 @@ def disk_margin_goal(u: str, minimum: float, hard: bool, name: str = "disk_margi
         A hard goal (kept) or a soft one (minimised with the others).
     name : str
         The goal's name.
+    nominal_only : bool
+        In a multi-model design, keep the margin on the nominal model alone.
 
     Returns
     -------
@@ -93,7 +95,7 @@ def disk_margin_goal(u: str, minimum: float, hard: bool, name: str = "disk_margi
         raise InputError(f"disk_margin.min must be > 0, got {minimum}")
     d_name, z_name = margin_signals(u)
     return Goal(name, outputs=(z_name,), inputs=(d_name,), hard=hard, scale=float(minimum),
-                channel=f"{u}: alpha_min (S - 1/2)")
+                channel=f"{u}: alpha_min (S - 1/2)", nominal_only=nominal_only)
 
 
 def disk_margin_of(goal_value: float, minimum: float) -> float:

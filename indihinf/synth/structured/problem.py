@@ -60,6 +60,8 @@ class Goal:
         Factor on the channel's norm (a margin goal's 1/alpha bound is a scale).
     channel : str
         One-line label of the channel; ``inputs->outputs`` when not given.
+    nominal_only : bool
+        In a multi-model design, the goal counts on the nominal model alone (systune's per-goal Models).
 
     Examples
     --------
@@ -73,6 +75,7 @@ class Goal:
     hard: bool = False
     scale: float = 1.0
     channel: str = ""
+    nominal_only: bool = False
 
     def __post_init__(self) -> None:
         for part in ("outputs", "inputs"):
@@ -526,29 +529,31 @@ def _abscissa_gradient(l: np.ndarray, r: np.ndarray) -> np.ndarray:
 
 
 class MultiModelProblem:
-    """The same structure and goals on several plants (systune over a plant array): each goal counts on every
-    model, so the soft maximum is the worst soft goal over all models and a hard goal must hold on each.
+    """The same structure on several plants (systune over a plant array): each model carries its goals (all of
+    them, or those that apply to it), so the soft maximum is the worst soft goal over every model and a hard
+    goal must hold on each model it applies to.
 
-    Goal ``k`` of model ``m`` is goal ``m * len(goals) + k`` of the evaluations; the block constraints depend on
-    the parameters alone and are taken once. The interface is ``TuningProblem``'s (the optimiser cannot tell).
+    The evaluations list the goals model after model (``offsets[m]`` is where model m's start); the block
+    constraints depend on the parameters alone and are taken once. The interface is ``TuningProblem``'s (the
+    optimiser cannot tell).
 
     Parameters
     ----------
     problems : list of TuningProblem
-        One per model, built with the same structure and goals (the first is the nominal model).
+        One per model, built with the same structure (the first is the nominal model).
     """
 
     def __init__(self, problems: list[TuningProblem]):
         if not problems:
             raise InputError("multi-model tuning needs at least one model")
         first = problems[0]
-        for p in problems[1:]:
-            if p.structure is not first.structure or [g.name for g in p.goals] != [g.name for g in first.goals]:
-                raise InputError("multi-model tuning: every model must carry the same structure and goals")
+        if any(p.structure is not first.structure for p in problems[1:]):
+            raise InputError("multi-model tuning: every model must carry the same structure")
         self.problems = list(problems)
         self.structure, self.reparam, self.min_decay = first.structure, first.reparam, first.min_decay
-        self.n_goals = len(first.goals)
         self.goals = [g for p in problems for g in p.goals]
+        self.offsets = np.cumsum([0] + [len(p.goals) for p in problems])
+        self.owner = np.repeat(np.arange(len(problems)), [len(p.goals) for p in problems])
         self.fixed_modes = np.concatenate([p.fixed_modes for p in problems])
 
     @property
@@ -562,21 +567,23 @@ class MultiModelProblem:
                  goal_order=None) -> Evaluation:
         """As ``TuningProblem.evaluate``; the models whose goals come first in ``goal_order`` are evaluated
         first, so that a trial point of a line search is rejected on its worst model."""
-        n = self.n_goals
+        n_all, off = len(self.goals), self.offsets
         order = list(range(len(self.problems)))
         if goal_order is not None:
-            order = list(dict.fromkeys(int(k) // n for k in goal_order))
+            order = list(dict.fromkeys(int(self.owner[k]) for k in goal_order))
+            order += [m for m in range(len(self.problems)) if m not in order]
+        goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         evaluations: dict[int, Evaluation] = {}
         for m in order:
-            sub_order = None if goal_order is None else [int(k) - m * n for k in goal_order if int(k) // n == m]
-            ev = self.problems[m].evaluate(x, warm[m * n:(m + 1) * n] if warm else None, reject_above, sub_order)
+            lo, hi = off[m], off[m + 1]
+            sub_order = None if goal_order is None else [int(k) - lo for k in goal_order if lo <= k < hi]
+            ev = self.problems[m].evaluate(x, warm[lo:hi] if warm else None, reject_above, sub_order)
             if not ev.stable or ev.rejected:
-                values = np.full(n * len(self.problems), np.inf)
-                values[m * n:(m + 1) * n] = ev.goal_values
+                values = np.full(n_all, np.inf)
+                values[lo:hi] = ev.goal_values
                 return Evaluation(x=ev.x, theta=ev.theta, stable=ev.stable, abscissa=ev.abscissa, goal_values=values,
-                                  goal_hard=np.tile(ev.goal_hard, len(self.problems)), block_values=ev.block_values,
-                                  rejected=ev.rejected,
-                                  _model_data=PieceModel.empty(n * len(self.problems), ev.x.size))
+                                  goal_hard=goal_hard, block_values=ev.block_values, rejected=ev.rejected,
+                                  _model_data=PieceModel.empty(n_all, ev.x.size))
             evaluations[m] = ev
         evs = [evaluations[m] for m in range(len(self.problems))]
 
@@ -585,16 +592,16 @@ class MultiModelProblem:
             keep = [np.ones(p.values.size, bool) if m == 0 else p.goal >= 0 for m, p in enumerate(parts)]
             return PieceModel(
                 values=np.concatenate([p.values[k] for p, k in zip(parts, keep)]),
-                goal=np.concatenate([np.where(p.goal[k] >= 0, p.goal[k] + m * n, -1)
+                goal=np.concatenate([np.where(p.goal[k] >= 0, p.goal[k] + off[m], -1)
                                      for m, (p, k) in enumerate(zip(parts, keep))]),
                 hard=np.concatenate([p.hard[k] for p, k in zip(parts, keep)]),
                 grads=np.vstack([p.grads[k] for p, k in zip(parts, keep)]),
                 goal_grads=np.vstack([p.goal_grads for p in parts]))
 
         return Evaluation(x=evs[0].x, theta=evs[0].theta, stable=True, abscissa=max(ev.abscissa for ev in evs),
-                          goal_values=np.concatenate([ev.goal_values for ev in evs]),
-                          goal_hard=np.concatenate([ev.goal_hard for ev in evs]), block_values=evs[0].block_values,
-                          goal_peaks=[pk for ev in evs for pk in ev.goal_peaks], model_source=model)
+                          goal_values=np.concatenate([ev.goal_values for ev in evs]), goal_hard=goal_hard,
+                          block_values=evs[0].block_values, goal_peaks=[pk for ev in evs for pk in ev.goal_peaks],
+                          model_source=model)
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
         """The rightmost poles of every model (the stabilisation phase stabilises them all)."""

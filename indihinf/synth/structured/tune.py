@@ -168,7 +168,8 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     all_hard = all(g.hard for g in goals)
     tuned_goals = [replace(g, hard=False) for g in goals] if all_hard else goals
     plants = [plant, *models]
-    problems = [TuningProblem(structure.augment(p), structure, tuned_goals, min_decay=min_decay) for p in plants]
+    problems = [TuningProblem(structure.augment(p), structure, _goals_of_model(tuned_goals, m), min_decay=min_decay)
+                for m, p in enumerate(plants)]
     problem = problems[0] if len(problems) == 1 else MultiModelProblem(problems)
     _check_fixed_modes(problem)
     points, kinds = start_points(structure, problem, starts, seed, initial)
@@ -214,17 +215,19 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
         seed=seed, workers=n_workers, notes=tuple(notes))
 
 
+def _goals_of_model(goals: list[Goal], model: int) -> list[Goal]:
+    return [g for g in goals if model == 0 or not g.nominal_only]
+
+
 def _verify(plants: list[GeneralizedPlant], K: Controller, goals: list[Goal], best: LocalResult):
-    """Every goal recomputed on every model from the assembled controller with lti.norms (AB13DD + level-set
-    cross-check); a goal's value is its worst over the models."""
-    out, notes = {}, []
+    """Every goal recomputed on every model it applies to, from the assembled controller with lti.norms (AB13DD
+    + level-set cross-check); a goal's value is its worst over those models."""
     level = best.soft if np.isfinite(best.soft) else 0.0
-    claimed_all = best.evaluation.goal_values.reshape(len(plants), len(goals))
-    norms = []
+    claimed = iter(best.evaluation.goal_values)
+    found: dict[str, list] = {g.name: [] for g in goals}   # (value, peak frequency, model, optimiser's value)
     for m, plant in enumerate(plants):
         cl = closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D)
-        row = []
-        for goal in goals:
+        for goal in _goals_of_model(goals, m):
             channel = goal.resolve(plant)
             zi, wi = list(channel.z), list(channel.w)
             norm = hinf_norm(cl.A, cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)])
@@ -232,16 +235,16 @@ def _verify(plants: list[GeneralizedPlant], K: Controller, goals: list[Goal], be
                 where = "" if len(plants) == 1 else f" on model {m}"
                 raise DesignError("the tuned controller does not stabilise the plant when re-checked independently "
                                   f"(goal {goal.name}{where}); the optimiser's point is not trustworthy")
-            row.append(norm)
-        norms.append(row)
-    for k, goal in enumerate(goals):
-        m = max(range(len(plants)), key=lambda i: norms[i][k].value)
-        norm, claimed = norms[m][k], float(claimed_all[:, k].max())
-        if abs(norm.value - claimed) > AGREEMENT_RTOL * max(norm.value, 1e-12):
-            notes.append(f"goal {goal.name}: optimiser value {claimed:.6g}, recomputed {norm.value:.6g}; the "
+            found[goal.name].append((norm.value, norm.peak_frequency, m, float(next(claimed))))
+    out, notes = {}, []
+    for goal in goals:
+        value, peak, m, _ = max(found[goal.name])
+        optimiser = max(c for *_, c in found[goal.name])
+        if abs(value - optimiser) > AGREEMENT_RTOL * max(value, 1e-12):
+            notes.append(f"goal {goal.name}: optimiser value {optimiser:.6g}, recomputed {value:.6g}; the "
                          "recomputed value is reported")
-        active = (goal.hard and norm.value >= 1 - 1e-3) or (not goal.hard and norm.value >= level * (1 - 1e-3))
-        out[goal.name] = GoalResult(norm.value, norm.peak_frequency, goal.hard, bool(active), goal.channel, m)
+        active = (goal.hard and value >= 1 - 1e-3) or (not goal.hard and value >= level * (1 - 1e-3))
+        out[goal.name] = GoalResult(value, peak, goal.hard, bool(active), goal.channel, m)
     return out, notes
 
 

@@ -1,0 +1,99 @@
+"""``reduced_robust`` of configs/attitude.yaml and configs/position.yaml against its design requirements,
+recomputed on a loop built here from transfer functions (not through indihinf.lti.mismatch or the robust
+analysis):
+
+* the INDI loop with the vehicle off its model: the law uses A_m(s) = 1/(tau s + 1), the vehicle has the
+  effectiveness k (true over modelled) and A_t(s) = 1/(rho tau s + 1); H(s) filters the actuator model and the
+  measured acceleration, so nu -> omega_dot = k A_t / (1 - H A_m + k H A_t);
+* the box: k in [0.7, 1.3], rho (true over modelled time constant) in [1, 2], on a 7 x 6 grid with its vertices,
+  and stability on a finer 13 x 11 grid;
+* requirements: nominal balanced disk margin >= 0.76 (1/||S - 1/2||, from the frequency response of L = -K G on a
+  dense grid here, against lti.margins' value in synth.json); closed-loop stability at every point; the peak
+  roll after a unit step on the input disturbance (added to nu) at most half the PD's at the same point (where
+  the PD itself is unstable the requirement holds for any stable design).
+
+A design that cannot meet every point ships with the front of the trade-off it was chosen from
+(``design_front`` in benchmarks/structured.py); the test then checks what the shipped point claims.
+"""
+
+import json
+
+import control as ct
+import numpy as np
+import pytest
+
+from indihinf.lti.controller import Controller
+
+K_RANGE, RHO_RANGE = (0.7, 1.3), (1.0, 2.0)
+
+
+def _controller(doc: dict, name: str) -> ct.StateSpace:
+    """u = K [e, rate] as synth.json holds it (continuous)."""
+    K = Controller.from_dict(doc["controllers"][name]["continuous"])
+    assert K.inputs == ("e", "rate")
+    return ct.ss(K.A, K.B, K.C, K.D) if K.order else ct.ss([], [], [], K.D)
+
+
+def _nu_to_accel(k: float, rho: float, tau: float, wn: float, zeta: float) -> ct.TransferFunction:
+    s = ct.tf("s")
+    A_m, A_t = 1 / (tau * s + 1), 1 / (rho * tau * s + 1)
+    H = wn ** 2 / (s ** 2 + 2 * zeta * wn * s + wn ** 2)
+    return ct.minreal(k * A_t / (1 - H * A_m + k * H * A_t), verbose=False)
+
+
+def _attitude_plant(k: float, rho: float, plant: dict) -> ct.StateSpace:
+    """u (= nu + d_i) -> [e, rate] with r = 0: e = -phi, rate = p."""
+    s = ct.tf("s")
+    G = _nu_to_accel(k, rho, plant["tau_m_s"], plant["filter"]["omega_n_rad_s"], plant["filter"]["zeta"])
+    return ct.ss(ct.tf([[(-G / s ** 2).num[0][0]], [(G / s).num[0][0]]],
+                       [[(-G / s ** 2).den[0][0]], [(G / s).den[0][0]]]))
+
+
+def _closed(G: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:
+    """d_i -> [e, rate] of u = d_i + K y (the INDI virtual input nu = K y)."""
+    return ct.feedback(G, K, sign=+1)
+
+
+def _stable(cl: ct.StateSpace) -> bool:
+    return bool(np.linalg.eigvals(cl.A).real.max() < 0)
+
+
+def _peak_roll(cl: ct.StateSpace, horizon_s: float = 5.0) -> float:
+    if not _stable(cl):
+        return np.inf
+    t = np.linspace(0, horizon_s, 20001)
+    return float(np.abs(ct.step_response(cl[0, 0], t).outputs).max())  # |e| = |phi|
+
+
+def _disk_margin(G: ct.StateSpace, K: ct.StateSpace) -> float:
+    """1 / max |S - 1/2| over a dense grid, S = 1/(1 + L), L = -K G."""
+    w = np.logspace(-3, 4, 40001)
+    L = -(K * G)
+    resp = L.frequency_response(w).complex.squeeze()
+    return float(1 / np.abs(1 / (1 + resp) - 0.5).max())
+
+
+@pytest.fixture(scope="module")
+def attitude(attitude_synth_dir):
+    doc = json.loads((attitude_synth_dir / "synth.json").read_text())
+    return doc, doc["config"]["plant"]
+
+
+def _grid(nk: int, nr: int):
+    return [(k, r) for k in np.linspace(*K_RANGE, nk) for r in np.linspace(*RHO_RANGE, nr)]
+
+
+@pytest.mark.slow
+def test_attitude_reduced_robust_meets_its_requirements_on_the_box(attitude):
+    doc, plant = attitude
+    K, pd = _controller(doc, "reduced_robust"), _controller(doc, "pd")
+    nominal = _attitude_plant(1.0, 1.0, plant)
+    alpha = _disk_margin(nominal, K)
+    assert alpha == pytest.approx(doc["controllers"]["reduced_robust"]["margins"]["disk_margin"], rel=1e-3)
+    assert alpha >= 0.76 * (1 - 1e-3)
+    for k, rho in _grid(13, 11):
+        assert _stable(_closed(_attitude_plant(k, rho, plant), K)), (k, rho)
+    for k, rho in _grid(7, 6):
+        G = _attitude_plant(k, rho, plant)
+        robust, reference = _peak_roll(_closed(G, K)), _peak_roll(_closed(G, pd))
+        assert robust <= 0.5 * reference, (k, rho, robust, reference)
