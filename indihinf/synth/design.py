@@ -18,13 +18,14 @@ from indihinf.config import DesignConfig, canonical_dump, config_hash
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, bandwidths, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
-from indihinf.lti.loops import LoopModel, build_loop_model, full_order_plant
+from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, full_order_plant
 from indihinf.lti.norms import closed_loop, hinf_norm
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured import StructuredSpec
 from indihinf.synth.structured import from_config as structured_from_config
+from indihinf.synth.structured.build import model_plants
 from indihinf.synth.structured.optimizer import OptimizerOptions
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import output_feedback_structure
@@ -212,11 +213,12 @@ def _structured_info(result: StructuredResult, structure_text: str) -> dict:
     return info
 
 
-def _structures(model: LoopModel, config: DesignConfig) -> dict:
-    """Every enabled structured controller's structure and goals, built before any synthesis runs, so a
+def _structures(model: LoopModel, config: DesignConfig, inner: InnerLoop | None, config_path: Path | None) -> dict:
+    """Every enabled structured controller's structure, goals and models, built before any synthesis runs, so a
     mistyped signal fails at once."""
     return {name: structured_from_config(cfg, model.design, config.residualize_above_rad_s,
-                                         where=f"controllers.structured.{name}")
+                                         where=f"controllers.structured.{name}",
+                                         models=model_plants(config, name, inner, config_path))
             for name, cfg in config.controllers.structured.items() if cfg.enabled}
 
 
@@ -255,7 +257,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None,
     start = time.perf_counter()
     inner = resolve_inner_loop(config, config_path, inner_synth) if config.loop == "position" else None
     model = build_loop_model(config, inner)
-    structures = _structures(model, config)
+    structures = _structures(model, config, inner, config_path)
     designed: dict[str, DesignedController] = {}
 
     pd_cfg = config.controllers.pd
@@ -308,7 +310,7 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
         warn = _verify(info["gamma_lmi"], gamma)
         structure = "full"
     else:
-        goal = Goal("T_wz", tuple(range(plant.nz)), tuple(range(plant.nw)), channel="w->z")
+        goal = Goal("T_wz", outputs=plant.z, inputs=plant.w, channel="w->z")
         result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed,
                       options=OptimizerOptions(max_iter=max_iterations))
         K = result.controller
