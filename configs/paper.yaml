@@ -27,7 +27,10 @@ scenarios:
     {config: scenarios/wind-waypoints.yaml, attitude: experimental/attitude, position: experimental/position}
 sweeps:   # Monte-Carlo robustness (indihinf sweep): a tenth of configs/sweeps/attitude-robustness.yaml
   attitude-robustness:
-    {config: sweeps/attitude-robustness.yaml, attitude: simulation/attitude, override: {samples: 1024, chunk_size: 256}}
+    config: sweeps/attitude-robustness.yaml
+    attitude: simulation/attitude
+    # 0 failures in 1024 flights bound a rate by 3.6e-3 (95 %): the limit is set above it
+    override: {samples: 1024, chunk_size: 256, check: {max_failure_rate: {reduced_robust: 0.01}}}
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:

@@ -376,7 +376,7 @@ def test_pipeline_sweep_names_an_unknown_design(tmp_path):
 def test_the_shipped_sweep_is_the_box_of_the_issue():
     cfg = load_sweep_config(ROOT / "configs" / "sweeps" / "attitude-robustness.yaml")
     u = cfg.uncertainty
-    assert cfg.samples == 10_000 and len(cfg.controllers) == 3 and cfg.override == {}
+    assert cfg.samples == 10_000 and cfg.controllers == ["pd", "reduced", "reduced_robust"] and cfg.override == {}
     assert (u.effectiveness_scale.roll.min, u.effectiveness_scale.roll.max) == (0.7, 1.3)
     assert (u.effectiveness_scale.pitch.min, u.effectiveness_scale.pitch.max) == (0.7, 1.3)
     assert (u.tau_m_ratio.min, u.tau_m_ratio.max) == (1.0, 2.0)
