@@ -4,8 +4,11 @@
 Each run flies ``--fraction`` of the sweep's samples (the same box, seed and chunk size) into a fresh folder
 and is timed end to end as ``indihinf sweep`` runs it: planning, the cluster's start, every chunk, the outputs.
 The median of ``--repeats`` runs is reported, with the full sweep's time projected from it (the per-run
-overhead, measured on a one-chunk sweep, is added once rather than scaled). The acceptance: 10,000 samples x 3
-controllers of 8 s in under 3 minutes on 2 cores. Writes results/bench/sweep.json.
+overhead, measured on a sweep of 8 samples, is added once rather than scaled). On cores shared with other work
+a wall time says little, so the kernel's CPU time per vehicle-step is measured too (in this process, one
+thread, on 100 samples of the sweep) and the full sweep's time on idle cores projected from it: CPU time of
+all its flights / cores + the overhead. The acceptance: 10,000 samples x 3 controllers of 8 s in under
+3 minutes on 2 cores. Writes results/bench/sweep.json.
 """
 
 from __future__ import annotations
@@ -35,12 +38,24 @@ def _ensure_synth() -> None:
         subprocess.run(cmd, check=True, cwd=ROOT)
 
 
-def _timed(samples: int, workers: int | None) -> dict:
+def _cpu_per_vehicle_step(samples: int = 100) -> float:
+    from indihinf.config import load_sweep_config
+    from indihinf.sweep.engine import fly_chunk, plan_sweep
+
+    plan = plan_sweep(load_sweep_config(SWEEP, {"samples": samples}), SWEEP)
+    s, f = plan.samples, plan.config.failure
+    fly_chunk(plan.batch, s.names, s.values[:1], s.seeds[:1], f.max_tilt_rad, f.max_saturated_s, 1)  # compile
+    t0 = time.process_time()
+    fly_chunk(plan.batch, s.names, s.values, s.seeds, f.max_tilt_rad, f.max_saturated_s, 1)
+    return (time.process_time() - t0) / (samples * len(plan.controllers) * plan.batch.n_steps)
+
+
+def _timed(samples: int, workers: int | None, chunk_size: int | None = None) -> dict:
     from indihinf.config import load_sweep_config
     from indihinf.sweep.engine import run_sweep
     from indihinf.sweep.output import write_sweep_outputs
 
-    cfg = load_sweep_config(SWEEP, {"samples": samples})
+    cfg = load_sweep_config(SWEEP, {"samples": samples, **({"chunk_size": chunk_size} if chunk_size else {})})
     with tempfile.TemporaryDirectory(prefix="indihinf-bench-sweep-") as tmp:
         t0 = time.perf_counter()
         run = run_sweep(cfg, SWEEP, Path(tmp), workers=workers)
@@ -54,7 +69,7 @@ def _timed(samples: int, workers: int | None) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
-    parser.add_argument("--fraction", type=float, default=0.2, help="of the sweep's samples flown per run")
+    parser.add_argument("--fraction", type=float, default=0.1, help="of the sweep's samples flown per run")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=None, help="embedded cluster (default: one per core)")
     args = parser.parse_args()
@@ -62,24 +77,29 @@ def main() -> None:
     from indihinf.config import load_sweep_config
 
     full = load_sweep_config(SWEEP)
-    samples = max(full.chunk_size, int(round(args.fraction * full.samples)))
-    overhead = _timed(full.chunk_size, args.workers)      # one chunk: the cluster's start and the compile/cache
+    samples = max(1, int(round(args.fraction * full.samples)))
+    cores = args.workers or os.cpu_count() or 1
+    cpu_step = _cpu_per_vehicle_step()
+    overhead = _timed(8, args.workers, chunk_size=4)      # the cluster's start, the cache load, the outputs
     runs = [_timed(samples, args.workers) for _ in range(args.repeats)]
     wall = statistics.median(r["wall_time_s"] for r in runs)
     steps_per_sample = runs[0]["vehicle_steps"] / samples
-    # chunks after the first cost (wall - overhead) / (samples - chunk) each; the overhead is paid once
-    per_sample = max(wall - overhead["wall_time_s"], 1e-9) / max(samples - full.chunk_size, 1)
-    projected = overhead["wall_time_s"] + per_sample * (full.samples - full.chunk_size)
+    per_sample = max(wall - overhead["wall_time_s"], 1e-9) / samples   # the overhead is paid once per sweep
+    projected = overhead["wall_time_s"] + per_sample * full.samples
+    projected_idle = overhead["wall_time_s"] + full.samples * steps_per_sample * cpu_step / cores
     result = {
         "sweep": str(SWEEP.relative_to(ROOT)), "controllers": len(runs[0]["failures"]),
         "samples_full": full.samples, "samples_per_run": samples, "fraction": samples / full.samples,
         "repeats": args.repeats, "engine": runs[0]["engine"], "cpu_count": os.cpu_count(),
         "load_average_1min": os.getloadavg()[0], "python": platform.python_version(),
         "wall_time_s": [r["wall_time_s"] for r in runs], "median_wall_time_s": wall,
-        "one_chunk_wall_time_s": overhead["wall_time_s"],
+        "overhead_wall_time_s": overhead["wall_time_s"],
+        "cpu_s_per_vehicle_step": cpu_step, "vehicle_steps_per_cpu_s": 1 / cpu_step,
         "samples_per_s": samples / wall, "vehicle_steps_per_s": runs[0]["vehicle_steps"] / wall,
         "steady_samples_per_s": 1 / per_sample, "steady_vehicle_steps_per_s": steps_per_sample / per_sample,
-        "projected_full_sweep_s": projected, "acceptance_s": ACCEPTANCE_S, "meets_acceptance": projected < ACCEPTANCE_S,
+        "projected_full_sweep_s": projected, "projected_full_sweep_idle_cores_s": projected_idle,
+        "acceptance_s": ACCEPTANCE_S, "meets_acceptance_measured": projected < ACCEPTANCE_S,
+        "meets_acceptance_idle_cores": projected_idle < ACCEPTANCE_S,
         "failures_per_run": runs[0]["failures"],
     }
     args.out.mkdir(parents=True, exist_ok=True)
@@ -87,9 +107,9 @@ def main() -> None:
     print(f"sweep {result['sweep']}: {samples} of {full.samples} samples x {result['controllers']} controllers, "
           f"median of {args.repeats}: {wall:.1f} s = {result['samples_per_s']:.1f} samples/s, "
           f"{result['vehicle_steps_per_s']:.3g} vehicle-steps/s (load average {result['load_average_1min']:.1f})")
-    print(f"  steady state {result['steady_samples_per_s']:.1f} samples/s; one chunk {overhead['wall_time_s']:.1f} s; "
-          f"full sweep projected {projected:.0f} s (acceptance < {ACCEPTANCE_S:.0f} s: "
-          f"{'met' if result['meets_acceptance'] else 'NOT met'})")
+    print(f"  steady state {result['steady_samples_per_s']:.1f} samples/s; overhead {overhead['wall_time_s']:.1f} s; "
+          f"full sweep projected {projected:.0f} s as measured, {projected_idle:.0f} s on {cores} idle cores "
+          f"({1 / cpu_step:.3g} vehicle-steps per CPU-second; acceptance < {ACCEPTANCE_S:.0f} s)")
     print(f"wrote {args.out / 'sweep.json'}")
 
 

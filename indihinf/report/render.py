@@ -247,7 +247,7 @@ def _html_text(text: str) -> str:
 
 def _html_table(t: Table) -> str:
     def cell(x: str, column: int) -> str:
-        if column == t.verdict_column:
+        if column == t.verdict_column and x:   # an empty verdict: nothing was checked
             return f'<td class="{"holds" if x.startswith("holds") else "fails"}">{html.escape(x)}</td>'
         return f"<td>{_html_text(x)}</td>"
 
