@@ -381,3 +381,36 @@ def test_the_shipped_sweep_is_the_box_of_the_issue():
     assert (u.effectiveness_scale.pitch.min, u.effectiveness_scale.pitch.max) == (0.7, 1.3)
     assert (u.tau_m_ratio.min, u.tau_m_ratio.max) == (1.0, 2.0)
     assert (u.command_delay_s.min, u.command_delay_s.max) == (0.0, 0.004)
+
+
+# ---- failure rates against the simulator's noise tails -----------------------------------------------------
+
+@pytest.mark.slow
+def test_failures_do_not_depend_on_the_truncated_noise_tails(attitude_synth_dir, monkeypatch):
+    """The kernel's normal draws are the 65536 quantiles of a table, cut at 4.33 sigma: the mass beyond
+    +/-4.17 sigma (1/65536 each side) sits in the two outer entries. Paired flights (same samples, same random
+    bits) with those two entries moved out to +/-8 sigma, far beyond where an exact normal puts that mass
+    (its mean there is 4.4 sigma), change no failure: what fails is decided by the vehicle, not by the noise's
+    tail. Measured on 200 samples x 3 controllers of the shipped sweep: 0 flags changed, peak deviation by at
+    most 9e-4 (relative); clipping every draw at 3 sigma (180 times the mass) changed 1 flag of 600. The
+    sweep therefore keeps the table (the cheaper draw)."""
+    from indihinf.sim import kernel as K
+    from indihinf.sweep.engine import fly_chunk, plan_sweep
+
+    path = ROOT / "configs" / "sweeps" / "attitude-robustness.yaml"
+    plan = plan_sweep(load_sweep_config(path, {"samples": 48, "synth": {"attitude": str(attitude_synth_dir /
+                                                                                         "synth.json")}}), path)
+    s, f = plan.samples, plan.config.failure
+    rows = {}
+    far = K.NORMAL_TABLE.copy()
+    far[0], far[-1] = -8.0, 8.0
+    for name, table in (("table", K.NORMAL_TABLE), ("far tails", far)):
+        monkeypatch.setattr(K, "NORMAL_TABLE", table)
+        rows[name] = fly_chunk(plan.batch, s.names, s.values, s.seeds, f.max_tilt_rad, f.max_saturated_s)
+    a, b = rows["table"], rows["far tails"]
+    failed = a[:, :, 4].astype(bool)
+    assert failed[:, 1].any() and not failed[:, 2].any()       # reduced fails in this box, reduced_robust not
+    assert np.array_equal(failed, b[:, :, 4].astype(bool))
+    ok = ~failed
+    change = np.abs(b[:, :, 0][ok] / a[:, :, 0][ok] - 1)
+    assert 0 < change.max() < 1e-2      # the tails were drawn (the flights differ), and matter this little

@@ -267,11 +267,12 @@ def fly_missing(plan: SweepPlan, out: Path, missing: list[int], *, scheduler: st
             n_workers = max(1, len(client.scheduler_info().get("workers", {})) or 1)
             threads = max(1, (os.cpu_count() or 1) // n_workers) if scheduler is None else 0
             progress.start(len(plan.chunks), len(plan.chunks) - len(missing), engine)
-            batch = client.scatter(plan.batch, broadcast=True)
+            # the batch (a few hundred kB) goes with every task rather than scattered once: scattered data lost
+            # with a killed worker cannot be recomputed, and every task needing it would be cancelled
             cfg, s = plan.config, plan.samples
             for index in missing:
                 a, b = plan.chunks[index]
-                futures.append(client.submit(fly_chunk, batch, s.names, s.values[a:b], s.seeds[a:b],
+                futures.append(client.submit(fly_chunk, plan.batch, s.names, s.values[a:b], s.seeds[a:b],
                                              cfg.failure.max_tilt_rad, cfg.failure.max_saturated_s, threads,
                                              key=f"indihinf-sweep-{plan.key}-{index}", retries=2))
             index_of = {f.key: i for f, i in zip(futures, missing)}
