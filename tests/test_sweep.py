@@ -10,6 +10,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -179,9 +180,9 @@ def dask_scheduler(tmp_path):
                                   "--port", str(port), "--no-dashboard"], stdout=log, stderr=log, env=env, cwd=ROOT)
     procs.append(scheduler)
 
-    def start_worker() -> subprocess.Popen:
+    def start_worker(name: str) -> subprocess.Popen:
         proc = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                                 "--no-nanny", "--no-dashboard", "--host", "127.0.0.1"],
+                                 "--no-nanny", "--no-dashboard", "--host", "127.0.0.1", "--name", name],
                                 stdout=log, stderr=log, env=env, cwd=ROOT)
         procs.append(proc)
         with Client(address, timeout="60s") as client:
@@ -202,18 +203,32 @@ def dask_scheduler(tmp_path):
 @pytest.mark.slow
 def test_real_scheduler_and_a_killed_worker_give_the_local_sweep_json(small_sweep, reference, dask_scheduler,
                                                                        tmp_path):
+    from distributed import Client
+
     address, start_worker = dask_scheduler
-    survivor, doomed = start_worker(), start_worker()
+    survivor, doomed = start_worker("survivor"), start_worker("doomed")
+    killed = threading.Event()
 
-    def kill_second_worker(done: int) -> None:
-        if done == 1:
-            doomed.send_signal(signal.SIGKILL)   # mid-run: its task, if any, is lost and flown on the survivor
+    def kill_doomed_while_it_holds_a_chunk() -> None:
+        with Client(address, timeout="60s") as client:
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline:
+                workers = client.scheduler_info()["workers"]
+                mine = next((a for a, w in workers.items() if w.get("name") == "doomed"), None)
+                if mine is not None and client.processing().get(mine):
+                    doomed.send_signal(signal.SIGKILL)   # its chunk is lost and flown again on the survivor
+                    killed.set()
+                    return
+                time.sleep(0.05)
 
-    progress = _Recorder(kill_second_worker)
+    watcher = threading.Thread(target=kill_doomed_while_it_holds_a_chunk, daemon=True)
+    watcher.start()
+    progress = _Recorder()
     out = tmp_path / "remote"
     run = run_sweep(load_sweep_config(small_sweep), small_sweep, out, scheduler=address, progress=progress)
     write_sweep_outputs(run, out)
-    assert doomed.wait(timeout=30) == -signal.SIGKILL and survivor.poll() is None
+    watcher.join(timeout=60)
+    assert killed.is_set() and doomed.wait(timeout=30) == -signal.SIGKILL and survivor.poll() is None
     assert progress.started == (4, 0, f"Dask scheduler {address}") and sorted(progress.advanced) == [0, 1, 2, 3]
     assert (out / "sweep.json").read_bytes() == (reference / "sweep.json").read_bytes()
     assert (out / "samples.csv").read_bytes() == (reference / "samples.csv").read_bytes()
