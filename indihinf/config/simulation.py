@@ -241,6 +241,10 @@ class ScenarioConfig(_Versioned):
     record_rate_hz: Positive = 500.0
     uncertainty: UncertaintyConfig | None = Field(
         None, description="how far the vehicle may be from what INDI and the designs believe (config/uncertainty.py)")
+    noise: Literal["table", "exact"] = Field(
+        "table", description="normal draws of the sensor noise: 'table' (16-bit quantile table, tails cut at 4.32 "
+                             "sigma; the fastest, and the results published so far) or 'exact' (Box-Muller; for "
+                             "Monte-Carlo statistics of rare events)")
 
     @model_validator(mode="after")
     def _consistent(self) -> ScenarioConfig:
