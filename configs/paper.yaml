@@ -84,6 +84,12 @@ ablations:
       - {label: "torque on the body (the default)", scenario: attitude-disturbance}
       - {label: "torque on the body, INDI with measured rotor speeds", scenario: ablation-attitude-rpm}
       - {label: "angular acceleration added at nu (the d_i of the design)", scenario: attitude-input-disturbance}
+sweeps:   # Monte-Carlo robustness (indihinf sweep): a tenth of configs/sweeps/attitude-robustness.yaml
+  attitude-robustness:
+    config: sweeps/attitude-robustness.yaml
+    attitude: simulation/attitude
+    # 0 failures in 1024 flights bound a rate by 3.6e-3 (95 %): the limit is set above it
+    override: {samples: 1024, chunk_size: 256, check: {max_failure_rate: {reduced_robust: 0.01}}}
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:

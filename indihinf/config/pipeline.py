@@ -41,6 +41,16 @@ class IdentificationStage(_Strict):
     options: str | None = Field(None, description="identify options (.yaml); default: the paper's filter")
 
 
+class SweepStage(_Strict):
+    """A Monte-Carlo sweep (``indihinf sweep``) flown on the run's designs, into ``sweeps/<name>/``."""
+
+    config: str = Field(description="sweep config (.yaml), relative to the pipeline file")
+    attitude: DesignKey = Field(description="the design stage whose synth.json the attitude loop flies")
+    position: DesignKey | None = Field(None, description="the design stage of the guidance loop, if any")
+    override: dict[str, Any] = Field({}, description="keys merged into the sweep config before validation "
+                                     "(e.g. fewer samples than the sweep file's)")
+
+
 # where each quantity is read: a design's synth.json (and its loop model), a flight's metrics.json and time
 # series, or the identification stage's identified.yaml
 DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio", "bandwidth_T_rad_s", "goal_value",
@@ -136,6 +146,7 @@ class PipelineConfig(_Versioned):
     designs: dict[DesignKey, DesignStage]
     scenarios: dict[str, ScenarioStage] = {}
     identification: IdentificationStage | None = None
+    sweeps: dict[str, SweepStage] = {}
     claims: list[Claim] = []
     ablations: list[Ablation] = Field([], description="report tables: a claim on variants of its scenario")
     goal_threshold: float = Field(1.0, gt=0, description="a design goal passes when its value is at most this")
@@ -163,6 +174,11 @@ class PipelineConfig(_Versioned):
             for loop in (stage.attitude, stage.position):
                 if loop is not None and loop not in self.designs:
                     raise ValueError(f"scenarios.{name}: design '{loop}' is not among designs "
+                                     f"({', '.join(self.designs)})")
+        for name, stage in self.sweeps.items():
+            for loop in (stage.attitude, stage.position):
+                if loop is not None and loop not in self.designs:
+                    raise ValueError(f"sweeps.{name}: design '{loop}' is not among designs "
                                      f"({', '.join(self.designs)})")
         for claim in self.claims:
             if claim.quantity in IDENTIFICATION_QUANTITIES and self.identification is None:

@@ -12,10 +12,10 @@ Motor commands are in Paparazzi's command unit, 0..u_max (9600), mapped linearly
 State (17): position (3, m), velocity (3, m/s), quaternion (4), body rates (3, rad/s), rotor speeds (4, rad/s).
 
 The truth is integrated by RK4 with ``substeps`` steps per control period, the motor commands held
-(zero-order hold) over the period. Why numba: the controller is sequential in time at 500 Hz, so numpy
-cannot vectorise across steps, and its per-call overhead (~1 us) times a few hundred operations per step
-is 100x slower than compiled code; numba compiles this same Python source (``simulate_batch.py_func`` runs
-it uncompiled, the baseline of the benchmark).
+(zero-order hold) over the period after a per-vehicle transport delay (``P_DELAY``). Why numba: the controller
+is sequential in time at 500 Hz, so numpy cannot vectorise across steps, and its per-call overhead (~1 us) times
+a few hundred operations per step is 100x slower than compiled code; numba compiles this same Python source
+(``simulate_batch.py_func`` runs it uncompiled, the baseline of the benchmark).
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ P_CTRL_MASS, P_ALPHA_ACT = 27, 28         # controller's model: mass (guidance),
 P_FILT = 29                               # 6 columns: ZOH H(s) phi00 phi01 phi10 phi11 gamma0 gamma1
 P_UMAX, P_MAX_TILT = 35, 36
 P_CTRL_KT = 37                            # controller's model: thrust coefficient of eq. (8), N/(rad/s)^2
-N_PAR = 38
+P_DELAY = 38                              # transport delay of the motor commands, s (INDI ignores it)
+N_PAR = 39
 
 MODE_ATTITUDE, MODE_POSITION = 0, 1
 THRUST_ACCELEROMETER, THRUST_ROTOR_SPEEDS = 0, 1   # where the guidance INDI's f_Bf comes from
@@ -433,6 +434,21 @@ def _motor_speeds(p, u_cmd, w_cmd):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _delayed_commands(k, lag, u_cmd, hist, u_applied):
+    """The commands the motors receive over [t_k, t_k+1) under the transport delay d = lag dt = (n + f) dt:
+    the delayed zero-order hold switches from u_(k-n-1) to u_(k-n) at t_k + f dt, and its mean over the
+    period, (1 - f) u_(k-n) + f u_(k-n-1), is held (the command's integral over each period is exact; d = 0
+    gives u_k itself). ``hist`` keeps the last commands, the trim before the first step."""
+    n_hist = hist.shape[0]
+    hist[k % n_hist, :] = u_cmd
+    n = int(lag)
+    f = lag - n
+    now, before = hist[(k - n) % n_hist], hist[(k - n - 1) % n_hist]
+    for i in range(4):
+        u_applied[i] = now[i] if f == 0.0 else (1.0 - f) * now[i] + f * before[i]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _sense(k, t, p, opt, normals, rng, spare, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
            w_edge, s, work, wind, acc_w, R, gyro, acc_b, pos_m, vel_m, q_est, eul, R_est):
     """Sensors at t_k: gyro and accelerometer (with bias and noise), position and velocity every pos_every
@@ -691,6 +707,8 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
     for i in range(4):
         f_act[i, 0] = u_hover
     u_act, u_cmd, du_prev, incr = np.full(4, u_hover), np.full(4, u_hover), np.zeros(4), np.zeros(4)
+    lag = p[P_DELAY] / opt.dt
+    u_hist, u_applied = np.full((int(lag) + 2, 4), u_hover), np.full(4, u_hover)
     xK, xn = np.zeros((6, K_A.shape[1])), np.zeros(K_A.shape[1])
     pos_m, vel_m = s[0:3].copy(), s[3:6].copy()
     gyro, acc_b, acc_w, wind = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
@@ -748,9 +766,10 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
             met[M_DIVERGED_STEP] = k
             met[M_DIVERGED_CODE] = code
             break
-        # the truth from t_k to t_k+1, commands held
+        # the truth from t_k to t_k+1, the (delayed) commands held
         w_cmd = work[5, 12:16]
-        _motor_speeds(p, u_cmd, w_cmd)
+        _delayed_commands(k, lag, u_cmd, u_hist, u_applied)
+        _motor_speeds(p, u_applied, w_cmd)
         for sub in range(opt.substeps):
             _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge,
                  work)

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-from indihinf.config.models import StructuredConfig
+from indihinf.config.models import DesignConfig, StructuredConfig
+from indihinf.config.uncertainty import design_loop_box
 from indihinf.errors import DesignError, InputError
 from indihinf.lti.analysis import GOAL_CHANNELS
+from indihinf.lti.loops import InnerLoop
+from indihinf.lti.mismatch import Mismatch, mismatch_loop_model
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain, TunableBlock
+from indihinf.synth.structured.margin import disk_margin_goal, with_input_margin_channel
 from indihinf.synth.structured.problem import Goal
 from indihinf.synth.structured.structure import ControllerStructure
 
@@ -27,11 +33,18 @@ class StructuredSpec:
         The active goals (``off`` ones left out), soft or hard.
     description : str
         One line for summaries: each block's type and input, and what drives the plant input.
+    plant : GeneralizedPlant, optional
+        The nominal plant the goals are resolved on: the loop's design plant, with the disk-margin channel when
+        the section asks for a margin (``None``: the design plant as given).
+    models : tuple of GeneralizedPlant
+        The other models of a multi-model design (with the same channels), empty for a nominal one.
     """
 
     structure: ControllerStructure
     goals: list[Goal]
     description: str
+    plant: GeneralizedPlant | None = None
+    models: tuple[GeneralizedPlant, ...] = field(default_factory=tuple)
 
 
 def _block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
@@ -55,11 +68,12 @@ def _unbounded_block(name: str, spec, max_pole_rad_s: float) -> TunableBlock:
 
 
 def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: float = np.inf,
-                where: str = "controllers.structured") -> StructuredSpec:
+                where: str = "controllers.structured", models: Sequence[GeneralizedPlant] = ()) -> StructuredSpec:
     """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
 
     ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit);
-    ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message.
+    ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message; ``models`` are the other
+    plants of a multi-model design (``model_plants``), with the signals of ``plant``.
     """
     try:
         blocks = tuple(_block(name, spec, max_pole_rad_s) for name, spec in cfg.blocks.items())
@@ -80,10 +94,56 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
         if kind == "off":
             continue
         w, z, _ = GOAL_CHANNELS[name]
-        goals.append(Goal(name, (plant.z.index(z),), (plant.w.index(w),), hard=kind == "hard", channel=f"{w}->{z}"))
+        goals.append(Goal(name, outputs=(z,), inputs=(w,), hard=kind == "hard", nominal_only=name in cfg.nominal_only))
+    plants = [plant, *models]
+    if cfg.disk_margin is not None:
+        goals.append(disk_margin_goal(plant.u[0], cfg.disk_margin.min, cfg.disk_margin.kind == "hard",
+                                      nominal_only="disk_margin" in cfg.nominal_only))
+        plants = [with_input_margin_channel(p, plant.u[0]) for p in plants]
     text = "; ".join(f"{n} = {s.type}{'' if s.order is None else f'({s.order})'} of ({s.input})"
                      for n, s in cfg.blocks.items()) + f"; {plant.u[0]} = {cfg.output}"
-    return StructuredSpec(structure=structure, goals=goals, description=text)
+    if cfg.disk_margin is not None:
+        text += f"; disk margin >= {cfg.disk_margin.min:g} ({cfg.disk_margin.kind})"
+    if models:
+        text += f"; {len(models) + 1} models (nominal and {cfg.models if cfg.models == 'vertices' else 'samples'})"
+    return StructuredSpec(structure=structure, goals=goals, description=text, plant=plants[0],
+                          models=tuple(plants[1:]))
 
 
-__all__ = ["StructuredSpec", "from_config"]
+def model_plants(config: DesignConfig, name: str, inner: InnerLoop | None = None,
+                 config_path: Path | None = None) -> tuple[GeneralizedPlant, ...]:
+    """The other models of ``controllers.structured.<name>`` (its ``models`` key): the loop's design plant at each
+    vertex of the config's ``uncertainty:`` box, or at ``models`` points drawn from it with the section's seed.
+
+    Parameters
+    ----------
+    config : DesignConfig
+        The design config (its ``uncertainty:`` section gives the box).
+    name : str
+        The structured controller's key.
+    inner : InnerLoop, optional
+        A position design's attitude loop: the box applies inside it.
+    config_path : Path, optional
+        The config's file (an ``uncertainty.from_identified`` path is relative to it).
+
+    Returns
+    -------
+    tuple of GeneralizedPlant
+        Empty for ``models: nominal``; the nominal design plant is not among them.
+    """
+    cfg = config.controllers.structured[name]
+    if cfg.models == "nominal":
+        return ()
+    where = f"controllers.structured.{name}.models"
+    box = design_loop_box(config.uncertainty, config_path, config.plant.tau_m_s)
+    if not box.parameters:
+        raise InputError(f"{where}: {cfg.models!r} needs the uncertainty: section of the config (a box to draw "
+                         "the models from)")
+    if config.loop == "position" and inner is None:
+        raise InputError(f"{where}: a position design's models need its inner attitude loop")
+    points = box.vertices() if cfg.models == "vertices" else box.sample(int(cfg.models),
+                                                                         np.random.default_rng(cfg.seed))
+    return tuple(mismatch_loop_model(config, Mismatch.from_point(p, box.pade_order), inner).design for p in points)
+
+
+__all__ = ["StructuredSpec", "from_config", "model_plants"]
