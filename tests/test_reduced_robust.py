@@ -41,12 +41,17 @@ def _nu_to_accel(k: float, rho: float, tau: float, wn: float, zeta: float) -> ct
     return ct.minreal(k * A_t / (1 - H * A_m + k * H * A_t), verbose=False)
 
 
-def _attitude_plant(k: float, rho: float, plant: dict) -> ct.StateSpace:
-    """u (= nu + d_i) -> [e, rate] with r = 0: e = -phi, rate = p."""
+def _measured(G: ct.TransferFunction) -> ct.StateSpace:
+    """u -> [e, rate] of a double integrator behind G, r = 0: e = -angle, rate = G u / s."""
     s = ct.tf("s")
-    G = _nu_to_accel(k, rho, plant["tau_m_s"], plant["filter"]["omega_n_rad_s"], plant["filter"]["zeta"])
     return ct.ss(ct.tf([[(-G / s ** 2).num[0][0]], [(G / s).num[0][0]]],
                        [[(-G / s ** 2).den[0][0]], [(G / s).den[0][0]]]))
+
+
+def _attitude_plant(k: float, rho: float, plant: dict) -> ct.StateSpace:
+    """u (= nu + d_i) -> [e, rate] with r = 0: e = -phi, rate = p."""
+    return _measured(_nu_to_accel(k, rho, plant["tau_m_s"], plant["filter"]["omega_n_rad_s"],
+                                  plant["filter"]["zeta"]))
 
 
 def _closed(G: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:
@@ -97,3 +102,15 @@ def test_attitude_reduced_robust_meets_its_requirements_on_the_box(attitude):
         G = _attitude_plant(k, rho, plant)
         robust, reference = _peak_roll(_closed(G, K)), _peak_roll(_closed(G, pd))
         assert robust <= 0.5 * reference, (k, rho, robust, reference)
+
+
+
+def _position_plant(k: float, rho: float, attitude_plant: dict, K_e: float, K_r: float) -> ct.StateSpace:
+    """u (= nu + d_i) -> [e, rate] of the position loop, r = 0. The guidance INDI law makes nu -> a_x the closed
+    attitude loop T(s) = theta / theta_c (the same H(s) on theta and on a_x = -g theta cancel), here closed with
+    the mismatched attitude plant and the attitude controller u = K_e (theta_c - theta) + K_r p."""
+    s = ct.tf("s")
+    G = _nu_to_accel(k, rho, attitude_plant["tau_m_s"], attitude_plant["filter"]["omega_n_rad_s"],
+                     attitude_plant["filter"]["zeta"])
+    T = ct.minreal(K_e * G / s ** 2 / (1 + K_e * G / s ** 2 - K_r * G / s), verbose=False)
+    return _measured(T)

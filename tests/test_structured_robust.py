@@ -119,3 +119,21 @@ def test_multi_model_tuning_takes_every_goal_at_its_worst_model(attitude):
     for k in (1.0, 0.7, 1.3):
         assert input_margins(attitude, Controller(A=K.A, B=K.B, C=k * K.C, D=k * K.D, inputs=K.inputs,
                                                   outputs=K.outputs)).disk_margin >= 0.76 * (1 - 1e-6)
+
+
+@pytest.mark.slow
+def test_box_check_of_the_shipped_controllers():
+    """On the 5 x 5 grid of attitude.yaml's box: the PD against itself (ratio 1) is unstable only at k = 0.7 with
+    twice the modelled time constant (abscissa +0.039 rad/s, a linear check of its own); reduced, which loses
+    stability at a time-constant ratio of 1.68 (k = 1), is unstable at 1.75 and 2 there."""
+    from indihinf.synth.structured.front import check_on_box
+
+    config = load_design_config(CONFIGS / "attitude.yaml")
+    pd = check_on_box(config, cascaded_pd(10.7, 28.0))
+    assert pd.worst_peak_ratio == pytest.approx(1.0, rel=1e-12)
+    assert pd.unstable_points == pd.pd_unstable_points == ({"effectiveness_scale": 0.7, "tau_m_ratio": 2.0},)
+    assert pd.nominal_disk_margin == pytest.approx(0.762, abs=5e-4)
+    reduced = check_on_box(config, _reduced())
+    at_nominal_k = sorted(p["tau_m_ratio"] for p in reduced.unstable_points if p["effectiveness_scale"] == 1.0)
+    assert at_nominal_k == [1.75, 2.0]
+    assert not reduced.meets

@@ -232,6 +232,8 @@ class StructuredConfig(_Strict):
     disk_margin: DiskMarginGoalConfig | None = None
     models: Literal["nominal", "vertices"] | Annotated[int, Field(ge=1, le=200)] = "nominal"
     nominal_only: list[Literal["We_S", "Wd_S_di", "KS", "S_n", "disk_margin"]] = Field(default_factory=list)
+    box_scale: Annotated[float, Field(gt=0, le=1)] = Field(
+        1.0, description="the models are drawn from the uncertainty box scaled about its nominal point by this")
 
     @field_validator("goals", mode="before")
     @classmethod

@@ -113,7 +113,8 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
 def model_plants(config: DesignConfig, name: str, inner: InnerLoop | None = None,
                  config_path: Path | None = None) -> tuple[GeneralizedPlant, ...]:
     """The other models of ``controllers.structured.<name>`` (its ``models`` key): the loop's design plant at each
-    vertex of the config's ``uncertainty:`` box, or at ``models`` points drawn from it with the section's seed.
+    vertex of the config's ``uncertainty:`` box (scaled about its nominal point by ``box_scale``), or at
+    ``models`` points drawn from it with the section's seed.
 
     Parameters
     ----------
@@ -135,7 +136,7 @@ def model_plants(config: DesignConfig, name: str, inner: InnerLoop | None = None
     if cfg.models == "nominal":
         return ()
     where = f"controllers.structured.{name}.models"
-    box = design_loop_box(config.uncertainty, config_path, config.plant.tau_m_s)
+    box = design_loop_box(config.uncertainty, config_path, config.plant.tau_m_s).scaled(cfg.box_scale)
     if not box.parameters:
         raise InputError(f"{where}: {cfg.models!r} needs the uncertainty: section of the config (a box to draw "
                          "the models from)")
