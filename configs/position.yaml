@@ -65,6 +65,30 @@ controllers:
       goals: {We_S: soft, Wd_S_di: off, KS: hard, S_n: soft}
       starts: 10
       seed: 0
+    reduced_robust:
+      # the structure of reduced, designed for a vehicle off its model: the uncertainty box below applies inside
+      # the attitude loop this design holds (Fig. 8); multi-model over the box's vertices as in attitude.yaml.
+      # Not the whole box: at k = 0.7 with twice the modelled time constant the PD attitude loop inside is itself
+      # unstable (a real pole at +0.07 rad/s), and every design tuned to stabilise that corner from outside
+      # has a nominal disk margin <= 0.16 and a worst peak 2.7 times the PD's (the front of
+      # indihinf.synth.structured.front: 8 margins at box_scale 1, 8 box scales). At box_scale 0.98 (k in
+      # [0.706, 1.294], ratio in [1, 1.98]) the design keeps the margin 0.76 and a worst peak 0.11 times the PD's,
+      # stable everywhere but in that corner
+      blocks:
+        K_xi: {type: first_order, input: e, start: {b1: 0.7, b0: 0.7, a0: 1.0}}
+        K_v: {type: first_order, input: K_xi - rate, start: {b1: 1.5, b0: 1.5, a0: 1.0}}
+      output: K_v
+      goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
+      disk_margin: {min: 0.76, kind: hard}
+      models: vertices
+      nominal_only: [We_S, KS, disk_margin]
+      box_scale: 0.98
+      starts: 1
+      seed: 0
+uncertainty:
+  # the vehicle relative to the model, inside the attitude loop (as attitude.yaml's box)
+  effectiveness_scale: {roll: [0.7, 1.3]}
+  tau_m_ratio: [1.0, 2.0]
 discretization:
   rate_hz: 500.0
 analysis:

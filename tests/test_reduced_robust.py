@@ -12,8 +12,9 @@ analysis):
   roll after a unit step on the input disturbance (added to nu) at most half the PD's at the same point (where
   the PD itself is unstable the requirement holds for any stable design).
 
-A design that cannot meet every point ships with the front of the trade-off it was chosen from
-(``design_front`` in benchmarks/structured.py); the test then checks what the shipped point claims.
+The position design cannot meet every point (its PD attitude loop is itself unstable in one corner of the
+box); it ships the best point of the front of indihinf.synth.structured.front, and its test checks what that
+point claims: every requirement wherever the attitude loop it holds is stable, and that corner small.
 """
 
 import json
@@ -114,3 +115,41 @@ def _position_plant(k: float, rho: float, attitude_plant: dict, K_e: float, K_r:
                      attitude_plant["filter"]["zeta"])
     T = ct.minreal(K_e * G / s ** 2 / (1 + K_e * G / s ** 2 - K_r * G / s), verbose=False)
     return _measured(T)
+
+
+@pytest.fixture(scope="module")
+def position(position_synth_dir):
+    import yaml
+    from conftest import CONFIGS
+
+    attitude = yaml.safe_load((CONFIGS / "attitude.yaml").read_text())
+    return json.loads((position_synth_dir / "synth.json").read_text()), attitude
+
+
+@pytest.mark.slow
+def test_position_reduced_robust_meets_its_requirements_wherever_its_attitude_loop_is_stable(position):
+    """The position design holds the PD attitude loop (plant.inner_loop); at k = 0.7 with a time constant near
+    twice the modelled one that loop is itself unstable, which no outer design with a usable margin stabilises
+    (the front in configs/position.yaml's comment): the requirements are checked wherever it is stable, and
+    the unstable corner is checked to be that small."""
+    doc, attitude = position
+    plant, pd_gains = attitude["plant"], attitude["controllers"]["pd"]
+    K_e, K_r = pd_gains["K_angle"] * pd_gains["K_rate"], -pd_gains["K_rate"]
+    attitude_pd = ct.ss([], [], [], [[K_e, K_r]])
+    K, pd = _controller(doc, "reduced_robust"), _controller(doc, "pd")
+    alpha = _disk_margin(_position_plant(1.0, 1.0, plant, K_e, K_r), K)
+    assert alpha == pytest.approx(doc["controllers"]["reduced_robust"]["margins"]["disk_margin"], rel=1e-3)
+    assert alpha >= 0.76 * (1 - 1e-3)
+    corner = []
+    for k, rho in _grid(13, 11):
+        if not _stable(_closed(_attitude_plant(k, rho, plant), attitude_pd)):
+            corner.append((k, rho))
+            continue
+        assert _stable(_closed(_position_plant(k, rho, plant, K_e, K_r), K)), (k, rho)
+    assert corner and all(k <= 0.75 and rho >= 1.9 for k, rho in corner)
+    for k, rho in _grid(7, 6):
+        if (k, rho) in corner or not _stable(_closed(_attitude_plant(k, rho, plant), attitude_pd)):
+            continue
+        G = _position_plant(k, rho, plant, K_e, K_r)
+        robust, reference = _peak_roll(_closed(G, K), 40.0), _peak_roll(_closed(G, pd), 40.0)
+        assert robust <= 0.5 * reference, (k, rho, robust, reference)

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import expm
 
-from indihinf.config.models import DesignConfig
+from indihinf.config.models import DesignConfig, StructuredConfig
 from indihinf.config.uncertainty import design_loop_box
 from indihinf.lti.analysis import input_margins
 from indihinf.lti.controller import Controller, cascaded_pd
@@ -112,26 +112,26 @@ def check_on_box(config: DesignConfig, K: Controller, inner: InnerLoop | None = 
 
 @dataclass(frozen=True)
 class FrontPoint:
-    """One design of the front: the box scale it was tuned on and how it does on the whole box."""
+    """One design of the front: what its section was given (``setting``: ``box_scale``, ``disk_margin``...) and
+    how it does on the whole box."""
 
-    box_scale: float
+    setting: dict
     gamma: float
     hard_satisfied: bool
     check: BoxCheck
     controller: Controller
 
     def to_dict(self) -> dict:
-        return {"box_scale": self.box_scale, "gamma": self.gamma, "hard_satisfied": self.hard_satisfied,
+        return {"setting": self.setting, "gamma": self.gamma, "hard_satisfied": self.hard_satisfied,
                 "worst_peak_ratio": self.check.worst_peak_ratio, "worst_point": self.check.worst_point,
                 "unstable_points": len(self.check.unstable_points),
                 "pd_unstable_points": len(self.check.pd_unstable_points),
                 "nominal_disk_margin": self.check.nominal_disk_margin, "meets": self.check.meets}
 
 
-def robust_front(config: DesignConfig, name: str, scales, inner: InnerLoop | None = None, per_axis: int = 5,
-                 config_path: Path | None = None) -> list[FrontPoint]:
-    """``controllers.structured.<name>`` designed with ``box_scale`` at each of ``scales`` and checked on the
-    whole box.
+def robust_front(config: DesignConfig, name: str, settings: list[dict], inner: InnerLoop | None = None,
+                 per_axis: int = 5, config_path: Path | None = None) -> list[FrontPoint]:
+    """``controllers.structured.<name>`` designed with each of ``settings`` and checked on the whole box.
 
     Parameters
     ----------
@@ -139,8 +139,9 @@ def robust_front(config: DesignConfig, name: str, scales, inner: InnerLoop | Non
         The design config; the section must be a multi-model design (``models: vertices`` or N).
     name : str
         The structured controller's key.
-    scales : iterable of float
-        Box scales in (0, 1].
+    settings : list of dict
+        Keys of the section to change for each design, e.g. ``{"box_scale": 0.9}`` or
+        ``{"disk_margin": {"min": 0.5, "kind": "hard"}}``.
     inner : InnerLoop, optional
         A position design's attitude loop.
     per_axis : int
@@ -151,43 +152,48 @@ def robust_front(config: DesignConfig, name: str, scales, inner: InnerLoop | Non
     Returns
     -------
     list of FrontPoint
-        One per scale, in the order given.
+        One per setting, in the order given.
     """
     from indihinf.synth.design import tune_structured
 
     plant = build_loop_model(config, inner).design
     out = []
-    for scale in scales:
-        section = config.controllers.structured[name].model_copy(update={"box_scale": float(scale)})
+    for setting in settings:
+        # validated like the config file: a mistyped key is an error, not a silent default
+        section = StructuredConfig.model_validate({**config.controllers.structured[name].model_dump(), **setting})
         scaled = config.model_copy(update={"controllers": config.controllers.model_copy(
             update={"structured": {**config.controllers.structured, name: section}})})
         result = tune_structured(scaled, name, plant, inner=inner)
-        out.append(FrontPoint(float(scale), result.gamma, result.hard_satisfied,
+        out.append(FrontPoint(dict(setting), result.gamma, result.hard_satisfied,
                               check_on_box(config, result.controller, inner, per_axis, config_path),
                               result.controller))
     return out
 
 
 def front_figure(front: list[FrontPoint], path: Path, title: str = "") -> Path:
-    """Worst peak ratio to the PD on the whole box against the box scale each design is tuned on; unstable
-    points of the box marked. Writes ``path`` (png)."""
+    """The front: worst peak ratio to the PD over the stable points of the whole box against the nominal disk
+    margin of each design; designs unstable somewhere in the box are open markers. Writes ``path`` (png)."""
     import matplotlib.pyplot as plt
 
     import indihinf.plotting  # noqa: F401 (the file-only backend)
 
-    scales = [p.box_scale for p in front]
-    ratios = [min(p.check.worst_peak_ratio, 10.0) for p in front]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(scales, ratios, "o-", color="tab:orange", label="worst peak / PD's peak on the whole box")
-    for p, r in zip(front, ratios):
-        if p.check.unstable_points:
-            ax.plot(p.box_scale, r, "x", color="tab:red", ms=10)
-    ax.axhline(0.5, color="k", ls="--", lw=1, label="requirement (half the PD's)")
-    ax.set_xlabel("box scale the design is tuned on (1 = the whole box)")
-    ax.set_ylabel("worst-case peak ratio (x: unstable somewhere)")
+    for p in front:
+        stable = not p.check.unstable_points
+        ax.plot(p.check.nominal_disk_margin, p.check.worst_peak_ratio, "o", color="tab:orange",
+                mfc="tab:orange" if stable else "none", ms=8)
+        ax.annotate(", ".join(f"{k}={v['min'] if isinstance(v, dict) else v}" for k, v in p.setting.items()),
+                    (p.check.nominal_disk_margin, p.check.worst_peak_ratio), fontsize=6, xytext=(4, 4),
+                    textcoords="offset points")
+    ax.axhline(0.5, color="k", ls="--", lw=1, label="peak: half the PD's")
+    ax.axvline(0.76, color="k", ls=":", lw=1, label="disk margin 0.76")
+    ax.plot([], [], "o", color="tab:orange", label="stable on the whole box")
+    ax.plot([], [], "o", color="tab:orange", mfc="none", label="unstable somewhere in the box")
+    ax.set_xlabel("nominal disk margin")
+    ax.set_ylabel("worst peak / PD's peak (stable points)")
     ax.set_yscale("log")
     ax.set_title(title)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
