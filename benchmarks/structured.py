@@ -8,6 +8,11 @@
 * full order on the regular COMPleib plants (D12, D21 full rank, so the LMI optimum is attained by a
   finite controller) against the LMI synthesis of the design core.
 
+* ``reduced_robust`` of both configs (multi-model over the uncertainty box's vertices): one run each;
+* with ``--front``: the front of the position ``reduced_robust`` (8 disk margins on the whole box, 8 box scales),
+  each design checked on a 5 x 5 grid of the box (indihinf.synth.structured.front), written to
+  front_position.json and front_position.png.
+
 Every gamma is the one ``tune`` recomputes from the returned controller. Writes results/bench/structured.json.
 """
 
@@ -57,6 +62,42 @@ def _config_design(name: str, workers: int | None):
     return time.perf_counter() - t0, result
 
 
+def _robust_design(config: str) -> dict:
+    from indihinf.synth.design import tune_structured
+    from indihinf.synth.inner import resolve_inner_loop
+
+    path = ROOT / "configs" / config
+    cfg = load_design_config(path)
+    inner = resolve_inner_loop(cfg, path, None) if cfg.loop == "position" else None
+    plant = loop_model(cfg, path).design
+    t0 = time.perf_counter()
+    result = tune_structured(cfg, "reduced_robust", plant, inner=inner)
+    return {"wall_s": time.perf_counter() - t0, "gamma": result.gamma, "hard_satisfied": result.hard_satisfied,
+            "goals": {k: {"value": g.value, "model": g.model} for k, g in result.goals.items()}}
+
+
+FRONT_MARGINS = (0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.76)
+FRONT_SCALES = (0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.98, 1.0)
+
+
+def position_front(out: Path) -> list[dict]:
+    """The position reduced_robust's front (module docstring); writes its json and figure into ``out``."""
+    from indihinf.synth.inner import resolve_inner_loop
+    from indihinf.synth.structured.front import front_figure, robust_front
+
+    path = ROOT / "configs" / "position.yaml"
+    cfg = load_design_config(path)
+    inner = resolve_inner_loop(cfg, path, None)
+    settings = [{"box_scale": 1.0, "disk_margin": {"min": m, "kind": "hard"}} for m in FRONT_MARGINS] + \
+        [{"box_scale": s} for s in FRONT_SCALES]
+    front = robust_front(cfg, "reduced_robust", settings, inner, 5, path)
+    out.mkdir(parents=True, exist_ok=True)
+    front_figure(front, out / "front_position.png", "position reduced_robust: margin vs worst-case rejection")
+    rows = [p.to_dict() for p in front]
+    (out / "front_position.json").write_text(json.dumps(rows, indent=1) + "\n")
+    return rows
+
+
 def structure_params(plant) -> int:
     return output_feedback_structure(plant, plant.nx).n_params
 
@@ -71,6 +112,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--compleib", nargs="*", help="COMPleib plants (default: all in index.json)")
     parser.add_argument("--starts", type=int, default=10)
+    parser.add_argument("--front", action="store_true", help="also compute the position reduced_robust front")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     report = {"machine": {"python": platform.python_version(), "processor": platform.machine(),
@@ -95,6 +137,11 @@ def main() -> None:
     report["position_reduced"] = {"wall_s": t_pos, "gamma": pos.gamma,
                                   "goals": {k: g.value for k, g in pos.goals.items()}, "blocks": pos.blocks}
     print(f"position reduced: gamma {pos.gamma:.6g} in {t_pos:.2f} s")
+    for config in ("attitude.yaml", "position.yaml"):
+        entry = report[f"{config.split('.')[0]}_reduced_robust"] = _robust_design(config)
+        print(f"{config} reduced_robust: gamma {entry['gamma']:.6g} in {entry['wall_s']:.2f} s")
+    if args.front:
+        report["position_front"] = position_front(args.out)
 
     index = json.loads((COMPLEIB / "index.json").read_text())["plants"]
     sof, ratios = {}, []

@@ -75,7 +75,7 @@ def test_the_pipeline_writes_every_stage_report_manifest_and_summary(quick_run):
     from importlib.metadata import version
 
     assert manifest["packages"]["numpy"] == version("numpy") and manifest["code_version"].startswith("0.1.0+")
-    assert manifest["stages"][0]["seeds"] == {"reduced": 0, "pd_tuned": 0}
+    assert manifest["stages"][0]["seeds"] == {"reduced": 0, "pd_tuned": 0, "reduced_robust": 0}
     assert all(not s["reused"] for s in manifest["stages"])
     summary = json.loads((out / "summary.json").read_text())
     assert summary["pass"] and summary["required_failed"] == []
