@@ -182,9 +182,6 @@ def front_figure(front: list[FrontPoint], path: Path, title: str = "") -> Path:
         stable = not p.check.unstable_points
         ax.plot(p.check.nominal_disk_margin, p.check.worst_peak_ratio, "o", color="tab:orange",
                 mfc="tab:orange" if stable else "none", ms=8)
-        ax.annotate(", ".join(f"{k}={v['min'] if isinstance(v, dict) else v}" for k, v in p.setting.items()),
-                    (p.check.nominal_disk_margin, p.check.worst_peak_ratio), fontsize=6, xytext=(4, 4),
-                    textcoords="offset points")
     ax.axhline(0.5, color="k", ls="--", lw=1, label="peak: half the PD's")
     ax.axvline(0.76, color="k", ls=":", lw=1, label="disk margin 0.76")
     ax.plot([], [], "o", color="tab:orange", label="stable on the whole box")
