@@ -76,17 +76,14 @@ controllers:
       # ten starts take eight times as long for the same point (the PD's, soft maximum 1.389)
       starts: 1
       seed: 0
-uncertainty:
-  # the vehicle relative to the design model (robust analysis and the multi-model design of reduced_robust)
-  effectiveness_scale: {roll: [0.7, 1.3]}   # k = G12_true / G12_model
-  tau_m_ratio: [1.0, 2.0]                   # true over modelled actuator time constant
 discretization:
   rate_hz: 500.0          # Sec. V-A: Tustin at 500 Hz
 analysis:
   frequency_min_rad_s: 1.0e-3
   frequency_max_rad_s: 1.0e4
 uncertainty:
-  # how far the vehicle may be from the design model (indihinf robust): the roll and pitch effectiveness
+  # how far the vehicle may be from the design model (indihinf robust, and the multi-model design of
+  # reduced_robust): the roll and pitch effectiveness
   # k = G12_true / G12_model within 30 %, and motors up to twice as slow as modelled (the paper's own
   # identification found 1/25.65 s against the datasheet's 1/53.94 s)
   effectiveness_scale: {roll: [0.7, 1.3], pitch: [0.7, 1.3]}
