@@ -408,331 +408,12 @@ def _linear_controller(A, B, C, D, n, x, e, rate, xn):
     return nu
 
 
-# ---- one vehicle's flight, step by step ---------------------------------------------------------------------
-# The steps take their arrays one by one, not as named tuples: reading an array out of a tuple costs a
-# reference-count update, and in this loop those updates took most of the time (measured: 3x slower).
-# The controller's memory of one vehicle (allocated in ``_fly``): the filters H(s) in states (y, y_dot)
-# f_gyro, f_acc (world acceleration), f_att (Euler angles), f_fz (body-z specific force), f_act (actuators);
-# the linear controllers' states xK; the actuator estimate u_act, the commands u_cmd and their increments
-# du_prev; the heading's trig (H_*) and the Euler angles the commanded quaternion was computed for.
-H_PSI, H_COS, H_SIN, H_COS_HALF, H_SIN_HALF = 0, 1, 2, 3, 4
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _motor_speeds(p, u_cmd, w_cmd):
-    """Commanded rotor speeds of the commands (linear map)."""
-    wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
-    for i in range(4):
-        w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _sense(k, t, p, opt, normals, rng, spare, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
-           w_edge, s, work, wind, acc_w, R, gyro, acc_b, pos_m, vel_m, q_est, eul, R_est):
-    """Sensors at t_k: gyro and accelerometer (with bias and noise), position and velocity every pos_every
-    steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)."""
-    g, noise = p[P_G], opt.noise
-    _disturbance(t, D_FORCE, d_kind, d_t0, d_t1, d_val, work[5, :3])
-    _disturbance(t, D_TORQUE, d_kind, d_t0, d_t1, d_val, work[5, 3:6])
-    _wind(t, s[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
-    _specific_force_acceleration(s, work[5, :3], wind, p, acc_w)
-    _rotation(s[6:10], R)
-    for a in range(3):
-        gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _draw(noise, rng, spare, normals)
-        sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
-        acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _draw(noise, rng, spare, normals)
-    if k % opt.pos_every == 0:
-        for a in range(3):
-            pos_m[a] = s[a] + p[P_SIG_POS] * _draw(noise, rng, spare, normals)
-            vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _draw(noise, rng, spare, normals)
-    sig = p[P_SIG_ATT]
-    _perturb(s[6:10], sig * _draw(noise, rng, spare, normals), sig * _draw(noise, rng, spare, normals),
-             sig * _draw(noise, rng, spare, normals), q_est)
-    _euler(q_est, eul)
-    _rotation(q_est, R_est)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _filter_measurements(p, opt, normals, rng, spare, s, gyro, acc_b, eul, R_est, u_act,
-                         f_gyro, f_acc, f_att, f_fz, f_act):
-    """The filters H(s), eq. (15): the same filter on every signal the INDI laws increment."""
-    g = p[P_G]
-    for a in range(3):
-        _filter_step(p, f_gyro[a], gyro[a])
-        aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
-        _filter_step(p, f_acc[a], aw)
-        # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
-        # filtered heading (and b_zf of eq. 17) through zero
-        ang = eul[a]
-        if a == 2:
-            turn = ang - f_att[2, 0]
-            ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
-        _filter_step(p, f_att[a], ang)
-    _filter_step(p, f_fz, acc_b[2])
-    wmin, wmax, umax = p[P_WMIN], p[P_WMAX], p[P_UMAX]
-    for i in range(4):
-        if opt.rpm_feedback == 1:
-            w_meas = s[13 + i] + p[P_SIG_RPM] * _draw(opt.noise, rng, spare, normals)
-            u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
-        _filter_step(p, f_act[i], u_act[i])
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _guidance(r, p, opt, nu_pos, f_att, f_acc, f_fz, T_c, eul_c, heading):
-    """Guidance INDI, eqs. (16)-(20), given the virtual accelerations ``nu_pos``: the commanded attitude (in
-    ``eul_c``); returns the commanded thrust, the filtered thrust and whether the tilt limit acted."""
-    g = p[P_G]
-    # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
-    # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
-    # model and is in sync with a_f by construction
-    sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
-    sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
-    sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
-    f_Bf = -p[P_CTRL_MASS] * f_fz[0]
-    bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
-    bzf1 = cph * sps * sth - cps * sph
-    bzf2 = cph * cth
-    mc = p[P_CTRL_MASS]
-    T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
-    T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
-    T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
-    psi_c = r[R_YAW]
-    if psi_c != heading[H_PSI]:
-        heading[H_PSI], heading[H_COS], heading[H_SIN] = psi_c, math.cos(psi_c), math.sin(psi_c)
-        heading[H_COS_HALF], heading[H_SIN_HALF] = math.cos(psi_c / 2), math.sin(psi_c / 2)
-    limited = False
-    if opt.mode == MODE_POSITION:
-        # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
-        up = max(-T_c[2], 1e-3 * mc * g)
-        horiz = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2)
-        lim = up * math.tan(p[P_MAX_TILT])
-        if horiz > lim:
-            T_c[0] *= lim / horiz
-            T_c[1] *= lim / horiz
-            limited = True
-        T_c[2] = -up
-        thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
-        bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
-        spc, cpc = heading[H_SIN], heading[H_COS]
-        eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
-        eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
-    else:
-        eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
-        thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))
-    eul_c[2] = psi_c
-    return thrust_c, f_Bf, limited
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _commanded_quaternion(eul_c, heading, qc_of, qc):
-    """qc of the commanded Euler angles, recomputed only when they change."""
-    if eul_c[0] != qc_of[0] or eul_c[1] != qc_of[1] or eul_c[2] != qc_of[2]:
-        _quat_from_euler_cs(eul_c[0], eul_c[1], heading[H_COS_HALF], heading[H_SIN_HALF], qc)
-        qc_of[:] = eul_c
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act, du_prev):
-    """Stabilisation INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
-    umax, mc = p[P_UMAX], p[P_CTRL_MASS]
-    for a in range(3):
-        incr[a] = nu_att[a] - f_gyro[a, 1]
-    # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
-    # could never ask for less thrust)
-    incr[3] = -(thrust_c - f_Bf) / mc
-    if opt.use_g2 == 1:
-        for row in range(4):
-            acc2 = 0.0
-            for i in range(4):
-                acc2 += G2[row, i] * du_prev[i]
-            incr[row] += acc2
-    saturated = False
-    for i in range(4):
-        du = 0.0
-        for row in range(4):
-            du += G12inv[i, row] * incr[row]
-        u = f_act[i, 0] + du
-        if u <= 0.0 or u >= umax:
-            saturated = True
-        u_cmd[i] = min(umax, max(0.0, u))
-        du_prev[i] = u_cmd[i] - f_act[i, 0]
-        if opt.rpm_feedback == 0:
-            u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
-    return saturated
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _deviation(r, opt, s, eul):
-    """The metric axis minus its reference at t_k (the truth's Euler angles are left in ``eul``)."""
-    axis = opt.axis
-    if axis <= AXIS_YAW or opt.rec_every > 0:
-        _euler(s[6:10], eul)
-    if axis == AXIS_CROSS_TRACK:
-        ax, ay = r[R_PREV], r[R_PREV + 1]
-        lx, ly = r[R_X] - ax, r[R_Y] - ay
-        ln = math.sqrt(lx * lx + ly * ly)
-        return abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
-    if axis <= AXIS_YAW:
-        return eul[axis] - r[R_ROLL + axis]
-    return s[axis - AXIS_X] - r[R_X + axis - AXIS_X]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _update_metrics(met, in_window, dev, saturated, s, eul_c):
-    if in_window:
-        met[M_PEAK] = max(met[M_PEAK], abs(dev))
-        met[M_SUMSQ] += dev * dev
-        met[M_N] += 1
-    cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
-    met[M_MAX_TILT] = max(met[M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle at the end
-    met[M_MAX_PITCH_CMD] = max(met[M_MAX_PITCH_CMD], abs(eul_c[1]))
-    met[M_MAX_ROLL_CMD] = max(met[M_MAX_ROLL_CMD], abs(eul_c[0]))
-    if saturated:
-        met[M_SAT_STEPS] += 1
-    for i in range(4):
-        met[M_MIN_ROTOR] = min(met[M_MIN_ROTOR], s[13 + i])
-        met[M_MAX_ROTOR] = max(met[M_MAX_ROTOR], s[13 + i])
-
-
-@njit(cache=True, error_model="numpy")
-def _record(row, t, r, thrust_c, dev, s, eul, u_cmd, eul_c, nu_att, nu_pos, wind, work, gyro, acc_b):
-    """One row of the record (channels CHANNELS)."""
-    row[0] = t
-    row[1:7] = s[0:6]
-    row[7:10] = eul
-    row[10:13] = s[10:13]
-    row[13:17] = s[13:17]
-    row[17:21] = u_cmd
-    row[21:24] = eul_c
-    row[24] = thrust_c
-    row[25:28] = nu_att
-    row[28:31] = nu_pos
-    row[31], row[32], row[33] = r[R_X], r[R_Y], r[R_Z]
-    row[34], row[35], row[36] = r[R_ROLL], r[R_PITCH], r[R_YAW]
-    row[37:40] = wind
-    row[40:46] = work[5, :6]
-    row[46:49] = gyro
-    row[49:52] = acc_b
-    row[52] = dev
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _divergence(s, r, met):
-    """0, or the DIVERGED_* code of a state past its limit (a NaN also names its state in ``met``)."""
-    code = 0
-    for i in range(16, -1, -1):
-        if not math.isfinite(s[i]):
-            code = DIVERGED_NONFINITE
-            met[M_DIVERGED_STATE] = i
-    if code == 0:
-        if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
-            code = DIVERGED_RATE
-        elif 1 - 2 * (s[7] ** 2 + s[8] ** 2) < 0.0:
-            code = DIVERGED_FLIPPED
-        else:
-            err2 = (s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2
-            if err2 > MAX_POSITION_ERROR_M ** 2:
-                code = DIVERGED_POSITION
-    return code
-
-
-@njit(cache=True, error_model="numpy")
-def _fly(v, fleet, sch, opt, normals, met, rec):
-    """One vehicle's flight: sense, filter, guide, stabilise, measure, then integrate the truth to the next
-    step with the commands held. It starts at the hover trim: level, at the first reference position, rotors
-    at the speed that carries the weight, the filters at the trim (no start-up transient)."""
-    p, ref, window, mode = fleet.par[v], sch.ref, sch.window, opt.mode
-    d_kind, d_t0, d_t1, d_val = sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val
-    w_t0, w_t1, w_vel, w_shape, w_box, w_edge = sch.w_t0, sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge
-    K_A, K_B, K_C, K_D, K_n = fleet.K_A[v], fleet.K_B[v], fleet.K_C[v], fleet.K_D[v], fleet.K_n[v]
-    G12inv, G2 = fleet.G12inv[v], fleet.G2[v]
-    g = p[P_G]
-    rng = np.full(1, fleet.seeds[v])
-    spare = np.full(1, np.nan)     # the second value of a Box-Muller pair
-    s = np.zeros(17)
-    work = np.zeros((6, 17))
-    w_hover = math.sqrt(p[P_MASS] * g / (4 * p[P_KT]))
-    u_hover = (w_hover - p[P_WMIN]) / (p[P_WMAX] - p[P_WMIN]) * p[P_UMAX]
-    s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
-    _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
-                     ref[0, R_YAW], s[6:10])
-    for i in range(4):
-        s[13 + i] = w_hover
-    f_gyro, f_acc, f_att = np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2))
-    f_fz, f_act = np.zeros(2), np.zeros((4, 2))
-    for a in range(3):
-        f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
-    f_fz[0] = -g
-    for i in range(4):
-        f_act[i, 0] = u_hover
-    u_act, u_cmd, du_prev, incr = np.full(4, u_hover), np.full(4, u_hover), np.zeros(4), np.zeros(4)
-    xK, xn = np.zeros((6, K_A.shape[1])), np.zeros(K_A.shape[1])
-    pos_m, vel_m = s[0:3].copy(), s[3:6].copy()
-    gyro, acc_b, acc_w, wind = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    q_est, qc, eul, eul_c, e_att = np.zeros(4), np.zeros(4), np.zeros(3), np.zeros(3), np.zeros(3)
-    nu_att, nu_pos, T_c, dvec = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    R, R_est = np.zeros((3, 3)), np.zeros((3, 3))
-    heading, qc_of = np.full(5, np.nan), np.full(3, np.nan)
-    met[M_MIN_ROTOR] = np.inf
-    met[M_MAX_TILT] = -1.0
-    met[M_MAX_ROTOR] = 0.0
-    met[M_DIVERGED_STEP] = -1.0
-    h = opt.dt / opt.substeps
-    for k in range(opt.n_steps):
-        t = k * opt.dt
-        r = ref[k]
-        _sense(k, t, p, opt, normals, rng, spare, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
-               w_edge, s, work, wind, acc_w, R, gyro, acc_b, pos_m, vel_m, q_est, eul, R_est)
-        _filter_measurements(p, opt, normals, rng, spare, s, gyro, acc_b, eul, R_est, u_act,
-                             f_gyro, f_acc, f_att, f_fz, f_act)
-        # position (or vertical) controllers: the virtual accelerations
-        if mode == MODE_POSITION:
-            for a in range(3):
-                loop = LOOP_X + a
-                nu_pos[a] = _linear_controller(K_A[loop], K_B[loop], K_C[loop], K_D[loop], K_n[loop], xK[loop],
-                                               r[R_X + a] - pos_m[a], vel_m[a], xn)
-        else:
-            nu_pos[0] = nu_pos[1] = 0.0
-            nu_pos[2] = _linear_controller(K_A[LOOP_Z], K_B[LOOP_Z], K_C[LOOP_Z], K_D[LOOP_Z], K_n[LOOP_Z],
-                                           xK[LOOP_Z], r[R_Z] - pos_m[2], vel_m[2], xn)
-        _disturbance(t, D_POS_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
-        for a in range(3):
-            nu_pos[a] += dvec[a]
-        thrust_c, f_Bf, limited = _guidance(r, p, opt, nu_pos, f_att, f_acc, f_fz, T_c, eul_c, heading)
-        if limited:
-            met[M_TILT_LIMIT_STEPS] += 1
-        # attitude loop: linear controllers on the attitude error and the gyro
-        _commanded_quaternion(eul_c, heading, qc_of, qc)
-        _attitude_error(q_est, qc, e_att)
-        _disturbance(t, D_ATT_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
-        for a in range(3):
-            loop = LOOP_ROLL + a
-            nu_att[a] = _linear_controller(K_A[loop], K_B[loop], K_C[loop], K_D[loop], K_n[loop], xK[loop],
-                                           e_att[a], gyro[a], xn) + dvec[a]
-        saturated = _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act,
-                                   du_prev)
-        dev = _deviation(r, opt, s, eul)
-        _update_metrics(met, window[k], dev, saturated, s, eul_c)
-        if opt.rec_every > 0 and k % opt.rec_every == 0:
-            _record(rec[k // opt.rec_every], t, r, thrust_c, dev, s, eul, u_cmd, eul_c, nu_att, nu_pos, wind, work,
-                    gyro, acc_b)
-        code = _divergence(s, r, met)
-        if code != 0:
-            met[M_DIVERGED_STEP] = k
-            met[M_DIVERGED_CODE] = code
-            break
-        # the truth from t_k to t_k+1, commands held
-        w_cmd = work[5, 12:16]
-        _motor_speeds(p, u_cmd, w_cmd)
-        for sub in range(opt.substeps):
-            _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge,
-                 work)
-    met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))
-
-
 @njit(parallel=True, cache=True, error_model="numpy")
 def simulate_batch(fleet, schedules, options, normals, out):
     """Fly every vehicle of ``fleet`` through the same ``schedules``; fills ``out`` (an Outputs) in place.
+
+    Each vehicle: sensors, filters H(s), guidance (eqs. 16-20), attitude loop, stabilisation INDI (eq. 14),
+    metrics and record at t_k, then RK4 to t_k+1 with the commands held.
 
     Parameters
     ----------
@@ -747,5 +428,259 @@ def simulate_batch(fleet, schedules, options, normals, out):
     out : Outputs
         ``met`` (V x N_MET) zeroed, ``rec`` (V x rows x N_CH).
     """
-    for v in prange(fleet.par.shape[0]):
-        _fly(v, fleet, schedules, options, normals, out.met[v], out.rec[v])
+    # the named inputs as locals: reading an array out of a tuple inside the loop costs a reference-count
+    # update each time, and so does passing arrays to helper functions; in this loop those updates made a
+    # version split into step functions three times slower (measured), so the steps are sections here
+    par, G12inv, G2, K_A, K_B, K_C, K_D, K_n, seeds = fleet
+    ref, window, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box, w_edge = schedules
+    mode, n_steps, substeps, pos_every, rpm_feedback, use_g2, rec_every, axis, dt, noise = options
+    met, rec = out
+    n_veh = par.shape[0]
+    h = dt / substeps
+    for v in prange(n_veh):
+        p = par[v]
+        m, g, umax = p[P_MASS], p[P_G], p[P_UMAX]
+        wmin, wmax = p[P_WMIN], p[P_WMAX]
+        rng = np.zeros(1, dtype=np.uint64)
+        rng[0] = seeds[v]
+        spare = np.full(1, np.nan)     # the second value of a Box-Muller pair
+        work = np.zeros((6, 17))
+        s = np.zeros(17)
+        # hover trim: level, at the first reference position, rotors at the speed that carries the weight
+        w_hover = math.sqrt(m * g / (4 * p[P_KT]))
+        u_hover = (w_hover - wmin) / (wmax - wmin) * umax
+        s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
+        _quat_from_euler(ref[0, R_ROLL] * (mode == MODE_ATTITUDE), ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
+                         ref[0, R_YAW], s[6:10])
+        for i in range(4):
+            s[13 + i] = w_hover
+        # controller state, started at the trim so that the filters have no start-up transient
+        f_gyro = np.zeros((3, 2))
+        f_act = np.zeros((4, 2))
+        f_acc = np.zeros((3, 2))       # world acceleration
+        f_att = np.zeros((3, 2))       # Euler angles
+        f_fz = np.zeros(2)             # body-z specific force
+        f_fz[0] = -g
+        for a in range(3):
+            f_att[a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
+        u_act = np.full(4, u_hover)
+        for i in range(4):
+            f_act[i, 0] = u_hover
+        u_cmd = np.full(4, u_hover)
+        du_prev = np.zeros(4)
+        xK = np.zeros((6, K_A.shape[2]))
+        xn = np.zeros(K_A.shape[2])
+        incr = np.zeros(4)
+        pos_m = s[0:3].copy()
+        vel_m = s[3:6].copy()
+        gyro = np.zeros(3)
+        acc_b = np.zeros(3)
+        q_est = np.zeros(4)
+        qc = np.zeros(4)
+        eul = np.zeros(3)
+        eul_c = np.zeros(3)
+        e_att = np.zeros(3)
+        nu_att = np.zeros(3)
+        nu_pos = np.zeros(3)
+        T_c = np.zeros(3)
+        dvec = np.zeros(3)
+        wind = np.zeros(3)
+        acc_w = np.zeros(3)
+        R = np.zeros((3, 3))
+        R_est = np.zeros((3, 3))
+        met[v, M_MIN_ROTOR] = np.inf
+        met[v, M_MAX_TILT] = -1.0
+        met[v, M_MAX_ROTOR] = 0.0
+        met[v, M_DIVERGED_STEP] = -1.0
+        for k in range(n_steps):
+            t = k * dt
+            # ---- sensors at t_k -------------------------------------------------------------------
+            _disturbance(t, D_FORCE, d_kind, d_t0, d_t1, d_val, work[5, :3])
+            _disturbance(t, D_TORQUE, d_kind, d_t0, d_t1, d_val, work[5, 3:6])
+            _wind(t, s[0:3], w_t0, w_t1, w_vel, w_shape, w_box, w_edge, wind)
+            _specific_force_acceleration(s, work[5, :3], wind, p, acc_w)
+            _rotation(s[6:10], R)
+            for a in range(3):
+                gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * _draw(noise, rng, spare, normals)
+                sf = (acc_w[0] * R[0, a] + acc_w[1] * R[1, a] + (acc_w[2] - g) * R[2, a])  # R^T (a - g e_z)
+                acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * _draw(noise, rng, spare, normals)
+            if k % pos_every == 0:
+                for a in range(3):
+                    pos_m[a] = s[a] + p[P_SIG_POS] * _draw(noise, rng, spare, normals)
+                    vel_m[a] = s[3 + a] + p[P_SIG_VEL] * _draw(noise, rng, spare, normals)
+            # attitude estimate: the truth rotated by a small random error (an ideal AHRS with noise)
+            sig = p[P_SIG_ATT]
+            _perturb(s[6:10], sig * _draw(noise, rng, spare, normals), sig * _draw(noise, rng, spare, normals),
+                     sig * _draw(noise, rng, spare, normals), q_est)
+            _euler(q_est, eul)
+            _rotation(q_est, R_est)
+            # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment -----
+            for a in range(3):
+                _filter_step(p, f_gyro[a], gyro[a])
+                aw = R_est[a, 0] * acc_b[0] + R_est[a, 1] * acc_b[1] + R_est[a, 2] * acc_b[2] + (g if a == 2 else 0.0)
+                _filter_step(p, f_acc[a], aw)
+                # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
+                # filtered heading (and b_zf of eq. 17) through zero
+                ang = eul[a]
+                if a == 2:
+                    turn = ang - f_att[2, 0]
+                    ang = f_att[2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
+                _filter_step(p, f_att[a], ang)
+            _filter_step(p, f_fz, acc_b[2])
+            for i in range(4):
+                if rpm_feedback == 1:
+                    w_meas = s[13 + i] + p[P_SIG_RPM] * _draw(noise, rng, spare, normals)
+                    u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
+                _filter_step(p, f_act[i], u_act[i])
+            # ---- guidance: virtual accelerations and INDI, eqs. (16)-(20) ---------------------------
+            r = ref[k]
+            if mode == MODE_POSITION:
+                for a in range(3):
+                    loop = LOOP_X + a
+                    nu_pos[a] = _linear_controller(K_A[v, loop], K_B[v, loop], K_C[v, loop], K_D[v, loop],
+                                                   K_n[v, loop], xK[loop], r[R_X + a] - pos_m[a], vel_m[a], xn)
+            else:
+                nu_pos[0] = nu_pos[1] = 0.0
+                nu_pos[2] = _linear_controller(K_A[v, LOOP_Z], K_B[v, LOOP_Z], K_C[v, LOOP_Z], K_D[v, LOOP_Z],
+                                               K_n[v, LOOP_Z], xK[LOOP_Z], r[R_Z] - pos_m[2], vel_m[2], xn)
+            _disturbance(t, D_POS_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
+            for a in range(3):
+                nu_pos[a] += dvec[a]
+            # filtered thrust vector T_f = -f_Bf b_zf. f_Bf is taken from the filtered body-z specific force (as
+            # Smeur's guidance INDI does) rather than from eq. (8) with the rotor speeds: it needs no thrust
+            # model and is in sync with a_f by construction
+            sph, cph = math.sin(f_att[0, 0]), math.cos(f_att[0, 0])
+            sth, cth = math.sin(f_att[1, 0]), math.cos(f_att[1, 0])
+            sps, cps = math.sin(f_att[2, 0]), math.cos(f_att[2, 0])
+            f_Bf = -p[P_CTRL_MASS] * f_fz[0]
+            bzf0 = sph * sps + cph * cps * sth                                                     # eq. (17)
+            bzf1 = cph * sps * sth - cps * sph
+            bzf2 = cph * cth
+            mc = p[P_CTRL_MASS]
+            T_c[0] = mc * (nu_pos[0] - f_acc[0, 0]) - f_Bf * bzf0                                  # eq. (18)
+            T_c[1] = mc * (nu_pos[1] - f_acc[1, 0]) - f_Bf * bzf1
+            T_c[2] = mc * (nu_pos[2] - f_acc[2, 0]) - f_Bf * bzf2
+            psi_c = r[R_YAW]
+            if mode == MODE_POSITION:
+                # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
+                up = max(-T_c[2], 1e-3 * mc * g)
+                horiz = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2)
+                lim = up * math.tan(p[P_MAX_TILT])
+                if horiz > lim:
+                    T_c[0] *= lim / horiz
+                    T_c[1] *= lim / horiz
+                    met[v, M_TILT_LIMIT_STEPS] += 1
+                T_c[2] = -up
+                thrust_c = math.sqrt(T_c[0] ** 2 + T_c[1] ** 2 + T_c[2] ** 2)
+                bx, by, bz = -T_c[0] / thrust_c, -T_c[1] / thrust_c, -T_c[2] / thrust_c
+                spc, cpc = math.sin(psi_c), math.cos(psi_c)
+                eul_c[0] = math.asin(max(-1.0, min(1.0, spc * bx - cpc * by)))                   # eq. (20)
+                eul_c[1] = math.atan2(cpc * bx + spc * by, bz)
+            else:
+                eul_c[0], eul_c[1] = r[R_ROLL], r[R_PITCH]
+                thrust_c = max(-T_c[2], 1e-3 * mc * g) / (math.cos(eul_c[0]) * math.cos(eul_c[1]))
+            eul_c[2] = psi_c
+            # ---- attitude loop: linear controllers on the attitude error and the gyro ------------------
+            _quat_from_euler(eul_c[0], eul_c[1], eul_c[2], qc)
+            _attitude_error(q_est, qc, e_att)
+            _disturbance(t, D_ATT_INPUT, d_kind, d_t0, d_t1, d_val, dvec)
+            for a in range(3):
+                loop = LOOP_ROLL + a
+                nu_att[a] = _linear_controller(K_A[v, loop], K_B[v, loop], K_C[v, loop], K_D[v, loop], K_n[v, loop],
+                                               xK[loop], e_att[a], gyro[a], xn) + dvec[a]
+            # ---- stabilisation INDI, eq. (14) --------------------------------------------------------
+            for a in range(3):
+                incr[a] = nu_att[a] - f_gyro[a, 1]
+            # body-z specific-force increment of the thrust change: signed, where eq. (19) writes a norm (which
+            # could never ask for less thrust)
+            incr[3] = -(thrust_c - f_Bf) / mc
+            if use_g2 == 1:
+                for row in range(4):
+                    acc2 = 0.0
+                    for i in range(4):
+                        acc2 += G2[v, row, i] * du_prev[i]
+                    incr[row] += acc2
+            saturated = False
+            for i in range(4):
+                du = 0.0
+                for row in range(4):
+                    du += G12inv[v, i, row] * incr[row]
+                u = f_act[i, 0] + du
+                if u <= 0.0 or u >= umax:
+                    saturated = True
+                u_cmd[i] = min(umax, max(0.0, u))
+                du_prev[i] = u_cmd[i] - f_act[i, 0]
+                if rpm_feedback == 0:
+                    u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
+            # ---- metrics at t_k ----------------------------------------------------------------------
+            if axis <= AXIS_YAW or rec_every > 0:
+                _euler(s[6:10], eul)
+            if axis == AXIS_CROSS_TRACK:
+                ax, ay = r[R_PREV], r[R_PREV + 1]
+                lx, ly = r[R_X] - ax, r[R_Y] - ay
+                ln = math.sqrt(lx * lx + ly * ly)
+                dev = abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
+            elif axis <= AXIS_YAW:
+                dev = eul[axis] - r[R_ROLL + axis]
+            else:
+                dev = s[axis - AXIS_X] - r[R_X + axis - AXIS_X]
+            if window[k]:
+                met[v, M_PEAK] = max(met[v, M_PEAK], abs(dev))
+                met[v, M_SUMSQ] += dev * dev
+                met[v, M_N] += 1
+            cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
+            met[v, M_MAX_TILT] = max(met[v, M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle below
+            met[v, M_MAX_PITCH_CMD] = max(met[v, M_MAX_PITCH_CMD], abs(eul_c[1]))
+            met[v, M_MAX_ROLL_CMD] = max(met[v, M_MAX_ROLL_CMD], abs(eul_c[0]))
+            if saturated:
+                met[v, M_SAT_STEPS] += 1
+            for i in range(4):
+                met[v, M_MIN_ROTOR] = min(met[v, M_MIN_ROTOR], s[13 + i])
+                met[v, M_MAX_ROTOR] = max(met[v, M_MAX_ROTOR], s[13 + i])
+            if rec_every > 0 and k % rec_every == 0:
+                j = k // rec_every
+                row = rec[v, j]
+                row[0] = t
+                row[1:7] = s[0:6]
+                row[7:10] = eul
+                row[10:13] = s[10:13]
+                row[13:17] = s[13:17]
+                row[17:21] = u_cmd
+                row[21:24] = eul_c
+                row[24] = thrust_c
+                row[25:28] = nu_att
+                row[28:31] = nu_pos
+                row[31], row[32], row[33] = r[R_X], r[R_Y], r[R_Z]
+                row[34], row[35], row[36] = r[R_ROLL], r[R_PITCH], r[R_YAW]
+                row[37:40] = wind
+                row[40:46] = work[5, :6]
+                row[46:49] = gyro
+                row[49:52] = acc_b
+                row[52] = dev
+            # ---- divergence: stop this vehicle and say when and which state --------------------------
+            code = 0
+            for i in range(16, -1, -1):
+                if not math.isfinite(s[i]):
+                    code = DIVERGED_NONFINITE
+                    met[v, M_DIVERGED_STATE] = i
+            if code == 0:
+                if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
+                    code = DIVERGED_RATE
+                elif cos_tilt < 0.0:
+                    code = DIVERGED_FLIPPED
+                else:
+                    err2 = (s[0] - r[R_X]) ** 2 + (s[1] - r[R_Y]) ** 2 + (s[2] - r[R_Z]) ** 2
+                    if err2 > MAX_POSITION_ERROR_M ** 2:
+                        code = DIVERGED_POSITION
+            if code != 0:
+                met[v, M_DIVERGED_STEP] = k
+                met[v, M_DIVERGED_CODE] = code
+                break
+            # ---- truth from t_k to t_k+1, commands held ----------------------------------------------
+            w_cmd = work[5, 12:16]
+            for i in range(4):
+                w_cmd[i] = wmin + (wmax - wmin) * u_cmd[i] / umax
+            for sub in range(substeps):
+                _rk4(s, t + sub * h, h, w_cmd, p, d_kind, d_t0, d_t1, d_val, w_t0, w_t1, w_vel, w_shape, w_box,
+                     w_edge, work)
+        met[v, M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[v, M_MAX_TILT])))

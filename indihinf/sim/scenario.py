@@ -438,10 +438,8 @@ def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str],
 
     Parameters
     ----------
-    cfg : ScenarioConfig
-        The scenario.
-    path : Path
-        Its file (resolves the relative files it names).
+    cfg, path : ScenarioConfig, Path
+        The scenario and its file, as for ``build_batch``.
     on_compile : callable, optional
         Called with a one-line notice before a flight that first compiles the kernel (the CLI prints it).
 
