@@ -139,6 +139,57 @@ def noise_tails(n_draws: int = 20_000_000, n_flights: int = 2000) -> dict:
     return out
 
 
+def against_positional_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3) -> dict:
+    """The kernel of git revision ``rev`` (one with the positional 26-array ``simulate_batch``, e.g. 8dba8f6)
+    against the current one, interleaved in this process on the same batch: the ratio is what the changes
+    since bought, whatever else loads the cores."""
+    import importlib.util
+    import tempfile
+
+    import numba
+    import numpy as np
+
+    from indihinf.sim.scenario import fly
+
+    source = subprocess.run(["git", "show", f"{rev}:indihinf/sim/kernel.py"], cwd=ROOT, check=True,
+                            capture_output=True, text=True).stdout
+    folder = Path(tempfile.mkdtemp(prefix="indihinf-kernel-"))
+    (folder / "kernel_before.py").write_text(source)
+    spec = importlib.util.spec_from_file_location("kernel_before", folder / "kernel_before.py")
+    old = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(old)
+    batch = _batch(BATCH_S).with_options(rec_every=0).repeated(n_vehicles)
+    f, sch, o = batch.fleet, batch.schedules, batch.options
+    iopt = np.zeros(8, dtype=np.int64)
+    for name, value in (("I_MODE", o.mode), ("I_STEPS", o.n_steps), ("I_SUBSTEPS", o.substeps),
+                        ("I_POS_EVERY", o.pos_every), ("I_RPM_FEEDBACK", o.rpm_feedback), ("I_USE_G2", o.use_g2),
+                        ("I_AXIS", o.axis)):
+        iopt[getattr(old, name)] = value
+
+    def before():
+        met = np.zeros((f.par.shape[0], old.N_MET))
+        old.simulate_batch(f.par, f.G12inv, f.G2, f.K_A, f.K_B, f.K_C, f.K_D, f.K_n, f.seeds, old.NORMAL_TABLE,
+                           sch.ref, iopt, np.array([o.dt]), sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val, sch.w_t0,
+                           sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge, sch.window, met,
+                           np.zeros((f.par.shape[0], 0, old.N_CH)))
+        return met
+
+    def now():
+        return fly(batch).met
+
+    same = bool(np.array_equal(before(), now()))
+    result = {"revision": rev, "vehicles": n_vehicles, "flight_s": BATCH_S, "metrics_identical": same}
+    for threads in (1, 2):
+        wall = {"before": [], "now": []}
+        for _ in range(repeats):
+            for name, fn in (("before", before), ("now", now)):
+                wall[name].append(_with_threads(threads, lambda: _times(fn, 1)[0][0]))
+        rates = {k: n_vehicles * o.n_steps / statistics.median(v) for k, v in wall.items()}
+        result[f"{threads}_threads"] = {"vehicle_steps_per_s": rates, "ratio": rates["now"] / rates["before"]}
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    return result
+
+
 def _loadavg() -> list[float] | None:
     try:
         return list(os.getloadavg())
@@ -170,6 +221,8 @@ def main() -> None:
     parser.add_argument("--baseline-repeats", type=int, default=3)
     parser.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--noise-only", action="store_true", help="only the noise-table tail statistics")
+    parser.add_argument("--against", default="8dba8f6", help="git revision whose (positional) kernel the batch "
+                                                             "speed is compared with, interleaved in one process")
     args = parser.parse_args()
     if args.noise_only:
         print(json.dumps(noise_tails(), indent=1))
@@ -221,7 +274,7 @@ def main() -> None:
     # 2. batches, 10 s, recording off
     base = _batch(BATCH_S).with_options(rec_every=0)
     report["batch"] = {"flight_s": BATCH_S, "n_steps": base.n_steps, "recording": False,
-                       "repeats": args.batch_repeats, "target_vehicle_steps_per_s_at_1000": 2e6, "sizes": {}}
+                       "repeats": args.batch_repeats, "target_vehicle_steps_per_s_at_1000": 5e6, "sizes": {}}
     print(f"\nbatch, {BATCH_S:g} s ({base.n_steps} steps), recording off, {numba.get_num_threads()} threads "
           f"(and one thread)")
     print(f"{'vehicles':>9s} {'median s':>10s} {'vehicle-steps/s':>16s} {'real time x':>12s} {'cores busy':>11s} "
@@ -243,7 +296,7 @@ def main() -> None:
         print(f"{n:9d} {t:10.4f} {rate:16.3e} {rate * base.dt:12.0f} {entry['cores_busy']:11.2f} "
               f"{entry['one_thread']['vehicle_steps_per_s']:19.3e} {t_1 / t:17.2f}")
     rate_1000 = report["batch"]["sizes"][str(BATCH_SIZES[-1])]["vehicle_steps_per_s"]
-    report["batch"]["meets_target"] = rate_1000 > 2e6
+    report["batch"]["meets_target"] = rate_1000 >= 5e6
     speedup = report["batch"]["sizes"][str(BATCH_SIZES[-1])]["thread_speedup"]
     if numba.get_num_threads() > 1 and speedup < 0.75 * numba.get_num_threads():
         print(f"note: {numba.get_num_threads()} threads ran the batch only {speedup:.2f}x faster than one: the cores "
@@ -294,7 +347,11 @@ def main() -> None:
     print(f"ours ({OUR_MODEL}): {SINGLE_S / t_single:.0f}x real time for one vehicle, {rate_1000:.3g} "
           f"vehicle-steps/s for 1000")
 
-    # 5. noise tails: the quantile table against the exact normal
+    # 5. the kernel before the speed-up, interleaved with the current one
+    report["against"] = against_positional_kernel(args.against)
+    print(f"\nagainst the kernel of {args.against}: {json.dumps(report['against'])}")
+
+    # 6. noise tails: the quantile table against the exact normal
     report["noise_tails"] = noise_tails()
     print(f"\nnoise tails: {json.dumps(report['noise_tails'])}")
 
