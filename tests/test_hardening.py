@@ -75,7 +75,7 @@ def test_an_alias_bomb_is_refused_in_bounded_time_and_memory(tmp_path):
         "description: Bebop roll loop, Table I templates, PD of Smeur et al. [13]", "description:\n" + _alias_bomb(9))
     path = tmp_path / "bomb.yaml"
     path.write_text(text)
-    assert path.stat().st_size < 5000
+    assert len(_alias_bomb(9)) < 5000  # the bomb itself is a few KB of text
     tracemalloc.start()
     t0 = time.perf_counter()
     _refused(load_design_config, path, "aliases expand to more than", str(MAX_EXPANDED_NODES), "line ")

@@ -82,7 +82,8 @@ class Claim(_Strict):
     frequency_rad_s: float | None = Field(None, gt=0, description="sensitivity_gain, sdo_to_sdi: where")
     signal: str | None = Field(None, description="window_peak: the time-series column (minus its _ref column "
                                                  "when there is one), e.g. deviation, y")
-    window_s: tuple[float, float] | None = Field(None, description="window_peak: the time window")
+    window_s: Annotated[list[float], Field(min_length=2, max_length=2)] | None = Field(
+        None, description="window_peak: the time window [start, end], s")
     at_least: float | None = None
     at_most: float | None = None
     equals: float | None = None
