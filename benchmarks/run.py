@@ -79,7 +79,7 @@ def main() -> None:
         path = ROOT / "configs" / name
         cfg = load_design_config(path)
         t_pipeline, result = _median_time(lambda: synthesize_config(cfg, path), max(1, args.repeats // 2))
-        # the plant the full-order controller is synthesised on (with KS_corner_rad_s where configured)
+        # the plant the full-order controller is synthesized on (with KS_corner_rad_s where configured)
         plant = full_order_plant(cfg, loop_model(cfg, path))
         try:
             t_lmi, g_lmi = _median_time(lambda: _lmi(plant), args.repeats)

@@ -1,6 +1,6 @@
 """``make bench``, simulator: wall time of the nonlinear quadrotor kernel (one vehicle, batches) and plain Python.
 
-* one vehicle (scenario position-disturbance, ``pd`` only: all loops, guidance and stabilisation INDI, noise
+* one vehicle (scenario position-disturbance, ``pd`` only: all loops, guidance and stabilization INDI, noise
   on), a 60 s flight at 500 Hz with recording on, as ``indihinf simulate`` flies it: the first call (numba
   compile or cache load) and the median of several calls after it, and the real-time factor;
 * batches of 1, 10, 100 and 1000 copies of that vehicle, a 10 s flight, recording off (metrics only):
@@ -241,7 +241,7 @@ def main() -> None:
     synth_ran = _ensure_synth(load_scenario_config(SCENARIO))
     machine = {**_machine(), "loadavg_start": _loadavg()}  # other processes on the cores skew every figure
     report = {"machine": machine, "scenario": str(SCENARIO.relative_to(ROOT)), "controller": "pd",
-              "mode": "position (all loops, guidance + stabilisation INDI, noise on)", "model": OUR_MODEL,
+              "mode": "position (all loops, guidance + stabilization INDI, noise on)", "model": OUR_MODEL,
               "synth_created": synth_ran}
 
     # 1. one vehicle, 60 s, recording on

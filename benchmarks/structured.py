@@ -3,7 +3,7 @@
 * attitude ``reduced`` (10 starts on the machine's cores): median wall time of several runs, and on one core;
 * position ``reduced``: one run;
 * COMPleib static output feedback (10 starts, seed 0) against HIFOO 3.5 (index.json: gamma and time on
-  this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilised and
+  this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilized and
   we did not, time per plant beside HIFOO's;
 * full order on the regular COMPleib plants (D12, D21 full rank, so the LMI optimum is attained by a
   finite controller) against the LMI synthesis of the design core.
@@ -152,9 +152,9 @@ def main() -> None:
         t0 = time.perf_counter()
         try:
             r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=args.starts, seed=0)
-            entry.update(gamma=r.gamma, stabilising=True)
+            entry.update(gamma=r.gamma, stabilizing=True)
         except Exception as exc:  # a benchmark reports failures, it does not stop on them
-            entry.update(gamma=None, stabilising=False, error=str(exc))
+            entry.update(gamma=None, stabilizing=False, error=str(exc))
         entry["time_s"] = time.perf_counter() - t0
         if entry["gamma"] is not None and entry["hifoo_gamma"]:
             entry["ratio"] = max(entry["gamma"], GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)
@@ -164,7 +164,7 @@ def main() -> None:
         sof[name] = entry
         print(f"SOF {name:6s} gamma {entry['gamma']} HIFOO {entry['hifoo_gamma']} ratio {entry.get('ratio')} "
               f"time {entry['time_s']:.2f} s (HIFOO {entry['hifoo_time_s']} s)")
-    missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilising"]]
+    missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilizing"]]
     time_ratios = [e["time_ratio"] for e in sof.values() if "time_ratio" in e]
     report["compleib_static"] = {
         "starts": args.starts, "seed": 0, "gamma_floor": GAMMA_FLOOR, "plants": sof,

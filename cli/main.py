@@ -56,7 +56,7 @@ def synth(
                                                                     "per start (full-order controllers with many "
                                                                     "parameters need more)"),
 ) -> None:
-    """Synthesise and verify the controllers of a design config, or an H-infinity controller for a plant file.
+    """Synthesize and verify the controllers of a design config, or an H-infinity controller for a plant file.
 
     Every reported gamma is recomputed from the returned controller's closed loop. Exit codes: 0 success,
     2 bad input, 3 design failed.
@@ -198,7 +198,7 @@ def export_command(
                                                      "guidance_indi_hinf), c-header (C99) or json"),
     out: Path = typer.Option(..., "--out", "-o", help="the file to write"),
     rate_hz: float = typer.Option(None, "--rate-hz", help="the autopilot's loop rate (default: the design's); "
-                                                          "discretised from the continuous controller"),
+                                                          "discretized from the continuous controller"),
     identified: Path = typer.Option(None, "--identified", help="paparazzi, attitude: identified.yaml for the "
                                                                "STABILIZATION_INDI section (G1, G2, actuator, filter)"),
     command_max: float = typer.Option(9600.0, "--command-max", help="full-scale motor command of the log the "

@@ -33,7 +33,7 @@ controllers:
     # gamma (relative) the synthesis may give up for a controller that also flies at the sampling rate
     backoff: 0.005
   structured:
-    # Low-order controllers tuned by nonsmooth optimisation (indihinf's systune), minimising the maximum
+    # Low-order controllers tuned by nonsmooth optimization (indihinf's systune), minimizing the maximum
     # of the eq. (5) goals; block poles kept stable or integrating, so the controller can fly.
     reduced:
       # K(s) = K_Omega(s) [K_mu(s), -1] with two first-order blocks (b1 s + b0)/(s + a0) (Sec. IV-A2);
@@ -47,7 +47,7 @@ controllers:
       seed: 0
     pd_tuned:
       # the same cascade with static blocks. Without integral action ||Wd S_di|| cannot come near 1, and
-      # minimising it would only raise the gains until |KS| equals it: it is left out, and the control
+      # minimizing it would only raise the gains until |KS| equals it: it is left out, and the control
       # sensitivity is a hard bound instead (|KS| <= Wu)
       blocks:
         K_mu: {type: gain, input: e, start: {k: 10.7}}

@@ -250,7 +250,7 @@ claims:
     at_most: 10
     paper_value: "almost exactly 5.2 / 13.3"
     tolerance: "10 % on the larger of the two gain errors"
-    note: "minimising max(||We S||, ||KS|| / Wu) over two static gains (10 starts, none from the modal gains) gives 7.06 / 25.7, not 5.2 / 13.3: the modal PD is not a feasible point of this problem (||We S|| = 1.21, row below), so the optimum lies elsewhere; the paper may have stopped at the first feasible point or used other templates"
+    note: "minimizing max(||We S||, ||KS|| / Wu) over two static gains (10 starts, none from the modal gains) gives 7.06 / 25.7, not 5.2 / 13.3: the modal PD is not a feasible point of this problem (||We S|| = 1.21, row below), so the optimum lies elsewhere; the paper may have stopped at the first feasible point or used other templates"
   - statement: "the modal PD 5.2 / 13.3 places the closed-loop poles at -8.85 and -8.4 +/- 11.2i rad/s"
     quantity: pd_pole_error_percent
     design: experimental/attitude

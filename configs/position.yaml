@@ -70,7 +70,7 @@ controllers:
       # the structure of reduced, designed for a vehicle off its model: the uncertainty box below applies inside
       # the attitude loop this design holds (Fig. 8); multi-model over the box's vertices as in attitude.yaml.
       # Not the whole box: at k = 0.7 with twice the modelled time constant the PD attitude loop inside is itself
-      # unstable (a real pole at +0.07 rad/s), and every design tuned to stabilise that corner from outside
+      # unstable (a real pole at +0.07 rad/s), and every design tuned to stabilize that corner from outside
       # has a nominal disk margin <= 0.16 and a worst peak 2.7 times the PD's (the front of
       # indihinf.synth.structured.front: 8 margins at box_scale 1, 8 box scales). At box_scale 0.98 (k in
       # [0.706, 1.294], ratio in [1, 1.98]) the design keeps the margin 0.76 and a worst peak 0.11 times the PD's,

@@ -3,7 +3,7 @@
     python examples/design_plant_file.py
 
 A generalized plant file holds A, B1, B2, C1, C2, D11, D12, D21 (and D22) with the convention u = K y. The
-structured synthesis tunes a static gain K by nonsmooth optimisation from several starts; the full-order
+structured synthesis tunes a static gain K by nonsmooth optimization from several starts; the full-order
 synthesis (LMIs) gives the lower bound no static gain can beat.
 """
 

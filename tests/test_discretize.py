@@ -1,9 +1,9 @@
 """Tests for indihinf.lti.discretize.
 
-References: scipy.signal.cont2discrete(method="bilinear") (same realisation
+References: scipy.signal.cont2discrete(method="bilinear") (same realization
 of the bilinear transform), the prewarp identity G_d(e^{j wp dt}) = G(j wp)
 (Franklin, Powell & Workman, Sec. 6.3.2), and analytic transfer functions
-for residualisation (singular perturbation keeps G(0) exactly; Zhou, Doyle &
+for residualization (singular perturbation keeps G(0) exactly; Zhou, Doyle &
 Glover 1996, Sec. 7.2).
 """
 
@@ -69,7 +69,7 @@ def test_tustin_static_gain_and_errors():
 
 
 def test_residualize_parallel_fast_pole():
-    # G = 1/(s+1) + 1e6/(s+1e6); residualised: 1/(s+1) + 1.
+    # G = 1/(s+1) + 1e6/(s+1e6); residualized: 1/(s+1) + 1.
     # Error = |1e6/(jw+1e6) - 1| = w / sqrt(w^2 + 1e12)  (analytic).
     A = np.diag([-1.0, -1e6])
     B = np.array([[1.0], [1e6]])
@@ -117,7 +117,7 @@ def test_residualize_dc_gain_preserved_random():
 
 def test_residualize_stiff_badly_scaled_cascade():
     # Cascade 2.7e8/(s+2.7e8) -> 1e6/(s+1e6) -> 1/(s+1) -> 1e-3/(s+1e-3), DC gain 1,
-    # in a deliberately badly scaled realisation.  Slow poles must survive to
+    # in a deliberately badly scaled realization.  Slow poles must survive to
     # full relative precision and the DC gain exactly.
     A = np.array([[-2.7e8, 0, 0, 0], [1e6, -1e6, 0, 0], [0, 1.0, -1.0, 0], [0, 0, 1e-3, -1e-3]])
     B = np.array([[2.7e8], [0.0], [0.0], [0.0]])

@@ -67,7 +67,7 @@ def _controller_dict(sys, dt: float) -> dict:
 @pytest.fixture(scope="module")
 def hand(tmp_path_factory) -> Path:
     """A small synth.json made here: pd, the reduced cascade (built by python-control from its blocks,
-    discretised by python-control's Tustin) and a full-order entry (for refusals)."""
+    discretized by python-control's Tustin) and a full-order entry (for refusals)."""
     import control as ct
 
     s = ct.tf("s")
@@ -198,7 +198,7 @@ def test_position_fragment_flies_x_as_written_and_y_z_as_meant(designs, tmp_path
 @pytest.mark.slow
 def test_guidance_defect_against_an_independent_closed_loop(designs):
     """The as-meant step response equals python-control's closed loop of the ZOH plant and synth.json's
-    discrete controller; as written, a balanced realisation changes the x response (Bp != Bd)."""
+    discrete controller; as written, a balanced realization changes the x response (Bp != Bd)."""
     import control as ct
 
     result = export_controller(designs["position"], "reduced", "paparazzi")

@@ -121,7 +121,7 @@ def test_a_config_that_is_not_utf8_names_the_byte_and_line(tmp_path):
 @pytest.mark.parametrize("content, needle", [
     ('{"format_version": 1, "controllers": {"pd": {"contin', "not valid JSON"),
     ("[1, 2, 3]", "not a synth.json"),
-    ('{"format_version": 1, "controllers": {"pd": {"discrete": {}}}}', "no 'continuous' realisation"),
+    ('{"format_version": 1, "controllers": {"pd": {"discrete": {}}}}', "no 'continuous' realization"),
 ])
 def test_a_broken_inner_loop_synth_file_is_one_line(tmp_path, content, needle):
     synth = tmp_path / "inner.json"

@@ -95,7 +95,7 @@ def test_without_G2_the_yaw_row_is_G1_alone(synthetic_csv):
 @settings(max_examples=5, deadline=None)
 @given(scale=st.floats(min_value=1e-3, max_value=1e3))
 def test_scaling_the_commands_scales_G12_inversely(scale, tmp_path_factory):
-    """A change of command unit (e.g. normalised throttle to PWM us) divides G12 by its factor; tau_m and the
+    """A change of command unit (e.g. normalized throttle to PWM us) divides G12 by its factor; tau_m and the
     fit do not change (to rounding: the CSV carries 10 significant digits)."""
     base = generate(duration_s=8.0, seed=3)
     scaled = generate(duration_s=8.0, seed=3, command_scale=scale)

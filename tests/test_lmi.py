@@ -75,7 +75,7 @@ def test_attitude_full_order_near_the_riccati_value():
     assert result.gamma >= 1.4150
     assert result.controller.order == 4
     # the reported gamma is the returned controller's, recomputed here on the closed loop (rel. 1e-6: the two
-    # norm routines' tolerance), and it is the best stabilising candidate within accept_rtol (2e-3)
+    # norm routines' tolerance), and it is the best stabilizing candidate within accept_rtol (2e-3)
     recomputed = hinf_norm(*closed_loop_of(plant, result.controller))
     assert recomputed.stable
     assert recomputed.value == pytest.approx(result.gamma, rel=1e-6)

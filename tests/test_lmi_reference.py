@@ -2,7 +2,7 @@
 
 * Regular plants: python-control ``hinfsyn`` (SLICOT SB10AD, Riccati); both controllers are re-verified
   with the project's norm routine and must agree within 0.5 % (acceptance of the design-core issue).
-  hinfsyn's controller is only a reference where it stabilises its own closed loop (checked).
+  hinfsyn's controller is only a reference where it stabilizes its own closed loop (checked).
 * Singular plants (D21 = 0, which hinfsyn refuses): the full-order optimum cannot exceed the optimum of
   static output feedback, so gamma <= 1.005 x HIFOO's static gamma from COMPleib's reference table
   (tests/data/compleib/index.json, F. Leibfritz, COMPleib 1.1).
@@ -67,8 +67,8 @@ def lmi_gamma(plant):
 
 
 # DIS5 is regular too, but hinfsyn's own controller leaves a closed-loop pole on the imaginary axis there
-# Random seeds whose hinfsyn controller stabilises its own closed loop: for seeds 2, 3, 4, 8 (of 0..29,
-# half of them) SB10AD returns a gamma but a destabilising controller, so it is no reference there.
+# Random seeds whose hinfsyn controller stabilizes its own closed loop: for seeds 2, 3, 4, 8 (of 0..29,
+# half of them) SB10AD returns a gamma but a destabilizing controller, so it is no reference there.
 RANDOM_SEEDS = (0, 1, 5, 6, 7, 9, 10, 11, 14)
 REGULAR = [("compleib", "AC4"), ("compleib", "AC8")] + [("random", s) for s in RANDOM_SEEDS]
 

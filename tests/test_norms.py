@@ -106,7 +106,7 @@ def test_random_systems_ab13dd_vs_iteration():
 
 def test_stiff_system_poles_1e_minus3_to_1e8():
     # Slow pole -1e-3, fast pole -1e8 and a resonance at 1e4 rad/s (zeta 0.01),
-    # coupled through upper-triangular terms so the realisation is not diagonal.
+    # coupled through upper-triangular terms so the realization is not diagonal.
     wr, zr = 1e4, 0.01
     A = np.zeros((4, 4))
     A[0, 0] = -1e-3

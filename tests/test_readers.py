@@ -59,7 +59,7 @@ def _ulog(path: Path, g, *, motor_rate_div: int = 1, with_rpm: bool = False, top
 
 def test_a_ulog_gives_the_numbers_of_the_same_csv(gen, tmp_path):
     """A real, parseable .ulg (written by the test's ULog writer, read by pyulog): same tau_m, delay and G12 as
-    the CSV of the same samples (commands stored normalised, /8000, in float32)."""
+    the CSV of the same samples (commands stored normalized, /8000, in float32)."""
     csv = identify(read_log(gen.write_csv(tmp_path / "log.csv")), DEFAULT)
     log = read_log(_ulog(tmp_path / "log.ulg", gen))
     assert log.fmt == "ulog" and log.n_motors == 4 and log.sample_rate_hz == pytest.approx(500.0)
@@ -268,7 +268,7 @@ ONBOARD_B1_PQ = {"LOG00257": [[-28.54, -28.28, 32.92, 26.07], [-19.83, 23.58, -1
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["LOG00257", "LOG00258"])
 def test_real_logs_squared_rotor_speeds_give_the_vehicles_B1_within_the_intervals(name):
-    """Regressed on omega^2 (the thrust model, no linearisation), G12's roll and pitch rows are the vehicle's
+    """Regressed on omega^2 (the thrust model, no linearization), G12's roll and pitch rows are the vehicle's
     own B1 to 12 % (measured 11.7 % and 8.2 %), and the reported intervals (the wider of statistical and
     leave-one-segment-out) cover all eight on-board values, where the statistical ones alone miss some."""
     log = read_log(REAL / f"{name}.BFL")

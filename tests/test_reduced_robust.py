@@ -129,7 +129,7 @@ def position(position_synth_dir):
 @pytest.mark.slow
 def test_position_reduced_robust_meets_its_requirements_wherever_its_attitude_loop_is_stable(position):
     """The position design holds the PD attitude loop (plant.inner_loop); at k = 0.7 with a time constant near
-    twice the modelled one that loop is itself unstable, which no outer design with a usable margin stabilises
+    twice the modelled one that loop is itself unstable, which no outer design with a usable margin stabilizes
     (the front in configs/position.yaml's comment): the requirements are checked wherever it is stable, and
     the unstable corner is checked to be that small."""
     doc, attitude = position

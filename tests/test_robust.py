@@ -111,7 +111,7 @@ def test_mu_upper_bound_is_never_below_the_worst_case_found():
     K = controllers()["reduced"]
     loop = UncertainClosedLoop(config, box, K)
     found = destabilising_point(loop, box, random_rays=8)
-    # the destabilising point, in the LFT's normalised coordinates, makes I - M(j w0) Delta singular at its
+    # the destabilizing point, in the LFT's normalized coordinates, makes I - M(j w0) Delta singular at its
     # crossing frequency: mu(M(j w0)) >= 1 / max |delta|
     deltas = []
     for p in loop.parameters:
@@ -123,7 +123,7 @@ def test_mu_upper_bound_is_never_below_the_worst_case_found():
     at_crossing = sweep.upper[np.argmin(abs(omega - found.crossing_frequency_rad_s))]
     assert at_crossing >= 1 / max(deltas) * (1 - 1e-3)
     assert np.all(sweep.upper >= sweep.lower * (1 - 1e-6))
-    # the certified scaling never exceeds the one a destabilising point was found at; the gap is small here
+    # the certified scaling never exceeds the one a destabilizing point was found at; the gap is small here
     cert = certified_scaling(config, box, K, omega, found.scaling)
     assert cert <= found.scaling
     assert found.scaling - cert < 0.05
@@ -146,7 +146,7 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     sm = reduced["stability_margin"]
     assert sm["upper"] < 1 and sm["lower"] <= sm["upper"] and not sm["robustly_stable_over_box"]
     assert full["stability_margin"]["robustly_stable_over_box"]
-    # the destabilising point loses stability in the nonlinear simulator; the certified box's vertices fly
+    # the destabilizing point loses stability in the nonlinear simulator; the certified box's vertices fly
     assert [f["lost_stability"] for f in reduced["flights"]] == [True]
     assert full["flights"] and all(f["agrees"] for f in full["flights"] + reduced["flights"])
     assert (out / "s_di_worst_case.png").stat().st_size > 0

@@ -1,4 +1,4 @@
-"""Structured H-infinity synthesis: subgradients, realisation invariance, determinism, failures, COMPleib.
+"""Structured H-infinity synthesis: subgradients, realization invariance, determinism, failures, COMPleib.
 
 References: finite differences (central, step 1e-6) for the gradients; COMPleib static-output-feedback
 gammas reached by HIFOO 3.5 on this project's machines (tests/data/compleib/index.json); the full-order
@@ -113,7 +113,7 @@ def test_mimo_state_space_subgradient_matches_finite_differences():
 def test_abscissa_subgradient_matches_finite_differences(attitude_plant):
     structure = _cascade(attitude_plant)
     problem = TuningProblem(structure.augment(attitude_plant), structure, _eq5_goals(attitude_plant))
-    # a destabilising start: negative inner gain
+    # a destabilizing start: negative inner gain
     x = problem.x_from_theta(np.array([10.0, 0.0, 10.7, 10.0, 0.0, -28.0]))
     vals, grads, _ = problem.abscissa_pieces(x)
     assert vals.max() > 0
@@ -128,7 +128,7 @@ def test_abscissa_subgradient_matches_finite_differences(attitude_plant):
 
 def test_gamma_does_not_depend_on_the_blocks_realisation(attitude_plant):
     """The tuned 2nd-order attitude controller entered as one state-space block, from similarity-transformed
-    realisations in the full parameterisation (A as given) and in the modal one (brought to 2x2 real modal
+    realizations in the full parameterization (A as given) and in the modal one (brought to 2x2 real modal
     form): every goal value equals the tuned ones to 1e-9."""
     structure = _cascade(attitude_plant)
     result = tune(attitude_plant, structure, _eq5_goals(attitude_plant), starts=1, seed=0, workers=1)
@@ -183,7 +183,7 @@ def test_plant_feedthrough_d22_is_handled_in_gradients_and_verification():
     assert ev.stable and _away_from_kinks(problem, x)
     assert np.allclose(ev.goal_grads[0], _central_differences(problem, x, 0), rtol=1e-4, atol=1e-8)
     result = tune(plant, structure, goal, starts=3, seed=0, workers=1)
-    assert not result.notes  # the optimiser's values agree with the independent recomputation
+    assert not result.notes  # the optimizer's values agree with the independent recomputation
 
 
 def test_upper_bound_only_mapping_has_the_right_derivative():
@@ -194,7 +194,7 @@ def test_upper_bound_only_mapping_has_the_right_derivative():
     problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", outputs=("z1",), inputs=("w1",))])
     x = problem.x_from_theta(np.array([-1.0]))
     if not problem.evaluate(x).stable:
-        pytest.skip("random plant not stabilised by k = -1")
+        pytest.skip("random plant not stabilized by k = -1")
     assert problem.evaluate(x).goal_grads[0] == pytest.approx(_central_differences(problem, x, 0)[0], rel=1e-5)
     assert problem.reparam.to_theta(x)[0][0] == pytest.approx(-1.0)
 
@@ -251,7 +251,7 @@ def test_static_feedback_cannot_stabilise_a_double_integrator_measured_in_positi
     out = tmp_path / "out"
     result = runner.invoke(app, ["synth", str(path), "--order", "0", "--starts", "3", "--out", str(out)])
     assert result.exit_code == 3
-    assert "no start of the structured synthesis stabilised" in result.output
+    assert "no start of the structured synthesis stabilized" in result.output
     assert "raise the order" in result.output
     assert not out.exists()
     # one state more (a lead filter) does it
@@ -290,7 +290,7 @@ def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new,
 
 @pytest.mark.parametrize("name", ["AC4", "HE1", "AC7", "NN2", "REA2"])
 def test_static_output_feedback_matches_hifoo(name):
-    """gamma within 5 % of HIFOO 3.5 (index.json), a stabilising K, recomputed independently."""
+    """gamma within 5 % of HIFOO 3.5 (index.json), a stabilizing K, recomputed independently."""
     plant = load_plant_file(DATA / "compleib" / f"{name}.npz")
     result = tune(plant, output_feedback_structure(plant, 0), [Goal("T_wz", outputs=plant.z,
                                                                     inputs=plant.w)], starts=6, seed=0)

@@ -52,7 +52,7 @@ def test_attitude_full_order_flies_at_500_hz(attitude):
     assert full["inputs"] == ["e", "rate"]
     assert full["discrete"]["dt"] == pytest.approx(0.002)
     assert full["discrete_check"]["stable"]
-    # the LMI controller has one pole near -3.2e6 rad/s, far above the 500 Hz loop: it is residualised before
+    # the LMI controller has one pole near -3.2e6 rad/s, far above the 500 Hz loop: it is residualized before
     # sampling, and what that costs is reported (measured: gamma 1.42636 -> 1.42643)
     res = full["residualization"]
     assert len(res["removed_poles"]) == 1 and res["removed_poles"][0][0] < -res["max_frequency_rad_s"]
@@ -162,7 +162,7 @@ def _hinfsyn_gamma(plant) -> float:
 
 def test_no_position_controller_has_a_stacked_gamma_below_md_over_wu(position):
     """Table II's stacked problem: d -> z2 is Md T_i / Wu with T_i(0) = 1 behind the two integrators, so every
-    stabilising controller has ||T_wz|| >= Md / Wu = 10 / 1.2 (why the full-order design shapes the KS bound)."""
+    stabilizing controller has ||T_wz|| >= Md / Wu = 10 / 1.2 (why the full-order design shapes the KS bound)."""
     for name in ("pd", "full", "reduced"):
         assert position["controllers"][name]["gamma"] >= 10 / 1.2 * (1 - 1e-6)
 
@@ -229,6 +229,6 @@ def _position_model(tmp_path, inner_controller: str):
 def test_position_config_can_close_the_reduced_attitude_design_inside(tmp_path):
     """plant.inner_loop.controller: reduced without a synth.json designs the attitude config's structured
     controller (seeded) on the fly: G(s) of the guidance loop then has order 11 (paper Sec. IV-B: the
-    stabilisation loop of order 5, two integrators, two H(s) filters)."""
+    stabilization loop of order 5, two integrators, two H(s) filters)."""
     model = _position_model(tmp_path, "controller: reduced")
     assert model.design_plant_order == 11 and model.inner_controller == "reduced"

@@ -1,4 +1,4 @@
-# Attitude loop of the experimental drone (Sec. V-A, Table III, stabilisation column).
+# Attitude loop of the experimental drone (Sec. V-A, Table III, stabilization column).
 # Same reading of the templates as configs/attitude.yaml: We, Wd and Wn weights, Wu a bound.
 format_version: 1
 name: experimental-attitude

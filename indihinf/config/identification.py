@@ -40,9 +40,9 @@ class IdentifyConfig(_Versioned):
         "auto", description="'rpm': regress on the measured rotor speeds (tau_m from rpm = k A(s) u + c, and the "
                             "command fit for comparison); 'model': commands through A(s); 'auto': rpm where logged")
     rotor_speed_regressor: Literal["speed", "speed_squared"] = Field(
-        "speed", description="rpm mode: regress on the rotor speed (G12 per speed unit, linearised over the log) "
+        "speed", description="rpm mode: regress on the rotor speed (G12 per speed unit, linearized over the log) "
                              "or on its square (G12 per speed unit squared, the thrust model T = k w^2: no "
-                             "linearisation, for logs that swing from idle to full speed)")
+                             "linearization, for logs that swing from idle to full speed)")
     min_topic_rate_hz: Positive = Field(
         100.0, description="multi-rate logs (ULog): a topic logged slower than this is refused, Hz; tau_m of small "
                            "drones is 15-50 ms, and a first-order lag needs several samples per time constant")

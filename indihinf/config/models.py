@@ -172,7 +172,7 @@ class FullOrderConfig(_Strict):
     )
     residualize_above_rad_s: Positive | None = Field(
         default=None,
-        description="residualise controller poles faster than this before discretising; "
+        description="residualize controller poles faster than this before discretizing; "
         "default: 10 x the sampling rate in rad/s",
     )
 
@@ -234,7 +234,7 @@ class DiskMarginGoalConfig(_Strict):
 
 
 class StructuredConfig(_Strict):
-    """A low-order controller tuned by nonsmooth H-infinity optimisation against the goals of eq. (5).
+    """A low-order controller tuned by nonsmooth H-infinity optimization against the goals of eq. (5).
 
     ``models``: ``nominal`` tunes on the design plant alone; ``vertices`` also on the plant at each vertex of the
     config's ``uncertainty:`` box, an integer N on N points drawn from it (``seed``); every goal is then taken as
@@ -247,7 +247,7 @@ class StructuredConfig(_Strict):
     output: str = Field(description="expression driving the plant input nu, e.g. K_Omega")
     goals: dict[Literal["We_S", "Wd_S_di", "KS", "S_n"], Literal["soft", "hard", "off"]] = Field(
         default_factory=lambda: {g: "soft" for g in GOAL_NAMES},
-        description="soft: minimise the maximum; hard: keep <= 1; off: not a goal (goals not named are off)")
+        description="soft: minimize the maximum; hard: keep <= 1; off: not a goal (goals not named are off)")
     starts: Annotated[int, Field(ge=1, le=1000)] = 10
     seed: Annotated[int, Field(ge=0)] = 0
     min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0

@@ -10,7 +10,7 @@ quantity with its unit in the key (nominal 0):
 * ``gyro_filter_omega_n_ratio``: the H(s) mismatch, the natural frequency of the filter on the measured angular
   acceleration over that of the filter INDI applies to its actuator model (sensor dynamics the law ignores);
 * ``mass_scale``, ``inertia_scale``: true over modelled mass and inertia (flights only: the linear design loops
-  are normalised by them).
+  are normalized by them).
 
 Each takes a range, ``[min, max]`` or ``{min: , max: , distribution: uniform|normal}`` (``normal``: mean at the
 middle, standard deviation a quarter of the width, truncated to the range). ``from_identified: PATH`` takes the
@@ -119,7 +119,7 @@ class UncertaintyConfig(_Strict):
         """Refuse parameters a linear design loop does not have (raises ``ValueError`` naming the key)."""
         for key in FLIGHT_ONLY:
             if getattr(self, key) is not None:
-                raise ValueError(f"uncertainty.{key}: the {loop} design loop is normalised by it (flights only; "
+                raise ValueError(f"uncertainty.{key}: the {loop} design loop is normalized by it (flights only; "
                                  f"put it in a scenario config)")
         for axis in AXES:
             if axis not in DESIGN_AXES and getattr(self.effectiveness_scale, axis) is not None:
@@ -186,7 +186,7 @@ class UncertaintyBox:
         return [dict(zip(self.names, (float(c[i]) for c in columns))) for i in range(n)]
 
     def to_unit(self, point: dict[str, float]) -> np.ndarray:
-        """Coordinates in [-1, 1] per parameter (for the optimiser)."""
+        """Coordinates in [-1, 1] per parameter (for the optimizer)."""
         return np.array([(2 * point[p.name] - p.low - p.high) / (p.high - p.low) for p in self.parameters])
 
     def from_unit(self, x: np.ndarray) -> dict[str, float]:

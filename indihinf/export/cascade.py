@@ -10,9 +10,9 @@ Paparazzi's H-infinity modules run one scalar first-order block per loop level a
 
 The design's controller has the inputs ``e`` (the angle or position error) and ``rate``. The attitude
 firmware feeds q_x, which is sin(phi_err / 2) ~ phi_err / 2, so the outer block's input gains (B, D) carry
-the factor 2 (``error_scale``). Each block is discretised on its own by Tustin: the bilinear map is a
-substitution of s, so the cascade of the discretised blocks has exactly the transfer function of the
-discretised cascade (the design's discrete controller), whatever the realisation.
+the factor 2 (``error_scale``). Each block is discretized on its own by Tustin: the bilinear map is a
+substitution of s, so the cascade of the discretized blocks has exactly the transfer function of the
+discretized cascade (the design's discrete controller), whatever the realization.
 """
 
 from __future__ import annotations
@@ -174,7 +174,7 @@ def _structure_text(entry: dict, cfg: dict | None) -> str:
 
 
 def read_cascade(synth: SynthFile, name: str, target: str) -> Cascade:
-    """The two blocks of controller ``name``, checked against its continuous realisation.
+    """The two blocks of controller ``name``, checked against its continuous realization.
 
     Parameters
     ----------
@@ -256,7 +256,7 @@ def discretise_block(block: ScalarBlock, dt: float) -> ScalarBlock:
     return ScalarBlock(block.name, float(d.A[0, 0]), float(d.B[0, 0]), float(d.C[0, 0]), float(d.D[0, 0]), 1, dt)
 
 
-def realise(block: ScalarBlock, B: float | None = None) -> ScalarBlock:
+def realize(block: ScalarBlock, B: float | None = None) -> ScalarBlock:
     """The same transfer function with the state scaled: B as given, or |B| = |C| (balanced) by default.
 
     A block whose residue B C is zero is static in effect: B = C = 0.
@@ -271,7 +271,7 @@ def realise(block: ScalarBlock, B: float | None = None) -> ScalarBlock:
 
 def firmware_cascade(cascade: Cascade, rate_hz: float, error_scale: float,
                      match_outer_to_inner: bool = False) -> FirmwareCascade:
-    """The exported blocks at ``rate_hz``: each block Tustin-discretised from its continuous form.
+    """The exported blocks at ``rate_hz``: each block Tustin-discretized from its continuous form.
 
     Parameters
     ----------
@@ -292,7 +292,7 @@ def firmware_cascade(cascade: Cascade, rate_hz: float, error_scale: float,
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise InputError(f"--rate-hz must be positive, got {rate_hz}")
     dt = 1.0 / rate_hz
-    inner = realise(discretise_block(cascade.inner, dt))
+    inner = realize(discretise_block(cascade.inner, dt))
     outer_d = discretise_block(cascade.outer, dt).with_input_gain(error_scale)
-    outer = realise(outer_d, inner.B if match_outer_to_inner and inner.B else None)
+    outer = realize(outer_d, inner.B if match_outer_to_inner and inner.B else None)
     return FirmwareCascade(outer=outer, inner=inner, error_scale=error_scale, dt=dt)

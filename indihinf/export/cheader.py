@@ -75,7 +75,7 @@ def _c_float(v) -> str:
 
 
 def _c_matrix(M: np.ndarray, rows: int, cols: int) -> str:
-    """A C initialiser of at least 1 x 1 (C99 has no empty arrays; unused entries are 0)."""
+    """A C initializer of at least 1 x 1 (C99 has no empty arrays; unused entries are 0)."""
     full = np.zeros((max(rows, 1), max(cols, 1)), dtype=np.float32)
     full[:M.shape[0], :M.shape[1]] = M
     return "{" + ", ".join("{" + ", ".join(_c_float(v) for v in row) + "}" for row in full) + "}"

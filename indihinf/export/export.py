@@ -40,7 +40,7 @@ class ExportCheck:
     """The written numbers replayed on steps and noise against the reference discrete controller.
 
     ``max_relative_error_*``: max |y_export - y_ref| / max |y_ref| over the sequences (float64: the blocks
-    replayed in double, which only a cascade export has; its reference is a different realisation).
+    replayed in double, which only a cascade export has; its reference is a different realization).
     """
 
     what: str
@@ -105,7 +105,7 @@ def _relative(y: np.ndarray, ref: np.ndarray) -> float:
 
 def reference_discrete(synth: SynthFile, name: str, rate_hz: float) -> tuple[Controller, str]:
     """The design's discrete controller at ``rate_hz``: synth.json's own at its rate; otherwise Tustin of the
-    continuous controller, with poles above the design's residualisation limit residualised first, as
+    continuous controller, with poles above the design's residualization limit residualized first, as
     ``indihinf synth`` does (never a resampled discrete controller)."""
     dt = 1.0 / rate_hz
     if isinstance(synth.entry(name, "--controller").get("discrete"), dict):
@@ -120,7 +120,7 @@ def reference_discrete(synth: SynthFile, name: str, rate_hz: float) -> tuple[Con
         fast = residualize_fast_poles(K.A, K.B, K.C, K.D, max_frequency=limit)
         if fast.removed_poles:
             K = Controller(fast.A, fast.B, fast.C, fast.D, K.inputs, K.outputs)
-            note += f" (poles faster than {limit:.4g} rad/s residualised)"
+            note += f" (poles faster than {limit:.4g} rad/s residualized)"
     d = tustin(K.A, K.B, K.C, K.D, dt)
     return Controller(d.A, d.B, d.C, d.D, K.inputs, K.outputs, dt=dt), note
 
@@ -154,7 +154,7 @@ def _paparazzi(synth: SynthFile, name: str, rate_hz: float, identified: Path | N
     loop = synth.loop
     cascade = read_cascade(synth, name, "paparazzi")
     header = (f"<!-- Written by indihinf export from {synth.path}, controller '{name}' "
-              f"(config hash {synth.document.get('config_hash', '-')}); each block Tustin-discretised from its "
+              f"(config hash {synth.document.get('config_hash', '-')}); each block Tustin-discretized from its "
               f"continuous form at {rate_hz:g} Hz. Paste into the airframe file. -->")
     ref, reference = reference_discrete(synth, name, rate_hz)
     if loop == "attitude":
@@ -206,7 +206,7 @@ def export_controller(synth_path: Path, name: str, target: str, rate_hz: float |
         An airframe fragment for Paparazzi's H-infinity modules (cascaded first-order controllers only), or
         any discrete controller as a C99 header or JSON.
     rate_hz : float, optional
-        The autopilot's loop rate; default the design's. Discretised from the continuous controller.
+        The autopilot's loop rate; default the design's. Discretized from the continuous controller.
     identified : Path, optional
         paparazzi, attitude: an identified.yaml for the STABILIZATION_INDI section.
     command_max : float

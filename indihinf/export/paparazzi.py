@@ -132,7 +132,7 @@ class IndiParameters:
     act_dyn : float
         First-order actuator model per sample: u_act += act_dyn (u_in - u_act) at the firmware's rate.
     filt_omega_rad_s, filt_zeta : float
-        The second-order filter the identification synchronised (H(s) of eq. 15).
+        The second-order filter the identification synchronized (H(s) of eq. 15).
     command_scale : float
         Log command units per Paparazzi unit (command_max / 9600).
     """
@@ -243,9 +243,9 @@ class StepResponse:
 
 @dataclass(frozen=True)
 class DefectCase:
-    """One realisation of the horizontal blocks flown by the firmware as meant (Bp) and as written (Bd)."""
+    """One realization of the horizontal blocks flown by the firmware as meant (Bp) and as written (Bd)."""
 
-    realisation: str
+    realization: str
     Bp: float
     Bd: float
     as_meant: StepResponse
@@ -256,7 +256,7 @@ class DefectCase:
         return float(np.max(np.abs(self.as_written.x_m - self.as_meant.x_m)))
 
     def summary(self) -> dict:
-        return {"realisation": self.realisation, "Bp": self.Bp, "Bd": self.Bd,
+        return {"realization": self.realization, "Bp": self.Bp, "Bd": self.Bd,
                 "max_difference_m": self.max_difference_m,
                 "as_meant": self.as_meant.summary(), "as_written": self.as_written.summary()}
 
@@ -264,7 +264,7 @@ class DefectCase:
 @dataclass(frozen=True)
 class GuidanceDefect:
     """What ``pos_state.x = Ap * pos_state.x + Bd * pos_err.x`` does: a plain (balanced) export, and this
-    export's realisation (outer state scaled so that Bp = Bd)."""
+    export's realization (outer state scaled so that Bp = Bd)."""
 
     step_m: float
     balanced: DefectCase
@@ -308,10 +308,10 @@ def _step(plant: dict, K: Controller, dt: float, step_m: float, duration_s: floa
                         settling_time_s=settle, final_value_m=final)
 
 
-def _case(plant: dict, fw: FirmwareCascade, realisation: str, step_m: float, duration_s: float) -> DefectCase:
+def _case(plant: dict, fw: FirmwareCascade, realization: str, step_m: float, duration_s: float) -> DefectCase:
     meant = _step(plant, fw.to_controller(), fw.dt, step_m, duration_s)
     written = _step(plant, fw.to_controller(outer_state_gain=fw.inner.B), fw.dt, step_m, duration_s)
-    return DefectCase(realisation, fw.outer.B, fw.inner.B, meant, written)
+    return DefectCase(realization, fw.outer.B, fw.inner.B, meant, written)
 
 
 def guidance_defect(synth: SynthFile, balanced: FirmwareCascade, exported: FirmwareCascade, step_m: float = 1.0,
@@ -326,7 +326,7 @@ def guidance_defect(synth: SynthFile, balanced: FirmwareCascade, exported: Firmw
     synth : SynthFile
         The position design (its ``plant``: w = r, d, n, ...; u = nu; y = e, rate).
     balanced, exported : FirmwareCascade
-        The same controller in a balanced realisation (a plain export) and in the exported one.
+        The same controller in a balanced realization (a plain export) and in the exported one.
     step_m, duration_s : float
         The reference step (m) and the simulated time (s).
 
@@ -349,7 +349,7 @@ def defect_note(defect: GuidanceDefect) -> str:
     if b.Bp == 0.0:
         return head + "the position block here is static (Bp = 0, its state unused), so the line has no effect"
     w = b.as_written
-    effect = (f"with a balanced realisation (Bp {b.Bp:.4g}, Bd {b.Bd:.4g}) the x axis would "
+    effect = (f"with a balanced realization (Bp {b.Bp:.4g}, Bd {b.Bd:.4g}) the x axis would "
               + (f"overshoot {w.overshoot_percent:.1f} % (as meant {b.as_meant.overshoot_percent:.1f} %) on a "
                  f"{defect.step_m:g} m step, largest x difference {b.max_difference_m:.3g} m" if w.stable else
                  f"be unstable (spectral radius {w.spectral_radius:.6f})"))
@@ -363,7 +363,7 @@ def defect_note(defect: GuidanceDefect) -> str:
 
 
 def defect_figure(defect: GuidanceDefect, path) -> None:
-    """x step responses, as meant and as written, for the balanced and the exported realisation."""
+    """x step responses, as meant and as written, for the balanced and the exported realization."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -371,8 +371,8 @@ def defect_figure(defect: GuidanceDefect, path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for case, style in ((defect.balanced, "-"), (defect.exported, "--")):
-        ax.plot(case.as_meant.t_s, case.as_meant.x_m, style, label=f"{case.realisation}: as meant (Bp)")
-        ax.plot(case.as_written.t_s, case.as_written.x_m, style, label=f"{case.realisation}: as written (Bd)")
+        ax.plot(case.as_meant.t_s, case.as_meant.x_m, style, label=f"{case.realization}: as meant (Bp)")
+        ax.plot(case.as_written.t_s, case.as_written.x_m, style, label=f"{case.realization}: as written (Bd)")
     ax.axhline(defect.step_m, color="0.6", lw=0.8)
     ax.set_xlabel("t (s)")
     ax.set_ylabel("x (m)")

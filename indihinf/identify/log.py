@@ -37,7 +37,7 @@ MAX_THRUST_AXIS_ANGLE_DEG = 15.0
 HOVER_MAX_RATE_RAD_S = 1.0
 HOVER_FORCE_RANGE_M_S2 = (7.0, 12.5)
 FRAMES = ("auto", "frd", "flu")
-# Motor commands (PWM us, DShot, Paparazzi's 0..9600, normalised) and rotor speeds (rad/s, rpm) stay far below
+# Motor commands (PWM us, DShot, Paparazzi's 0..9600, normalized) and rotor speeds (rad/s, rpm) stay far below
 # this: a larger column is scaled wrongly, and the fit's numbers would lose their digits.
 MAX_ACTUATOR_VALUE = 1e9
 

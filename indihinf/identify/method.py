@@ -7,7 +7,7 @@ The model (eq. 22 with the actuator model of eq. 23), at the log's sample time T
     dw' = increments of s H(s) A(s) u  (T dw' is eq. (22)'s dw_k - dw_{k-1} without its half-sample lag),
 
 where every signal passes through the same H(s) of eq. (15), p_dot_f is the derivative state of H(s) on the
-gyro rates, A(s) = 1/(tau_m s + 1) with a command delay D in [0, delay_max], discretised exactly for commands
+gyro rates, A(s) = 1/(tau_m s + 1) with a command delay D in [0, delay_max], discretized exactly for commands
 held over each sample. G2 (the rotor-inertia yaw reaction, per command increment per sample) acts on the yaw
 row only (eq. 9); the paper drops it (``g2: off``), which leaves the yaw row of G12 at about G1.
 
@@ -160,7 +160,7 @@ def _t_factor(parts: int, level: float) -> float:
 
 
 def _filter_matrices(cfg: IdentifyConfig, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """H(s) of eq. (15), states (y, y_dot), ZOH-discretised: numerators of y and y_dot, common denominator."""
+    """H(s) of eq. (15), states (y, y_dot), ZOH-discretized: numerators of y and y_dot, common denominator."""
     wn, zeta = cfg.filter.omega_n_rad_s, cfg.filter.zeta
     A = np.array([[0.0, 1.0], [-wn * wn, -2 * zeta * wn]])
     B = np.array([[0.0], [wn * wn]])
@@ -176,7 +176,7 @@ def _lfilter_steady(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def _actuator(tau_m_s: float, delay_s: float, T: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """A(s) = 1/(tau s + 1) for commands held over each sample and delayed by delay_s (exact discretisation):
+    """A(s) = 1/(tau s + 1) for commands held over each sample and delayed by delay_s (exact discretization):
     a_{k+1} = phi a_k + g0 u_{k-m} + g1 u_{k-m-1}, with delay = (m + lam) T. Returns the filter for the
     fractional part and the whole samples m, applied as a shift (a short filter runs faster)."""
     m = int(math.floor(delay_s / T + 1e-12))

@@ -25,7 +25,7 @@ HEADER = """\
 # Intervals: 'interval_kinds' says what each is. The statistical one (sensor noise, autocorrelation-robust)
 # misses what changes from one part of the flight to another; the between-parts one (leave-one-part-out
 # jackknife) sees that. The reported interval is the wider of the two. Neither includes model-structure errors
-# such as the linearisation at hover or the bias of a closed-loop fit.
+# such as the linearization at hover or the bias of a closed-loop fit.
 """
 
 

@@ -2,7 +2,7 @@
 known G1, G2, tau_m and command delay, driven by random steps on every motor, sampled exactly. A rate
 damper on the true (noise-free) body rates keeps it hovering; being noise-free it does not bias the fit.
 
-The continuous model (the linearisation of eqs. 8-9 at hover that eq. 22 assumes):
+The continuous model (the linearization of eqs. 8-9 at hover that eq. 22 assumes):
 
     w' = (u(t - delay) - w) / tau_m                     (rotor state in command units, eq. 23)
     Omega' = G1 w + G2c w'                              (rad/s^2; G2c: rotor-inertia yaw reaction, s)
@@ -79,7 +79,7 @@ def generate(duration_s: float = 60.0, rate_hz: float = 500.0, *, tau_m_s: float
         t = np.arange(n) * T
         outside = (t < excited_s[0]) | (t > excited_s[1])
         du[outside] *= 0.01
-    # exact ZOH discretisation of x = [w - w0 (N), Omega (3)]: x' = A x + B du
+    # exact ZOH discretization of x = [w - w0 (N), Omega (3)]: x' = A x + B du
     A = np.zeros((N + 3, N + 3))
     B = np.zeros((N + 3, N))
     A[:N, :N] = -np.eye(N) / tau_m_s

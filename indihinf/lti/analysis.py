@@ -1,5 +1,5 @@
 """Closed-loop analysis of one controller on one loop: the goals of eq. (5), poles, margins, the
-sensitivities of Figs. 6 and 9, and the check of the discretised controller.
+sensitivities of Figs. 6 and 9, and the check of the discretized controller.
 
 Goal values are H-infinity norms of single channels of the weighted closed loop T_wz (eq. 5):
 

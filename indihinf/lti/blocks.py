@@ -3,7 +3,7 @@
 Blocks are connected by signal name (``control.interconnect``), never by index. Units: angles in rad,
 rates in rad/s, accelerations in rad/s^2 or m/s^2, times in s.
 
-The two INDI-linearised loops follow the paper (Hachem et al., "Improving INDI robustness using robust
+The two INDI-linearized loops follow the paper (Hachem et al., "Improving INDI robustness using robust
 control in aerial robotics"):
 
 * rotational (Sec. IV-A): with the INDI law (14) the virtual input nu reaches the angular acceleration
@@ -73,7 +73,7 @@ def tracking_weight(Ms: float, omega_b_rad_s: float, eps: float, inputs: str, ou
 
 def indi_rotational_loop(tau_m_s: float, omega_n_rad_s: float, zeta: float, *, with_filters: bool,
                          prefix: str = "") -> ct.StateSpace:
-    """INDI-linearised rotational loop: inputs (nu, d_i, d_o) -> angular acceleration ``omega_dot``.
+    """INDI-linearized rotational loop: inputs (nu, d_i, d_o) -> angular acceleration ``omega_dot``.
 
     With ``with_filters`` the law u = a_f + (nu + d_i) - omega_dot_f is written out with H(s) on the
     actuator state and on the measured acceleration, which gives
@@ -100,10 +100,10 @@ def indi_rotational_loop(tau_m_s: float, omega_n_rad_s: float, zeta: float, *, w
 def indi_translational_loop(attitude_loop: ct.StateSpace, omega_n_rad_s: float, zeta: float,
                             gravity_m_s2: float, passthrough: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
                             ) -> ct.StateSpace:
-    """INDI-linearised x-axis translational loop around hover: inputs (nu, d_i, d_o) -> ``a`` (m/s^2).
+    """INDI-linearized x-axis translational loop around hover: inputs (nu, d_i, d_o) -> ``a`` (m/s^2).
 
     ``attitude_loop`` is the closed attitude loop theta_c -> theta (inputs ``theta_c``, outputs
-    ``theta``). Eq. (21): a_x = -g theta + d_o; eq. (18) linearised: theta_c = theta_f - (nu + d_i - a_f)/g.
+    ``theta``). Eq. (21): a_x = -g theta + d_o; eq. (18) linearized: theta_c = theta_f - (nu + d_i - a_f)/g.
     The two H(s) filters stay in the model (the paper's order-11 plant) even though they cancel for d_o = 0.
     ``passthrough``: further (inputs, outputs) of ``attitude_loop`` kept as external signals (the uncertainty
     channels of an LFT).

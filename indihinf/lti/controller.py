@@ -17,7 +17,7 @@ class Controller:
     Parameters
     ----------
     A, B, C, D : array_like
-        The realisation (n x n, n x ny, nu x n, nu x ny); n = 0 for a static gain.
+        The realization (n x n, n x ny, nu x n, nu x ny); n = 0 for a static gain.
     inputs : tuple of str
         Signal names in the order of the columns of B and D (for the INDI loops: ``e`` then ``rate``).
     outputs : tuple of str

@@ -1,4 +1,4 @@
-"""Controller discretisation and residualisation of fast poles.
+"""Controller discretization and residualization of fast poles.
 
 Algorithms and sources
 ----------------------
@@ -6,15 +6,15 @@ Algorithms and sources
   optionally prewarped so that the frequency response matches exactly at w_p
   by T' = 2 tan(w_p T / 2) / w_p (G. F. Franklin, J. D. Powell and
   M. Workman, "Digital Control of Dynamic Systems", 3rd ed., Sec. 6.3.2).
-  The state-space form is the generalised bilinear transform with alpha = 1/2
-  (G. Zhang, X. Chen and T. Chen, "Digital redesign via the generalised
+  The state-space form is the generalized bilinear transform with alpha = 1/2
+  (G. Zhang, X. Chen and T. Chen, "Digital redesign via the generalized
   bilinear transformation", Int. J. Control 82(4), 2009), the same
-  realisation as ``scipy.signal.cont2discrete(..., method="bilinear")``.
+  realization as ``scipy.signal.cont2discrete(..., method="bilinear")``.
 * ``residualize_fast_poles``: the state is split into slow and fast modal
   subspaces by an ordered real Schur form followed by a Sylvester equation
   that removes the coupling block (G. H. Golub and C. F. Van Loan, "Matrix
-  Computations", 4th ed., Sec. 7.6.3, block diagonalisation); the fast part is
-  then residualised (singular perturbation approximation, K. Zhou, J. C. Doyle
+  Computations", 4th ed., Sec. 7.6.3, block diagonalization); the fast part is
+  then residualized (singular perturbation approximation, K. Zhou, J. C. Doyle
   and K. Glover, "Robust and Optimal Control", 1996, Sec. 7.2;
   P. V. Kokotovic, H. K. Khalil and J. O'Reilly, "Singular Perturbation
   Methods in Control", 1986), which keeps the DC gain exactly.
@@ -35,7 +35,7 @@ __all__ = ["DiscreteController", "Residualized", "residualize_fast_poles", "tust
 
 @dataclass(frozen=True)
 class DiscreteController:
-    """Discrete-time realisation x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k].
+    """Discrete-time realization x[k+1] = A x[k] + B y[k], u[k] = C x[k] + D y[k].
 
     Attributes
     ----------
@@ -54,15 +54,15 @@ class DiscreteController:
 
 @dataclass(frozen=True)
 class Residualized:
-    """Continuous-time system after residualising its fast poles.
+    """Continuous-time system after residualizing its fast poles.
 
     Attributes
     ----------
     A, B, C, D : numpy.ndarray
-        Reduced realisation (slow modal coordinates; unchanged input if no
+        Reduced realization (slow modal coordinates; unchanged input if no
         pole was removed).
     removed_poles : tuple of complex
-        Eigenvalues of the residualised fast block, sorted by modulus.
+        Eigenvalues of the residualized fast block, sorted by modulus.
     """
 
     A: np.ndarray
@@ -75,12 +75,12 @@ class Residualized:
 def tustin(
     A, B, C, D, dt: float, *, prewarp_frequency: float | None = None, singular_tol: float = 1e-12
 ) -> DiscreteController:
-    """Bilinear (Tustin) discretisation of a continuous-time controller.
+    """Bilinear (Tustin) discretization of a continuous-time controller.
 
     Parameters
     ----------
     A, B, C, D : array_like
-        Continuous-time realisation; A of shape (0, 0) for a static gain, which
+        Continuous-time realization; A of shape (0, 0) for a static gain, which
         passes through unchanged.
     dt : float
         Sample time in seconds (> 0).
@@ -141,11 +141,11 @@ def residualize_fast_poles(
     allow_unstable: bool = False,
     sylvester_tol: float = 1e-8,
 ) -> Residualized:
-    """Residualise the poles with modulus above ``max_frequency``.
+    """Residualize the poles with modulus above ``max_frequency``.
 
-    The realisation is balanced (exact diagonal scaling), brought to a real
+    The realization is balanced (exact diagonal scaling), brought to a real
     Schur form T = [[T11, T12], [0, T22]] ordered so that T11 holds the poles
-    with |lambda| <= max_frequency, and block-diagonalised by solving
+    with |lambda| <= max_frequency, and block-diagonalized by solving
     T11 X - X T22 = -T12.  In the decoupled coordinates the fast subsystem
     (T22, B2, C2) is replaced by its DC gain -C2 T22^{-1} B2, so the reduced
     model is (T11, B1, C1, D - C2 T22^{-1} B2) and G(0) is preserved exactly.
@@ -153,12 +153,12 @@ def residualize_fast_poles(
     Parameters
     ----------
     A, B, C, D : array_like
-        Continuous-time realisation.
+        Continuous-time realization.
     max_frequency : float
         Threshold in rad/s (> 0); poles with |lambda| > max_frequency are
         removed.
     allow_unstable : bool, optional
-        Residualising an unstable fast pole discards an unstable mode, which
+        Residualizing an unstable fast pole discards an unstable mode, which
         changes closed-loop stability; refused unless True.
     sylvester_tol : float, optional
         Backward-error bound for the decoupling: the split is rejected if
@@ -205,7 +205,7 @@ def residualize_fast_poles(
     if not allow_unstable and np.any(fast.real >= 0):
         raise InputError(
             "residualize_fast_poles: fast poles "
-            f"{[complex(p) for p in fast if p.real >= 0]} are not stable; residualising them "
+            f"{[complex(p) for p in fast if p.real >= 0]} are not stable; residualizing them "
             "would discard an unstable mode (pass allow_unstable=True to force)"
         )
 
@@ -233,7 +233,7 @@ def residualize_fast_poles(
     else:
         B1, B2 = Bz[:0], Bz
         C1, C2 = Cz[:, :0], Cz
-    # Residualisation: 0 = T22 xi_f + B2 u  =>  xi_f = -T22^{-1} B2 u.
+    # Residualization: 0 = T22 xi_f + B2 u  =>  xi_f = -T22^{-1} B2 u.
     Dr = D - C2 @ np.linalg.solve(T22, B2)
     removed = tuple(sorted((complex(p) for p in fast), key=lambda p: (abs(p), p.imag)))
     return Residualized(T11.copy(), B1, C1, Dr, removed)

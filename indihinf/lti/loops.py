@@ -181,7 +181,7 @@ def with_ks_corner(plant: GeneralizedPlant, wu: float, md: float, corner: float)
 
 
 def full_order_plant(config: DesignConfig, model: LoopModel) -> GeneralizedPlant:
-    """The plant the full-order controller is synthesised on: the design plant, with ``KS_corner_rad_s``."""
+    """The plant the full-order controller is synthesized on: the design plant, with ``KS_corner_rad_s``."""
     t = config.templates
     if t.KS_corner_rad_s is None:
         return model.design

@@ -116,7 +116,7 @@ def _freqresp(A, B, C, D, w: np.ndarray) -> np.ndarray:
 
 
 def _finite_zeros(A, B, C, D) -> np.ndarray:
-    """Finite transmission zeros of a SISO realisation from the Rosenbrock pencil."""
+    """Finite transmission zeros of a SISO realization from the Rosenbrock pencil."""
     n = A.shape[0]
     if n == 0:
         return np.zeros(0, dtype=complex)
@@ -214,7 +214,7 @@ def loop_margins(
     Parameters
     ----------
     A, B, C, D : array_like
-        Open-loop realisation, one input and one output.
+        Open-loop realization, one input and one output.
     points_per_decade : int, optional
         Density of the logarithmic bracketing grid.
     local_points : int, optional

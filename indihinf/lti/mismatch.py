@@ -16,7 +16,7 @@ Two forms are built from the same blocks:
 * ``mismatch_loop_model``: the loop at one parameter point (delay by a Pade approximation), a ``LoopModel`` with the
   signals of ``indihinf.lti.loops.build_loop_model``;
 * ``uncertain_plant``: the LFT of the plant over a box, G(s) with one pair of channels (w_p, z_p), w_p = delta_p z_p
-  and |delta_p| <= 1, per parameter. The parameters enter affinely in a realisation chosen for it (k on the
+  and |delta_p| <= 1, per parameter. The parameters enter affinely in a realization chosen for it (k on the
   torque, 1/tau_m_ratio on the actuator state derivative, the gyro filter's natural frequency on its scaled state
   derivative, a 2 x 2 repeated real block), so the LFT is exact for them; the delay, not rational, is a complex
   multiplicative block whose frequency-wise bound ``delay_bound`` covers every delay of the range.
@@ -90,7 +90,7 @@ def _scaled_filter(omega_n_rad_s: float, zeta: float, inputs, outputs, name: str
                    spread: float = 0.0) -> ct.StateSpace:
     """H(s) in the states (y, y_dot / wn), where x' = wn (A0 x + B0 u) is affine in wn.
 
-    ``ratio`` scales wn; with ``spread`` > 0 the realisation has the LFT channels of wn = wn0 (ratio + spread delta):
+    ``ratio`` scales wn; with ``spread`` > 0 the realization has the LFT channels of wn = wn0 (ratio + spread delta):
     extra inputs ``w`` (2) and outputs ``z`` = A0 x + B0 u (2), the last names of ``inputs`` / ``outputs``.
     """
     A0, B0 = np.array([[0.0, 1.0], [-1.0, -2 * zeta]]), np.array([[0.0], [1.0]])

@@ -60,7 +60,7 @@ __all__ = [
 # to O(eps ||A||), so a pole closer to the axis than this cannot be told from a marginal one.  The scale
 # is the norm of the diagonally balanced A, so that badly scaled coordinates do not inflate it; with poles
 # at -1e-3 and -1e8 rad/s (slow weights next to a fast controller) the threshold is about 1e-6, and the
-# slow pole still counts as stable.  Any other tolerance (a larger one for an optimiser's line search)
+# slow pole still counts as stable.  Any other tolerance (a larger one for an optimizer's line search)
 # is a multiple of this one.
 STABILITY_RTOL = 1e-14
 
@@ -156,7 +156,7 @@ def validate_state_space(A, B, C, D) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def _balanced_scale(A: np.ndarray) -> float:
-    """Norm of the diagonally balanced A: a realisation-independent scale.
+    """Norm of the diagonally balanced A: a realization-independent scale.
 
     Balancing (similarity with powers of two, exact in floating point) removes
     artificial badly scaled coordinates, so the relative stability tolerance
@@ -228,7 +228,7 @@ def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = STABILIT
     Parameters
     ----------
     A, B, C, D : array_like
-        State-space realisation of G(s) = C (sI - A)^{-1} B + D.  A of shape
+        State-space realization of G(s) = C (sI - A)^{-1} B + D.  A of shape
         (0, 0) denotes a static gain.
     tol : float, optional
         Relative accuracy requested from AB13DD, 0 <= tol < 1.
@@ -265,7 +265,7 @@ def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = STABILIT
         gpeak, fpeak = slycot.ab13dd("C", "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=tol)
     except Exception as exc:  # slycot raises SlycotArithmeticError / ValueError
         raise DesignError(f"SLICOT AB13DD failed to compute the H-infinity norm: {exc}") from exc
-    # AB13DD can miss the peak of a non-minimal realisation (seen here: a single channel of the attitude
+    # AB13DD can miss the peak of a non-minimal realization (seen here: a single channel of the attitude
     # loop whose weight state is unobservable gave |D| = 0.3745 instead of 0.5797 at 35.7 rad/s). The
     # independent Hamiltonian iteration is cheap at our sizes, so both run and the larger certified
     # value wins; each candidate is re-evaluated at its own peak frequency, so it is a true lower bound.
@@ -290,7 +290,7 @@ def discrete_hinf_norm(
     Parameters
     ----------
     A, B, C, D : array_like
-        Discrete-time realisation, G(z) = C (zI - A)^{-1} B + D.
+        Discrete-time realization, G(z) = C (zI - A)^{-1} B + D.
     dt : float
         Sample time in seconds (> 0); used to convert the peak from rad/sample
         to rad/s.
@@ -368,7 +368,7 @@ def hinf_norm_bisection(
     Parameters
     ----------
     A, B, C, D : array_like
-        State-space realisation; A of shape (0, 0) denotes a static gain.
+        State-space realization; A of shape (0, 0) denotes a static gain.
     rtol : float, optional
         Relative accuracy: on return the true norm lies in
         [value, (1 + 2 rtol) value] up to rounding in the eigenvalue problem.
@@ -457,7 +457,7 @@ def hinf_norm_bisection(
 
 @dataclass(frozen=True)
 class ClosedLoop:
-    """State-space realisation of the closed loop F_l(P, K).
+    """State-space realization of the closed loop F_l(P, K).
 
     The state is [plant state; controller state].
     """
@@ -498,7 +498,7 @@ def closed_loop_of(plant: GeneralizedPlant, controller: Controller, *,
     Returns
     -------
     ClosedLoop
-        Realisation from w to z with state [x; x_K].
+        Realization from w to z with state [x; x_K].
 
     Raises
     ------
@@ -526,9 +526,9 @@ def closed_loop(
     Parameters
     ----------
     A, B1, B2, C1, C2, D11, D12, D21, D22 : array_like
-        Generalised plant partitions.
+        Generalized plant partitions.
     AK, BK, CK, DK : array_like
-        Controller realisation.
+        Controller realization.
     well_posedness_tol : float, optional
         The loop is ill-posed if sigma_min(I - DK D22) <
         well_posedness_tol * max(1, sigma_max(I - DK D22)).
@@ -536,7 +536,7 @@ def closed_loop(
     Returns
     -------
     ClosedLoop
-        Realisation (A, B, C, D) from w to z with state [x; xk].
+        Realization (A, B, C, D) from w to z with state [x; xk].
 
     Raises
     ------

@@ -28,7 +28,7 @@ class GeneralizedPlant:
     Parameters
     ----------
     A, B1, B2, C1, C2, D11, D12, D21, D22 : array_like
-        The partitioned realisation; a constructor error names the matrix whose size does not fit.
+        The partitioned realization; a constructor error names the matrix whose size does not fit.
     w, u, z, y : tuple of str, optional
         Names of the exogenous inputs, control inputs, performance outputs and measurements (default
         ``w1.., u1.., z1.., y1..``); goals and controllers refer to signals by these names.

@@ -157,7 +157,7 @@ def _robustness_section(out: Path, design: str) -> Section | None:
                    "stability margin (certified .. found)", "robustly stable over the box"], rows)
     text = (f"Over the box {box}. Worst cases of the eq. (5) goals (inf: the box holds an unstable point); the "
             f"stability margin is the largest scaling of the box with every point stable, certified by the mixed mu "
-            f"upper bound and bounded above by the destabilising point found.")
+            f"upper bound and bounded above by the destabilizing point found.")
     return Section(f"Robustness {design}", text, (table,),
                    (Figure(Path("robust") / design / "s_di_worst_case.png", f"{design}: worst-case |S_di| over the "
                            f"box and the mu upper bound"),))

@@ -5,7 +5,7 @@ For each controller, on the loop of the design config and over its ``uncertainty
 * disk and classical margins at the plant input and at each plant output (``robust.margins``);
 * the worst case of each goal of eq. (5) over the box (``robust.worstcase.worst_case_goals``);
 * the robust stability margin, the largest scaling of the box about the nominal point with every point stable,
-  bracketed by the scaling the mu upper bound certifies (``robust.stability``) and that of the destabilising point
+  bracketed by the scaling the mu upper bound certifies (``robust.stability``) and that of the destabilizing point
   found (``robust.worstcase.destabilising_point``);
 * mu bounds of the box itself, frequency by frequency, and |S_di| at the worst point of the box.
 """
@@ -72,7 +72,7 @@ class ControllerRobustness:
     name: str
     margins: LoopMargins
     worst_case: dict[str, WorstCase]
-    destabilising: DestabilisingPoint
+    destabilizing: DestabilisingPoint
     certified_scaling: float
     mu: MuSweep
     S_di_omega_rad_s: np.ndarray
@@ -87,7 +87,7 @@ class ControllerRobustness:
         return self.certified_scaling >= 1.0
 
     def to_dict(self) -> dict:
-        upper = self.destabilising.scaling
+        upper = self.destabilizing.scaling
         return {
             "margins": self.margins.to_dict(),
             "worst_case": {g: w.to_dict() for g, w in self.worst_case.items()},
@@ -95,9 +95,9 @@ class ControllerRobustness:
                 "lower": self.certified_scaling, "upper": upper,
                 "gap": (upper - self.certified_scaling) if math.isfinite(upper) else math.inf,
                 "lower_from": "mixed mu upper bound (D-G scalings, LMIs) on the frequency grid",
-                "upper_from": "destabilising point found (rays from the nominal point)",
+                "upper_from": "destabilizing point found (rays from the nominal point)",
                 "robustly_stable_over_box": self.robustly_stable,
-                "destabilising_point": self.destabilising.to_dict(),
+                "destabilising_point": self.destabilizing.to_dict(),
             },
             "mu": self.mu.to_dict(),
             "flights": [f.to_dict() for f in self.flights],
@@ -162,25 +162,25 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
         nominal, envelope = _s_di_envelope(config, box, K, inner, worst["Wd_S_di"], plot_scaling, omega_plot)
     else:
         nominal, envelope = loop.at(box.nominal()).magnitude("e", "d", omega_plot) / config.templates.Md, None
-    return ControllerRobustness(name=name, margins=margins(model, K), worst_case=worst, destabilising=destab,
+    return ControllerRobustness(name=name, margins=margins(model, K), worst_case=worst, destabilizing=destab,
                                 certified_scaling=cert, mu=sweep, S_di_omega_rad_s=omega_plot,
                                 S_di_nominal=nominal, S_di_worst=envelope, S_di_box_scaling=plot_scaling)
 
 
-BEYOND = 1.1   # the destabilising point is flown this much further along its ray (the linear loop is marginal there)
+BEYOND = 1.1   # the destabilizing point is flown this much further along its ray (the linear loop is marginal there)
 
 
 def check_in_flight(c: ControllerRobustness, box: UncertaintyBox, scenario: Path, synth: Path) -> ControllerRobustness:
-    """Fly the points that carry the verdict: past the destabilising point (predicted unstable), and, where the mu
+    """Fly the points that carry the verdict: past the destabilizing point (predicted unstable), and, where the mu
     bound certifies the box, the box's vertices (predicted stable)."""
     from dataclasses import replace
 
     flights = []
-    d = c.destabilising
+    d = c.destabilizing
     if d.point is not None:
         nominal = box.nominal()
         beyond = {k: float(nominal[k] + BEYOND * (v - nominal[k])) for k, v in d.point.items()}
-        flights.append(PredictedFlight(f"destabilising point found, {BEYOND} x further from the nominal point",
+        flights.append(PredictedFlight(f"destabilizing point found, {BEYOND} x further from the nominal point",
                                        False, fly_at_point(scenario, synth, c.name, beyond)))
     if c.robustly_stable:
         for vertex in box.vertices():

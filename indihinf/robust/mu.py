@@ -8,7 +8,7 @@ and G, both commuting with the uncertainty structure (G = 0 on complex blocks), 
     M^H D M + j (G M - M^H G) - beta^2 D <= 0.
 
 For fixed beta this is an LMI in (D, G), solved with cvxpy and Clarabel; beta is bisected. The reported bound is
-recomputed from the scalings found (the largest generalised eigenvalue of the pencil), so a solver tolerance
+recomputed from the scalings found (the largest generalized eigenvalue of the pencil), so a solver tolerance
 cannot make it too small.
 
 Lower bound: every real eigenvalue lambda > 0 of M Delta_v, Delta_v a vertex of the real blocks (+-1) times a

@@ -23,10 +23,10 @@ def summary_markdown(result: RobustResult) -> str:
     box = ", ".join(f"{p.name} [{p.low:g}, {p.high:g}]" for p in result.box.parameters)
     lines = [f"# Robustness of {result.config.name} over {box}", "",
              "| controller | disk margin (input) | phase margin (deg) | stability margin (certified .. found) | "
-             "destabilising point | worst We_S | worst Wd_S_di | worst KS | worst S_n |",
+             "destabilizing point | worst We_S | worst Wd_S_di | worst KS | worst S_n |",
              "|---|---|---|---|---|---|---|---|---|"]
     for name, c in result.controllers.items():
-        m, d = c.margins.input, c.destabilising
+        m, d = c.margins.input, c.destabilizing
         point = ", ".join(f"{k} {v:.3g}" for k, v in d.point.items()) if d.point else "none found"
         worst = " | ".join(_fmt(c.worst_case[g].value) for g in ("We_S", "Wd_S_di", "KS", "S_n"))
         lines.append(f"| {name} | {m.disk_margin:.3f} | {m.phase_margin_deg:.1f} | {_fmt(c.certified_scaling)} .. "
@@ -41,7 +41,7 @@ def summary_markdown(result: RobustResult) -> str:
                          f", flew {verdict} (peak roll {f.flight.peak_roll_rad:.3g} rad, saturated "
                          f"{f.flight.saturation_s:.2f} s){'' if f.agrees else ' - DISAGREES'}")
     lines += ["", "Stability margin: the largest scaling of the box about the nominal point with every point stable; "
-              "certified by the mixed mu upper bound, bounded above by the destabilising point found. A worst case "
+              "certified by the mixed mu upper bound, bounded above by the destabilizing point found. A worst case "
               "'inf' means the box holds an unstable point."]
     return "\n".join(lines) + "\n"
 

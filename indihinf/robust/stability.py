@@ -1,10 +1,10 @@
 """Robust stability over the box: the mu upper bound frequency by frequency, and the scaling it certifies.
 
 The box scaled by s about the nominal point (``UncertaintyBox.scaled``) is robustly stable if the loop is stable
-at its centre and mu(M_s(jw)) < 1 at every frequency (M_s: the LFT channels of that box, normalised to
+at its centre and mu(M_s(jw)) < 1 at every frequency (M_s: the LFT channels of that box, normalized to
 |delta| <= 1). The certified scaling is the largest s for which the D-G bound proves it, found by bisection; with
-the destabilising point's scaling it brackets ``robstab``'s stability margin. The frequency test is on a
-logarithmic grid that also holds the crossing frequency of the destabilising point.
+the destabilizing point's scaling it brackets ``robstab``'s stability margin. The frequency test is on a
+logarithmic grid that also holds the crossing frequency of the destabilizing point.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Worst case over an uncertainty box: of each goal of eq. (5), and of stability.
 
-* ``worst_case_goals``: each goal maximised over the box, as MATLAB's ``wcgain`` does: every vertex, the nominal
+* ``worst_case_goals``: each goal maximized over the box, as MATLAB's ``wcgain`` does: every vertex, the nominal
   point and seeded random points are evaluated, and the best few starts of each goal are refined by a bounded
   derivative-free local search (Nelder-Mead, the goals being nonsmooth in the parameters). An unstable point makes
   the goal infinite: it is reported with that point.

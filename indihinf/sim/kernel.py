@@ -13,7 +13,7 @@ State (17): position (3, m), velocity (3, m/s), quaternion (4), body rates (3, r
 
 The truth is integrated by RK4 with ``substeps`` steps per control period, the motor commands held
 (zero-order hold) over the period after a per-vehicle transport delay (``P_DELAY``). Why numba: the controller
-is sequential in time at 500 Hz, so numpy cannot vectorise across steps, and its per-call overhead (~1 us) times
+is sequential in time at 500 Hz, so numpy cannot vectorize across steps, and its per-call overhead (~1 us) times
 a few hundred operations per step is 100x slower than compiled code; numba compiles this same Python source
 (``simulate_batch.py_func`` runs it uncompiled, the baseline of the benchmark).
 """
@@ -116,7 +116,7 @@ N_CH, channels CHANNELS)."""
 def make_options(*, mode: int, n_steps: int, substeps: int, pos_every: int, rpm_feedback: bool, use_g2: bool,
                  rec_every: int, axis: int, dt: float, noise: int = 0, thrust_estimate: int = THRUST_ROTOR_SPEEDS,
                  thrust_increment: int = INCREMENT_SIGNED) -> Options:
-    """Options with the types the compiled kernel is specialised for (a different type would recompile it)."""
+    """Options with the types the compiled kernel is specialized for (a different type would recompile it)."""
     return Options(int(mode), int(n_steps), int(substeps), int(pos_every), int(rpm_feedback), int(use_g2),
                    int(rec_every), int(axis), float(dt), int(noise), int(thrust_estimate), int(thrust_increment))
 
@@ -217,7 +217,7 @@ def _quat_from_euler_cs(phi, theta, cy, sy, q):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _perturb(q, ex, ey, ez, out):
-    """q rotated by the small body-axis angles (ex, ey, ez) (first order), normalised."""
+    """q rotated by the small body-axis angles (ex, ey, ez) (first order), normalized."""
     w, x, y, z = q[0], q[1], q[2], q[3]
     hx, hy, hz = ex / 2, ey / 2, ez / 2
     out[0] = w - x * hx - y * hy - z * hz
@@ -568,7 +568,7 @@ def _commanded_quaternion(eul_c, heading, qc_of, qc):
 @njit(cache=True, error_model="numpy", inline="always")
 def _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act, du_prev, eul_c,
                    f_att):
-    """Stabilisation INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
+    """Stabilization INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
     umax, mc = p[P_UMAX], p[P_CTRL_MASS]
     for a in range(3):
         incr[a] = nu_att[a] - f_gyro[a, 1]
@@ -679,7 +679,7 @@ def _divergence(s, r, met):
 
 @njit(cache=True, error_model="numpy")
 def _fly(v, fleet, sch, opt, normals, met, rec):
-    """One vehicle's flight: sense, filter, guide, stabilise, measure, then integrate the truth to the next
+    """One vehicle's flight: sense, filter, guide, stabilize, measure, then integrate the truth to the next
     step with the commands held. It starts at the hover trim: level, at the first reference position, rotors
     at the speed that carries the weight, the filters at the trim (no start-up transient)."""
     p, ref, window, mode = fleet.par[v], sch.ref, sch.window, opt.mode

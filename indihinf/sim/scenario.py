@@ -142,7 +142,7 @@ class ScenarioResult:
 def _discrete(synth: SynthFile, name: str, what: str, dt: float) -> Controller:
     ctrl = synth.controller(name, "discrete", where="controllers")
     if abs(ctrl.dt - dt) > 1e-12 * max(1.0, dt):
-        raise InputError(f"controllers: '{name}' of {synth.path} is discretised at {1 / ctrl.dt:g} Hz but "
+        raise InputError(f"controllers: '{name}' of {synth.path} is discretized at {1 / ctrl.dt:g} Hz but "
                          f"indi.rate_hz is {1 / dt:g} Hz")
     if ctrl.inputs != ("e", "rate") or ctrl.outputs != ("nu",):
         raise InputError(f"controllers: '{name}' of {synth.path} maps {list(ctrl.inputs)} -> {list(ctrl.outputs)}, "

@@ -8,7 +8,7 @@ What each parameter changes (k = truth / model throughout):
 * ``tau_m_ratio``: the true motor time constant is the modelled one times the ratio (INDI's actuator model,
   the one its increments are computed with, is kept);
 * ``command_delay_s``: a transport delay between the motor commands and the motors, s (the kernel's
-  ``P_DELAY``; INDI's actuator model does not know it, as the filter-synchronised INDI of the paper assumes
+  ``P_DELAY``; INDI's actuator model does not know it, as the filter-synchronized INDI of the paper assumes
   none);
 * ``mass_scale``, ``inertia_scale``: the true mass and inertia (the guidance law's mass model is kept).
 

@@ -1,7 +1,7 @@
 """The vehicle's truth as kernel parameters, its hover trim and its control effectiveness (eq. 9).
 
 Motor commands u (0..command_max) map linearly to the commanded rotor speed; the effectiveness is the
-derivative of eq. (8) at hover with respect to u, in the paper's normalisation (accelerations, not forces).
+derivative of eq. (8) at hover with respect to u, in the paper's normalization (accelerations, not forces).
 """
 
 from __future__ import annotations
@@ -49,7 +49,7 @@ def hover_command(vehicle: VehicleConfig) -> float:
 
 
 def hover_effectiveness(vehicle: VehicleConfig, sample_time_s: float) -> Effectiveness:
-    """G1 and G2 of eq. (9) linearised at hover, in command units (truth, before any model error)."""
+    """G1 and G2 of eq. (9) linearized at hover, in command units (truth, before any model error)."""
     b, r, mot = vehicle.body, vehicle.rotors, vehicle.motors
     ixx, iyy, izz = b.inertia_kg_m2
     w_h = hover_speed_rad_s(vehicle)
@@ -66,7 +66,7 @@ def hover_effectiveness(vehicle: VehicleConfig, sample_time_s: float) -> Effecti
 
 
 def filter_zoh(omega_n_rad_s: float, zeta: float, sample_time_s: float) -> np.ndarray:
-    """H(s) of eq. (15) in states (y, y_dot), zero-order-hold discretised: [phi00 phi01 phi10 phi11 g0 g1]."""
+    """H(s) of eq. (15) in states (y, y_dot), zero-order-hold discretized: [phi00 phi01 phi10 phi11 g0 g1]."""
     wn = omega_n_rad_s
     A = np.array([[0.0, 1.0], [-wn * wn, -2 * zeta * wn]])
     B = np.array([[0.0], [wn * wn]])

@@ -1,9 +1,9 @@
-"""``indihinf synth``: from a design configuration (or a plant file) to verified, discretised controllers.
+"""``indihinf synth``: from a design configuration (or a plant file) to verified, discretized controllers.
 
 For each controller of the configuration the pipeline is the same: obtain the continuous controller
-(PD from its gains, full order by LMIs, structured ones by nonsmooth optimisation), re-verify it on the
-design plant with an independent norm routine (eq. 5 goals and the stacked gamma), residualise poles that
-no 500 Hz loop can run, discretise by Tustin and check the sampled loop.
+(PD from its gains, full order by LMIs, structured ones by nonsmooth optimization), re-verify it on the
+design plant with an independent norm routine (eq. 5 goals and the stacked gamma), residualize poles that
+no 500 Hz loop can run, discretize by Tustin and check the sampled loop.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from indihinf.synth.structured.structure import output_feedback_structure
 from indihinf.synth.structured.tune import StructuredResult, tune
 from indihinf.synth.tuning import tune_structured
 
-# the optimiser's and the recomputed gamma may differ by this much before we say so
+# the optimizer's and the recomputed gamma may differ by this much before we say so
 GAMMA_AGREEMENT_RTOL = 1e-2
 
 
@@ -69,7 +69,7 @@ class DesignResult:
 
 def _lmi_synthesis(plant: GeneralizedPlant, backoff: float):
     lmi = lmi_hinf_synthesis(plant, accept_rtol=backoff)
-    info = {"method": "LMI (Gahinet-Apkarian bounded-real lemma, linearising change of variables), "
+    info = {"method": "LMI (Gahinet-Apkarian bounded-real lemma, linearizing change of variables), "
                       "cvxpy + Clarabel",
             "gamma_min_lmi": lmi.gamma_min_lmi, "solve_time_s": lmi.solve_time_s, "backoff": backoff,
             "candidates": [c.summary() for c in lmi.candidates], "notes": list(lmi.notes)}
@@ -117,7 +117,7 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
     """Full-order controller that also flies at the configured rate.
 
     Near-optimal H-infinity controllers of the singular INDI problems differ mostly in their fast
-    dynamics, and several of them do not survive residualisation and Tustin at 500 Hz.  Among the
+    dynamics, and several of them do not survive residualization and Tustin at 500 Hz.  Among the
     verified LMI candidates within ``backoff`` of the best gamma, the one whose sampled loop is stable
     is preferred, then the smallest continuous gamma.
     """
@@ -149,7 +149,7 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
 
 
 def _synthesis_gamma(plant: GeneralizedPlant, model: LoopModel, K: Controller, analysis: ClosedLoopAnalysis) -> float:
-    """Stacked gamma on the plant the controller was synthesised on, recomputed."""
+    """Stacked gamma on the plant the controller was synthesized on, recomputed."""
     return analysis.gamma_stacked if plant is model.design else _stacked_gamma(plant, K)
 
 
@@ -165,17 +165,17 @@ def _riccati_for_sampling(model: LoopModel, config: DesignConfig, plant: General
 
 
 def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
-    """The reported gamma is always the recomputed one; say so when the optimiser's value differs."""
+    """The reported gamma is always the recomputed one; say so when the optimizer's value differs."""
     if not np.isfinite(gamma_recomputed):
-        raise DesignError("the synthesised controller does not stabilise the design plant when re-checked "
+        raise DesignError("the synthesized controller does not stabilize the design plant when re-checked "
                           "(closed-loop pole in the right half-plane); the LMI solution is not trustworthy")
     if gamma_recomputed > (1 + GAMMA_AGREEMENT_RTOL) * gamma_lmi:
-        return (f"recomputed gamma {gamma_recomputed:.6g} exceeds the optimiser's {gamma_lmi:.6g} by "
+        return (f"recomputed gamma {gamma_recomputed:.6g} exceeds the optimizer's {gamma_lmi:.6g} by "
                 f"{100 * (gamma_recomputed / gamma_lmi - 1):.2f} % (> {100 * GAMMA_AGREEMENT_RTOL:.0f} %): the "
                 "solver's point violates its own LMIs; the recomputed value is the one reported",)
     if gamma_recomputed < (1 - GAMMA_AGREEMENT_RTOL) * gamma_lmi:
         return (f"recomputed gamma {gamma_recomputed:.6g} is {100 * (1 - gamma_recomputed / gamma_lmi):.2f} % below "
-                f"the optimiser's {gamma_lmi:.6g} (an upper bound, loose at this solver point); the recomputed "
+                f"the optimizer's {gamma_lmi:.6g} (an upper bound, loose at this solver point); the recomputed "
                 "value is the one reported",)
     return ()
 
@@ -199,8 +199,8 @@ def _discretise(model: LoopModel, name: str, structure: str, K: Controller, anal
     Kd = Controller(A=d.A, B=d.B, C=d.C, D=d.D, inputs=K.inputs, outputs=K.outputs, dt=dt)
     check = discrete_check(model, Kd)
     if not check.stable:
-        warnings = warnings + (f"the Tustin-discretised controller at {config.discretization.rate_hz:g} Hz does "
-                               f"not stabilise the sampled loop (spectral radius {check.spectral_radius:.4f})",)
+        warnings = warnings + (f"the Tustin-discretized controller at {config.discretization.rate_hz:g} Hz does "
+                               f"not stabilize the sampled loop (spectral radius {check.spectral_radius:.4f})",)
     return DesignedController(name=name, structure=structure, continuous=K, analysis=analysis, discrete=Kd,
                               discrete_check=check, residualization=residual, synthesis=synthesis,
                               warnings=warnings)
@@ -223,7 +223,7 @@ def _structures(model: LoopModel, config: DesignConfig, inner: InnerLoop | None,
 
 def _structured_controller(model: LoopModel, config: DesignConfig, name: str,
                            spec: StructuredSpec) -> DesignedController:
-    """A structured controller of the config: tuned, recomputed, discretised like the others."""
+    """A structured controller of the config: tuned, recomputed, discretized like the others."""
     result = tune_structured(config, name, model.design, spec)
     K = result.controller
     analysis = analyse(model, K)
@@ -233,7 +233,7 @@ def _structured_controller(model: LoopModel, config: DesignConfig, name: str,
 
 def synthesize_config(config: DesignConfig, config_path: Path | None = None,
                       inner_synth: Path | None = None) -> DesignResult:
-    """All controllers of a design configuration, verified and discretised.
+    """All controllers of a design configuration, verified and discretized.
 
     Parameters
     ----------
@@ -262,7 +262,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None,
     pd_cfg = config.controllers.pd
     pd = cascaded_pd(pd_cfg.K_angle, pd_cfg.K_rate)
     pd_analysis = analyse(model, pd)
-    pd_warn = () if pd_analysis.stable else ("the PD does not stabilise the design plant",)
+    pd_warn = () if pd_analysis.stable else ("the PD does not stabilize the design plant",)
     designed["pd"] = _discretise(model, "pd", "pd", pd, pd_analysis, config,
                                  {"method": "fixed gains", "source": pd_cfg.source}, pd_warn)
 

@@ -3,7 +3,7 @@
 Follows
   P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H-infinity control",
   Int. J. Robust Nonlinear Control 4 (1994) 421-448 (the bounded-real-lemma LMIs in the pair (X, Y)
-  and the coupling [X I; I Y] >= 0), written with the linearising change of variables of
+  and the coupling [X I; I Y] >= 0), written with the linearizing change of variables of
   P. Gahinet, "Explicit controller formulas for LMI-based H-infinity synthesis", Automatica 32 (1996)
   1007-1014, and C. Scherer, P. Gahinet and M. Chilali, "Multiobjective output-feedback control via
   LMI optimization", IEEE TAC 42 (1997) 896-911 (section IV): the controller is carried by the
@@ -25,10 +25,10 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   project's cross-checked routine (AB13DD and Bruinsma-Steinbuch, ``indihinf.lti.norms``).
 * The projection (elimination) form with reconstruction from X_cl = [S N; N' I] was tried first: it
   finds gamma, but X_cl has a condition number of about 4e13 at the optimum and the reconstruction LMI
-  fails in Clarabel.  The change of variables needs only the factorisation M N' = I - X Y.
+  fails in Clarabel.  The change of variables needs only the factorization M N' = I - X Y.
 * Near the optimum I - X Y is close to singular (the controller order could drop) and M, N are
   ill-conditioned, giving huge or even unstable controller poles.  So besides the minimum-gamma point,
-  "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximising the margin of the
+  "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
   coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
   controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
   recomputed gamma, the one with the slowest fastest pole is returned.
@@ -69,7 +69,7 @@ DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
-# regularisation of the two H2 Riccati equations that choose the coordinates (relative to the data)
+# regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
 _LQG_REGULARISATION = 1e-6
 
 
@@ -154,7 +154,7 @@ def _check_stabilisable_detectable(A, B2, C2, tol):
                 raise DesignError(
                     f"the plant mode s = {s.real:.4g}{s.imag:+.4g}j ({kind}, "
                     f"frequency {abs(s.imag):.4g} rad/s, mostly state x[{j}]) cannot be "
-                    f"stabilised: no controller can move it: it is not {what}. "
+                    f"stabilized: no controller can move it: it is not {what}. "
                     f"Add an actuator/sensor that reaches this mode or remove it from the plant "
                     f"(e.g. make a weight stable)."
                 )
@@ -194,7 +194,7 @@ class LmiSize:
     memory_bytes : float
         Dense factor of that system (the PSD cones' scaling blocks fill it), in bytes.
     flops_per_solve : float
-        Factorisations of that system over a typical solve (``_ITERATIONS_PER_SOLVE`` x kkt^3 / 3).
+        Factorizations of that system over a typical solve (``_ITERATIONS_PER_SOLVE`` x kkt^3 / 3).
     """
 
     variables: int
@@ -331,7 +331,7 @@ class _ChangeOfVariablesLmi:
         return _solve(self._min_gamma, settings)
 
     def central(self, gamma_b: float, settings: dict) -> str:
-        """At level gamma_b (same bounds as the last min_gamma), maximise the coupling margin t."""
+        """At level gamma_b (same bounds as the last min_gamma), maximize the coupling margin t."""
         self.gamma_b.value = gamma_b
         return _solve(self._central, settings)
 
@@ -404,7 +404,7 @@ def _lqg_balancing(p: _Scaled):
     solutions Q and P: both are Lyapunov-like matrices of the same plant.  Where the plant's time scales are
     far apart (weights with poles at 1e-4 rad/s next to 50 rad/s filters, as in the position loop) TB01ID's
     diagonal balancing leaves X and Y spread over 14 decades and Clarabel stops with a numerical error on every
-    bound; in coordinates where P = Q = diag(S) the LMI solves.  The Riccati equations are regularised
+    bound; in coordinates where P = Q = diag(S) the LMI solves.  The Riccati equations are regularized
     (singular D12/D21, noise-free measurements) by a small multiple of the identity.
     """
     n = p.A.shape[0]
@@ -524,7 +524,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         A plant without disturbances, controls, performance outputs or measurements.
     DesignError
         A plant too large for the limits (before anything is built), an unstabilisable/undetectable plant,
-        infeasible LMIs, or no verified stabilising controller.
+        infeasible LMIs, or no verified stabilizing controller.
     """
     t_start = time.perf_counter()
     if not isinstance(plant, GeneralizedPlant):
@@ -538,7 +538,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     notes = [f"states balanced by TB01ID (scales {p.state_scales.min():.3g}..{p.state_scales.max():.3g}); "
              "u and y scaled to unit column/row norms"]
     if np.any(D22 != 0):
-        notes.append("D22 != 0: synthesised for D22 = 0, controller loop-shifted K = K0 (I + D22 K0)^-1")
+        notes.append("D22 != 0: synthesized for D22 = 0, controller loop-shifted K = K0 (I + D22 K0)^-1")
     singular = [what for what, M, full in (("D12", D12, D12.shape[1]), ("D21", D21, D21.shape[0]))
                 if np.linalg.matrix_rank(M) < full]
     if singular:
@@ -563,7 +563,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         return _ChangeOfVariablesLmi(q, margin)
 
     def attempt(lmi: _ChangeOfVariablesLmi, rho: float, rho_hat: float, label: str) -> _Attempt | None:
-        """Minimise gamma within the bounds, verify, add central points."""
+        """Minimize gamma within the bounds, verify, add central points."""
         status = lmi.min_gamma(rho, rho_hat, settings)
         statuses.append(f"{label}: {status}")
         # the problems are re-solved: after a failed solve the variables may still hold the previous point
@@ -586,7 +586,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         return _Attempt(gamma_min, solution, lmi.p)
 
     def bound_search(lmi: _ChangeOfVariablesLmi, factors, unit: float, prefix: str):
-        """Minimise gamma for growing bounds while they buy gamma; the best attempt and whether the solver
+        """Minimize gamma for growing bounds while they buy gamma; the best attempt and whether the solver
         failed numerically before any solve succeeded."""
         best: _Attempt | None = None
         for rho in factors:
@@ -608,7 +608,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
             T_h2, size = _lqg_balancing(p)
         except (np.linalg.LinAlgError, ValueError):
             notes.append("the solver failed numerically in the balanced coordinates, and the H2 Riccati "
-                         "equations that would choose better ones have no stabilising solution")
+                         "equations that would choose better ones have no stabilizing solution")
         else:
             notes.append(f"the solver failed numerically in the balanced coordinates: the LMI variables are "
                          f"taken in coordinates that balance the H2 Riccati solutions (size {size:.3g}), bounds "
@@ -635,16 +635,16 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     if not good:
         if statuses and all("infeasible" in s for s in statuses):
             raise DesignError("the H-infinity LMIs are infeasible for every variable bound tried "
-                              f"({'; '.join(statuses)}): no stabilising controller exists within them; "
+                              f"({'; '.join(statuses)}): no stabilizing controller exists within them; "
                               "check that every weight is stable and every unstable mode is seen by y")
-        raise DesignError("no LMI solver point gave a stabilising controller "
+        raise DesignError("no LMI solver point gave a stabilizing controller "
                           f"({'; '.join(statuses)}; {len(found)} candidate(s) unstable); "
                           "the problem is numerically too singular for the variable bounds tried")
     best_gamma = min(c.gamma for c in good)
     near = [c for c in good if c.gamma <= (1 + accept_rtol) * best_gamma]
     chosen = min(near, key=lambda c: c.fastest_pole_rad_s)
     gamma_min_lmi = min(c.gamma_lmi for c in found)
-    notes.append(f"{len(found)} solver points verified ({len(good)} stabilising); best recomputed gamma "
+    notes.append(f"{len(found)} solver points verified ({len(good)} stabilizing); best recomputed gamma "
                  f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
                  f"(gamma {chosen.gamma:.6g}, fastest controller pole {chosen.fastest_pole_rad_s:.3g} rad/s)")
     if chosen.gamma > chosen.gamma_lmi * (1 + 1e-6):
@@ -661,7 +661,7 @@ def _unscale(p: _Scaled, D22, AK, BK, CK, DK):
     CK = p.su[:, None] * CK
     DK = p.su[:, None] * DK * p.sy
     if np.any(D22 != 0):
-        # the synthesised K0 sees y - D22 u; closing that gives K = K0 (I + D22 K0)^-1
+        # the synthesized K0 sees y - D22 u; closing that gives K = K0 (I + D22 K0)^-1
         Z = np.linalg.inv(np.eye(D22.shape[1]) + DK @ D22)
         AK, BK, CK, DK = (AK - BK @ D22 @ Z @ CK, BK @ (np.eye(D22.shape[0]) - D22 @ Z @ DK),
                           Z @ CK, Z @ DK)

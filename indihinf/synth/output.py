@@ -41,7 +41,7 @@ def _structured_lines(name: str, dc) -> list[str]:
     cert = info["certificate"]
     ok = sum(1 for s in info["per_start"] if s["stable"])
     lines = [f"- `{name}` ({info['structure']}): gamma {info['gamma']:.6g} (max of the soft goals, recomputed); "
-             f"{info['starts']} starts (seed {info['seed']}, {ok} stabilising, best: start {info['best_start']}), "
+             f"{info['starts']} starts (seed {info['seed']}, {ok} stabilizing, best: start {info['best_start']}), "
              f"{info['iterations']} iterations in {info['time_s']:.2f} s on {info['workers']} worker(s); "
              f"certificate: min-norm subgradient {cert['min_norm_subgradient']:.2e} "
              f"(relative {cert['relative']:.1e}) over {cert['active_pieces']} active pieces"]
@@ -75,7 +75,7 @@ def summary_markdown(result: DesignResult) -> str:
         if dc.residualization:
             r = dc.residualization
             poles = ", ".join(f"{p.real:.3g}" for p in r.removed_poles)
-            lines.append(f"- `{name}`: residualised poles faster than {r.max_frequency_rad_s:.4g} rad/s ({poles}); "
+            lines.append(f"- `{name}`: residualized poles faster than {r.max_frequency_rad_s:.4g} rad/s ({poles}); "
                          f"stacked gamma {r.gamma_before:.5g} -> {r.gamma_after:.5g}.")
         if dc.discrete_check:
             d = dc.discrete_check

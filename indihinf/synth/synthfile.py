@@ -60,7 +60,7 @@ class SynthFile:
         name : str
             A key of ``controllers`` (``pd``, ``full``, a structured controller's name, ``K``).
         form : {"continuous", "discrete"}
-            Which realisation to return.
+            Which realization to return.
         where : str
             The setting that names the controller, for the error message.
 
@@ -70,7 +70,7 @@ class SynthFile:
         """
         data = self.entry(name, where).get(form)
         if not isinstance(data, dict):
-            raise InputError(f"{self.path}: controllers.{name} has no '{form}' realisation; rerun 'indihinf synth'")
+            raise InputError(f"{self.path}: controllers.{name} has no '{form}' realization; rerun 'indihinf synth'")
         try:
             return Controller.from_dict(data)
         except IndihinfError as exc:

@@ -2,7 +2,7 @@
 
 * body rates and specific force: ``sensor_combined`` (``gyro_rad``, ``accelerometer_m_s2``) or else
   ``vehicle_angular_velocity`` (``xyz``) with ``vehicle_acceleration`` (``xyz``); PX4's body frame is FRD;
-* motor commands: ``actuator_motors`` (``control[i]``, normalised 0..1; unused outputs are NaN) or else
+* motor commands: ``actuator_motors`` (``control[i]``, normalized 0..1; unused outputs are NaN) or else
   ``actuator_outputs`` (``output[i]``, PWM or DShot units; the outputs that move are the motors);
 * rotor speeds: ``esc_status`` (``esc[i].esc_rpm``, rpm), where logged.
 
@@ -99,7 +99,7 @@ def read_ulog(path: Path, *, min_rate_hz: float = 0.0) -> Channels:
         act = topics["actuator_motors"]
         u = _vector(act, "control", sum(1 for k in act.data if k.startswith("control[")), path, act.name)
         motors = [j for j in range(u.shape[1]) if np.isfinite(u[:, j]).any()]
-        unit, field = "actuator_motors control, normalised thrust 0..1", "control"
+        unit, field = "actuator_motors control, normalized thrust 0..1", "control"
     elif "actuator_outputs" in topics:
         act = topics["actuator_outputs"]
         u = _vector(act, "output", sum(1 for k in act.data if k.startswith("output[")), path, act.name)

@@ -1,7 +1,7 @@
-"""Structured (fixed-order, fixed-structure) H-infinity synthesis by nonsmooth optimisation.
+"""Structured (fixed-order, fixed-structure) H-infinity synthesis by nonsmooth optimization.
 
-blocks.py     tunable blocks and their parameterisations
-structure.py  blocks wired by signal name; the augmented plant the optimiser sees
+blocks.py     tunable blocks and their parameterizations
+structure.py  blocks wired by signal name; the augmented plant the optimizer sees
 peaks.py      H-infinity norm with its peak frequencies, certified by the Hamiltonian test
 problem.py    goals, closed loop and Clarke subgradients
 optimizer.py  the nonsmooth method (papers in its header)

@@ -2,9 +2,9 @@
 
     Omega_b(theta) = [[A_b, B_b], [C_b, D_b]]      (x_b' = A_b x_b + B_b in_b,  out_b = C_b x_b + D_b in_b)
 
-and gives d Omega_b / d theta, which the optimiser chains with the closed-loop subgradients.
+and gives d Omega_b / d theta, which the optimizer chains with the closed-loop subgradients.
 
-The parameterisations are chosen so that Omega_b is affine in theta wherever possible (static gain, first
+The parameterizations are chosen so that Omega_b is affine in theta wherever possible (static gain, first
 order, state space), so the Jacobian is a constant; only the PID's derivative filter is not.
 
 Pole constraints (``poles``):
@@ -12,7 +12,7 @@ Pole constraints (``poles``):
   half-plane (an integrator is allowed, an unstable controller pole is not);
 * ``any``: no constraint.
 For the first-order block the constraint is the bound a0 >= 0; for state-space blocks it is a hard
-constraint on the spectral abscissa of A_b, handled by the optimiser like a hard goal. A gain has no
+constraint on the spectral abscissa of A_b, handled by the optimizer like a hard goal. A gain has no
 poles, and the PID's (0 and -1/Tf, Tf > 0) always satisfy the constraint.
 """
 
@@ -91,7 +91,7 @@ class TunableBlock:
 
     @property
     def free(self) -> np.ndarray:
-        """Mask of the parameters the optimiser may move."""
+        """Mask of the parameters the optimizer may move."""
         return np.array([p not in self.fixed for p in self.parameter_names])
 
     @property
@@ -112,7 +112,7 @@ class TunableBlock:
         return self._admissible(theta)
 
     def _admissible(self, theta: np.ndarray) -> np.ndarray:
-        """``theta`` moved strictly inside the bounds (on a bound the optimiser's mapping has a zero
+        """``theta`` moved strictly inside the bounds (on a bound the optimizer's mapping has a zero
         derivative), fixed parameters restored."""
         width = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, np.inf)
         margin = 1e-2 * np.minimum(width, 1.0 + np.abs(theta))
@@ -164,9 +164,9 @@ class StaticGain(TunableBlock):
 
 
 class FirstOrder(TunableBlock):
-    """(b1 s + b0) / (s + a0), SISO, realised as A = -a0, B = 1, C = b0 - a0 b1, D = b1.
+    """(b1 s + b0) / (s + a0), SISO, realized as A = -a0, B = 1, C = b0 - a0 b1, D = b1.
 
-    The optimiser works on theta = (a0, c, b1) with c = b0 - a0 b1, in which Omega is affine; synth.json
+    The optimizer works on theta = (a0, c, b1) with c = b0 - a0 b1, in which Omega is affine; synth.json
     reports (b1, b0, a0). ``stable_or_integrating`` is the bound a0 >= 0; ``max_pole_rad_s`` bounds a0
     from above (a pole far beyond the sampling rate cannot be implemented, and without a bound a start
     can drift towards the static limit a0 -> infinity for hundreds of iterations).
@@ -227,7 +227,7 @@ class StateSpaceBlock(TunableBlock):
     no continuous similarity transformation maps the family into itself (rotations break the diagonal
     part, scalings the skew part), so the remaining redundancy is in B and C only; Omega is affine.
 
-    ``form="full"`` makes A a full matrix instead (HIFOO's parameterisation): redundant, but at full order
+    ``form="full"`` makes A a full matrix instead (HIFOO's parameterization): redundant, but at full order
     the extra freedom lets the search move between pole configurations the modal form separates.
     """
 
@@ -304,7 +304,7 @@ class StateSpaceBlock(TunableBlock):
 
     @classmethod
     def from_matrices(cls, name: str, A, B, C, D, *, poles: str = "stable_or_integrating") -> StateSpaceBlock:
-        """A start from any realisation with diagonalisable A, brought to the block's real modal form:
+        """A start from any realization with diagonalizable A, brought to the block's real modal form:
         complex pairs first (each [[s, w], [-w, s]]), then the real poles two by two on the diagonal."""
         A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (A, B, C, D))
         n = A.shape[0]
@@ -312,7 +312,7 @@ class StateSpaceBlock(TunableBlock):
         cols = [c for k in np.flatnonzero(lam.imag > 0) for c in (V[:, k].real, V[:, k].imag)]
         cols += [V[:, k].real for k in np.flatnonzero(lam.imag == 0)]
         if len(cols) != n:
-            raise InputError(f"block {name}: start realisation has an unpaired complex pole")
+            raise InputError(f"block {name}: start realization has an unpaired complex pole")
         T = np.column_stack(cols)
         Am = np.linalg.solve(T, A @ T)
         full = np.block([[Am, np.linalg.solve(T, B)], [C @ T, D]])
@@ -322,7 +322,7 @@ class StateSpaceBlock(TunableBlock):
 
 
 class PID(TunableBlock):
-    """Kp + Ki / s + Kd s / (Tf s + 1) (SISO), realised with an integrator and the derivative filter:
+    """Kp + Ki / s + Kd s / (Tf s + 1) (SISO), realized with an integrator and the derivative filter:
 
         A = diag(0, -1/Tf), B = [1, 1]^T, C = [Ki, -Kd/Tf^2], D = Kp + Kd/Tf.
     """

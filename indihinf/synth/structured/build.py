@@ -71,7 +71,7 @@ def from_config(cfg: StructuredConfig, plant: GeneralizedPlant, max_pole_rad_s: 
                 where: str = "controllers.structured", models: Sequence[GeneralizedPlant] = ()) -> StructuredSpec:
     """Blocks, wiring and goals of ``cfg`` on ``plant`` (a loop's design plant), and a one-line description.
 
-    ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualisation limit);
+    ``max_pole_rad_s`` bounds the first-order blocks' poles (the pipeline passes its residualization limit);
     ``where`` (e.g. ``controllers.structured.reduced``) prefixes every error message; ``models`` are the other
     plants of a multi-model design (``model_plants``), with the signals of ``plant``.
     """

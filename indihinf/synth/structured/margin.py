@@ -80,7 +80,7 @@ def disk_margin_goal(u: str, minimum: float, hard: bool, name: str = "disk_margi
     minimum : float
         The balanced disk margin wanted, alpha_min > 0.
     hard : bool
-        A hard goal (kept) or a soft one (minimised with the others).
+        A hard goal (kept) or a soft one (minimized with the others).
     name : str
         The goal's name.
     nominal_only : bool

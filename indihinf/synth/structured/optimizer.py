@@ -1,4 +1,4 @@
-"""Nonsmooth minimisation of the goals: the max of many smooth pieces (each active peak of each goal).
+"""Nonsmooth minimization of the goals: the max of many smooth pieces (each active peak of each goal).
 
 The method, and the papers it follows:
 
@@ -18,7 +18,7 @@ The method, and the papers it follows:
 * **Metric**: BFGS on the gradient of the QP's Lagrangian, as in Lewis & Overton, "Nonsmooth
   optimization via quasi-Newton methods", Math. Program. 141, 2013 (BFGS works on nonsmooth
   functions and is the engine of HIFOO, Burke, Henrion, Lewis & Overton 2006).
-* **Stabilisation phase** (HIFOO's): an unstable start first minimises the closed-loop spectral
+* **Stabilization phase** (HIFOO's): an unstable start first minimizes the closed-loop spectral
   abscissa with the same method (pieces: the rightmost eigenvalues, gradients from eigenvectors).
 * **Certificate**: at the end, the minimum-norm element of the convex hull of the gradients of all
   active pieces (an element of the Clarke subdifferential of the max at x; 0 at a stationary point)
@@ -38,7 +38,7 @@ from indihinf.synth.structured.problem import Evaluation, TuningProblem
 @dataclass(frozen=True)
 class OptimizerOptions:
     max_iter: int = 300                # iterations of the H-infinity phase
-    stabilize_iter: int = 200          # iterations of the stabilisation phase
+    stabilize_iter: int = 200          # iterations of the stabilization phase
     tol: float = 1e-7                  # stop when the model decrease is below tol * max(1, f)
     stall_iter: int = 20               # stop when f improved by less than stall_tol (relative) in this many
     stall_tol: float = 1e-6
@@ -71,7 +71,7 @@ class Certificate:
 
 @dataclass(frozen=True, kw_only=True)
 class LocalResult:
-    """The end of one local run: its point, the evaluation there (None when it did not stabilise), the soft
+    """The end of one local run: its point, the evaluation there (None when it did not stabilize), the soft
     maximum and hard violation reached, the work done and why it stopped."""
 
     x: np.ndarray
@@ -177,7 +177,7 @@ def _initial_metric(x: np.ndarray, grads: np.ndarray) -> np.ndarray:
 
 
 def stabilize(problem: TuningProblem, x: np.ndarray, options: OptimizerOptions):
-    """Minimise the closed-loop spectral abscissa until the loop is stable (decay included)."""
+    """Minimize the closed-loop spectral abscissa until the loop is stable (decay included)."""
     vals, grads, target = problem.abscissa_pieces(x)
     H = _initial_metric(x, grads)
     first, evals = True, 1
@@ -332,7 +332,7 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
 
 
 def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
-    """One local run from ``x0``: stabilise if needed, then descend on the progress function."""
+    """One local run from ``x0``: stabilize if needed, then descend on the progress function."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # wild trial points are rejected
         return _minimize(problem, x0, options)
 
@@ -417,5 +417,5 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
 
 def _unstabilised(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:
     return LocalResult(x=x, evaluation=None, stable=False, abscissa=abscissa, soft=np.inf, hard=np.inf, iterations=0,
-                       stabilize_iterations=stab_iters, evaluations=evals, status="not stabilised", certificate=None,
+                       stabilize_iterations=stab_iters, evaluations=evals, status="not stabilized", certificate=None,
                        time_s=time.perf_counter() - start)

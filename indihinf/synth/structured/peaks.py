@@ -1,5 +1,5 @@
 """The H-infinity norm of one goal channel with its peak frequencies, fast enough to run at every
-iterate of the optimiser.
+iterate of the optimizer.
 
 Method: a lower bound from the frequency response on a grid built from the closed-loop poles (every
 resonance is near |Im p| or |p|) plus the previous iterate's peaks, local maxima located to machine
@@ -10,7 +10,7 @@ the lower bound is within rtol of the norm. If it has some, their midpoints are 
 iteration continues, so the value returned is certified to ``rtol`` and never a grid artefact.
 
 Besides the global peak, ``ChannelPeaks.model_peaks`` returns the local peaks within ``active`` of it
-and every peak within 0.1 % (found by a second level set): the optimiser needs them (Apkarian & Noll's
+and every peak within 0.1 % (found by a second level set): the optimizer needs them (Apkarian & Noll's
 enlarged set of active frequencies) so that its model of the max function does not step onto a
 neighbouring peak.
 """
@@ -190,7 +190,7 @@ def _maximize(resp: _Response, lo: float, mid: float, hi: float, f_mid: float, i
 
 
 def _refine(resp: _Response, lo: float, mid: float, hi: float, f_mid: float, iters: int = 8) -> tuple[float, float]:
-    """Maximise sigma on [lo, hi] around ``mid`` by parabolic steps in log omega, kept inside the bracket
+    """Maximize sigma on [lo, hi] around ``mid`` by parabolic steps in log omega, kept inside the bracket
     (the fallback of ``_maximize`` where the slope does not change sign across the bracket)."""
     if lo <= 0:
         lo = mid * 1e-3 if mid > 0 else 0.0
@@ -262,11 +262,11 @@ def _peak_at(A, B, C, D, omega: float, resp: _Response | None = None) -> Peak:
 
 def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known: list[tuple[float, float]],
                 top_frequency: float) -> list[tuple[float, float]]:
-    """Frequencies where sigma is above ``level`` (just below the norm), for the optimiser's model.
+    """Frequencies where sigma is above ``level`` (just below the norm), for the optimizer's model.
 
     The crossings of M(level) bound the intervals where sigma > level; each is sampled finely (an
     interval can hold several humps with a shallow valley between them) and every local maximum is
-    located, because the coarse grid can miss one of several peaks the optimiser has equalised (missing
+    located, because the coarse grid can miss one of several peaks the optimizer has equalized (missing
     it by 1e-7 makes the goal jump between iterates and stalls the line search). Where sigma rises
     towards its value at infinite frequency, a shoulder that is no local maximum yet becomes the peak as
     soon as the D term is lowered; a few of the highest samples are returned as fixed-frequency pieces,
@@ -313,7 +313,7 @@ def modal_basis(A: np.ndarray, max_condition: float = 1e8):
 
 class ChannelPeaks:
     """The H-infinity norm of one channel (certified on construction) and, on demand, the peaks the
-    optimiser's model needs (``model_peaks``): a line search only needs the norm of its trial points.
+    optimizer's model needs (``model_peaks``): a line search only needs the norm of its trial points.
 
     ``poles`` are the eigenvalues of A (already computed by the caller), ``modal`` optionally the
     eigenvector basis of ``modal_basis``; ``warm`` are frequencies worth trying (the previous iterate's

@@ -13,7 +13,7 @@ For a peak of goal T_wz at omega with singular vectors (u, v), the derivative of
 where T_zv~ is the closed loop from a signal added to v~ to z and T_y~w the one from w to y~. The
 Jacobian of each block chains this to its parameters. Where the peak is simple this is the gradient;
 where several peaks (or goals) are active the subdifferential is the convex hull of these gradients,
-which is what the optimiser's model uses.
+which is what the optimizer's model uses.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ class GoalChannel:
 
 @dataclass(frozen=True)
 class Goal:
-    """||T_{inputs -> outputs}||_inf * scale as a goal: soft goals are minimised (their maximum), hard ones
+    """||T_{inputs -> outputs}||_inf * scale as a goal: soft goals are minimized (their maximum), hard ones
     kept <= 1.
 
     Parameters
@@ -52,7 +52,7 @@ class Goal:
     inputs : tuple of str
         Exogenous inputs of the channel, by name (the plant's ``w``).
     hard : bool
-        Keep <= 1 (True) or minimise with the other soft goals (False).
+        Keep <= 1 (True) or minimize with the other soft goals (False).
     scale : float
         Factor on the channel's norm (a margin goal's 1/alpha bound is a scale).
     channel : str
@@ -98,7 +98,7 @@ class Goal:
 @dataclass(frozen=True)
 class PieceModel:
     """The pieces of the max function at one point: each active peak of each goal and each block
-    constraint, with its value (a hard goal's minus 1) and gradient in the optimiser's coordinates."""
+    constraint, with its value (a hard goal's minus 1) and gradient in the optimizer's coordinates."""
 
     values: np.ndarray        # (pieces,)
     goal: np.ndarray          # (pieces,) index of the piece's goal, -1 for a block constraint
@@ -129,7 +129,7 @@ class LoopMatrices:
 
 @dataclass
 class Evaluation:
-    """Everything the optimiser needs at one parameter point x (see ``TuningProblem.evaluate``).
+    """Everything the optimizer needs at one parameter point x (see ``TuningProblem.evaluate``).
 
     Goal values are certified on construction; the model (every active peak of every goal and the block
     constraints, each a "piece" with its subgradient) is built on first use: a line search only needs the
@@ -190,7 +190,7 @@ class Evaluation:
 
     @property
     def piece_grads(self) -> np.ndarray:
-        """Gradient of each piece (rows), in the optimiser's coordinates x."""
+        """Gradient of each piece (rows), in the optimizer's coordinates x."""
         return self.model.grads
 
     @property
@@ -202,7 +202,7 @@ class Evaluation:
 class _Reparam:
     """theta = lo + x^2 on a lower bound, hi - x^2 on an upper-only one; only free parameters are in x.
     A parameter bounded on both sides keeps the lower mapping, and its upper bound is a hard constraint
-    piece of the optimiser (a sin mapping of a wide range such as [0, 3e4] rad/s has a vanishing
+    piece of the optimizer (a sin mapping of a wide range such as [0, 3e4] rad/s has a vanishing
     derivative near the ends and stalls the method)."""
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray, free: np.ndarray, theta0: np.ndarray):
@@ -463,7 +463,7 @@ class TuningProblem:
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
         """Real parts of the rightmost closed-loop poles (within ``active`` x scale) and their gradients:
-        the pieces of the stabilisation phase; and the abscissa ``evaluate`` needs for stability."""
+        the pieces of the stabilization phase; and the abscissa ``evaluate`` needs for stability."""
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         cl = self.closed_loop(self.omega(theta))
         A, Bv, Cy = cl.A, cl.Bv, cl.Cy
@@ -485,7 +485,7 @@ class TuningProblem:
             G_omega = np.real(np.outer((l.conj() @ Bv), (Cy @ r)) / scale)
             vals.append(float(lam[i].real))
             grads.append(self._chain(G_omega, theta, dtheta))
-        # the stabilisation phase aims a little beyond the threshold that evaluate() applies
+        # the stabilization phase aims a little beyond the threshold that evaluate() applies
         needed = -self.min_decay - 10 * stability_threshold(A)
         return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
 
@@ -533,7 +533,7 @@ class MultiModelProblem:
 
     The evaluations list the goals model after model (``offsets[m]`` is where model m's start); the block
     constraints depend on the parameters alone and are taken once. The interface is ``TuningProblem``'s (the
-    optimiser cannot tell).
+    optimizer cannot tell).
 
     Parameters
     ----------
@@ -602,7 +602,7 @@ class MultiModelProblem:
                           model_source=model)
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
-        """The rightmost poles of every model (the stabilisation phase stabilises them all)."""
+        """The rightmost poles of every model (the stabilization phase stabilizes them all)."""
         parts = [p.abscissa_pieces(x, active) for p in self.problems]
         return (np.concatenate([v for v, _, _ in parts]), np.vstack([g for _, g, _ in parts]),
                 min(t for _, _, t in parts))

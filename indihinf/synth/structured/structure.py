@@ -6,7 +6,7 @@ block names (a block's name is its output). The paper's cascade K(s) = K_Omega(s
 
     blocks:  K_mu <- "e",  K_Omega <- "K_mu - rate";   u:  nu <- "K_Omega"
 
-and the PD is the same wiring with static blocks. For optimisation the static wiring is absorbed into an
+and the PD is the same wiring with static blocks. For optimization the static wiring is absorbed into an
 augmented plant whose "controller" is blockdiag(blocks) (the form systune uses), so every structure is
 tuned by the same code.
 """
@@ -204,7 +204,7 @@ def _blockdiag(mats, rows=None, cols=None) -> np.ndarray:
 
 def output_feedback_structure(plant: GeneralizedPlant, order: int, form: str = "modal") -> ControllerStructure:
     """u = K(s) y with one block K of the given order (0: static output feedback), for plant files;
-    ``form`` is the state-space block's parameterisation of A (blocks.StateSpaceBlock)."""
+    ``form`` is the state-space block's parameterization of A (blocks.StateSpaceBlock)."""
     from indihinf.synth.structured.blocks import StateSpaceBlock, StaticGain
 
     if order < 0:

@@ -25,7 +25,7 @@ from indihinf.synth.structured.optimizer import Certificate, LocalResult, Optimi
 from indihinf.synth.structured.problem import Goal, MultiModelProblem, TuningProblem
 from indihinf.synth.structured.structure import ControllerStructure
 
-# optimiser's and recomputed goal values may differ by this much (relative) before the result says so
+# optimizer's and recomputed goal values may differ by this much (relative) before the result says so
 AGREEMENT_RTOL = 1e-4
 
 
@@ -34,7 +34,7 @@ class StartSummary:
     index: int
     kind: str                 # "given" or "random"
     stable: bool
-    soft: float               # max of the soft goals at the end of this start (optimiser's value)
+    soft: float               # max of the soft goals at the end of this start (optimizer's value)
     hard: float               # max hard violation (<= 0 feasible)
     iterations: int
     stabilize_iterations: int
@@ -141,7 +141,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     structure : ControllerStructure
         The tunable blocks and their wiring.
     goals : list of Goal
-        Soft goals (their maximum is minimised) and hard ones (each kept <= 1).
+        Soft goals (their maximum is minimized) and hard ones (each kept <= 1).
     starts, seed : int
         The given start(s) and ``starts`` minus those random ones drawn from ``seed``.
     initial : list of numpy.ndarray, optional
@@ -164,7 +164,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     t0 = time.perf_counter()
     if starts < 1:
         raise DesignError("structured synthesis needs at least one start")
-    # with hard goals only, their maximum is minimised (and must end <= 1): the optimiser needs an objective
+    # with hard goals only, their maximum is minimized (and must end <= 1): the optimizer needs an objective
     all_hard = all(g.hard for g in goals)
     tuned_goals = [replace(g, hard=False) for g in goals] if all_hard else goals
     plants = [plant, *models]
@@ -190,7 +190,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     if not best.stable:
         closest = min(results, key=lambda r: r.abscissa)
         raise DesignError(
-            f"no start of the structured synthesis stabilised the loop ({len(results)} starts, seed {seed}): the "
+            f"no start of the structured synthesis stabilized the loop ({len(results)} starts, seed {seed}): the "
             f"best closed-loop spectral abscissa reached was {closest.abscissa:+.4g} rad/s"
             + (f" (a decay of {min_decay:g} rad/s was required)" if min_decay else "")
             + "; the structure may be too restrictive for this plant (raise the order, free fixed parameters, "
@@ -224,7 +224,7 @@ def _verify(plants: list[GeneralizedPlant], K: Controller, goals: list[Goal], be
     + level-set cross-check); a goal's value is its worst over those models."""
     level = best.soft if np.isfinite(best.soft) else 0.0
     claimed = iter(best.evaluation.goal_values)
-    found: dict[str, list] = {g.name: [] for g in goals}   # (value, peak frequency, model, optimiser's value)
+    found: dict[str, list] = {g.name: [] for g in goals}   # (value, peak frequency, model, optimizer's value)
     for m, plant in enumerate(plants):
         cl = closed_loop_of(plant, K)
         for goal in _goals_of_model(goals, m):
@@ -233,15 +233,15 @@ def _verify(plants: list[GeneralizedPlant], K: Controller, goals: list[Goal], be
             norm = hinf_norm(cl.A, cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)])
             if not norm.stable:
                 where = "" if len(plants) == 1 else f" on model {m}"
-                raise DesignError("the tuned controller does not stabilise the plant when re-checked independently "
-                                  f"(goal {goal.name}{where}); the optimiser's point is not trustworthy")
+                raise DesignError("the tuned controller does not stabilize the plant when re-checked independently "
+                                  f"(goal {goal.name}{where}); the optimizer's point is not trustworthy")
             found[goal.name].append((norm.value, norm.peak_frequency, m, float(next(claimed))))
     out, notes = {}, []
     for goal in goals:
         value, peak, m, _ = max(found[goal.name])
-        optimiser = max(c for *_, c in found[goal.name])
-        if abs(value - optimiser) > AGREEMENT_RTOL * max(value, 1e-12):
-            notes.append(f"goal {goal.name}: optimiser value {optimiser:.6g}, recomputed {value:.6g}; the "
+        optimizer = max(c for *_, c in found[goal.name])
+        if abs(value - optimizer) > AGREEMENT_RTOL * max(value, 1e-12):
+            notes.append(f"goal {goal.name}: optimizer value {optimizer:.6g}, recomputed {value:.6g}; the "
                          "recomputed value is reported")
         active = (goal.hard and value >= 1 - 1e-3) or (not goal.hard and value >= level * (1 - 1e-3))
         out[goal.name] = GoalResult(value, peak, goal.hard, bool(active), goal.channel, m)
@@ -255,5 +255,5 @@ def _check_fixed_modes(problem: TuningProblem) -> None:
         if lam.real >= -1e-9 * max(1.0, abs(lam)):
             raise DesignError(f"plant pole {lam.real:+.4g}{lam.imag:+.4g}j is not reachable from the tuned blocks' "
                               "outputs or not seen by their inputs, so it stays in the closed loop and no "
-                              "controller of this structure stabilises it; if it is a weight's pole, move it into "
+                              "controller of this structure stabilizes it; if it is a weight's pole, move it into "
                               "the left half-plane, else change the structure's wiring")
