@@ -28,6 +28,8 @@ from indihinf.lti.norms import (
 )
 from indihinf.lti.plant import GeneralizedPlant
 
+from conftest import DATA
+
 BOTH = [hinf_norm, hinf_norm_bisection]
 
 
@@ -326,3 +328,19 @@ def test_one_stability_threshold_relative_to_the_balanced_norm():
     A = np.linalg.solve(T, np.array([[-1e-3, 1.0], [0.0, -1e8]]) @ T)
     assert stability_threshold(A) < 1e-5
     assert is_stable(A)
+
+
+def test_a_peak_just_above_the_feedthrough_is_found():
+    """A KS channel of a robust attitude design: |D| = 1.26644 and a hump of 1.38932 at 108 rad/s. Starting the
+    level-set iteration at |D| leaves the Hamiltonian nearly singular, and both it and AB13DD once returned |D|.
+    Reference: the largest gain on a 10,000-point log grid from 1e-3 to 1e6 rad/s (1.3893233), which the certified
+    norm may only exceed by the grid's resolution."""
+    data = np.load(DATA / "ks_channel_peak_above_d.npz")
+    A, B, C, D = (data[k] for k in "ABCD")
+    w = np.logspace(-3, 6, 10_000)
+    grid = max(abs((C @ np.linalg.solve(1j * x * np.eye(A.shape[0]) - A, B) + D)[0, 0]) for x in w)
+    assert abs(D[0, 0]) == pytest.approx(1.26644, abs=1e-5)
+    for norm in (hinf_norm(A, B, C, D), hinf_norm_bisection(A, B, C, D)):
+        assert grid * (1 - 1e-9) <= norm.value <= grid * (1 + 1e-4)
+        assert norm.value == pytest.approx(1.3893233, rel=1e-6)
+        assert norm.peak_frequency == pytest.approx(108.08, rel=1e-3)

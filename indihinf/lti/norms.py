@@ -406,11 +406,19 @@ def hinf_norm_bisection(
         return HinfNorm(float("inf"), float("nan"), False)
 
     # Initial lower bound (Bruinsma & Steinbuch, step 1): gain at DC, at
-    # infinity (sigma_max(D)) and at every pole modulus.  Using all pole
-    # moduli rather than a single one is cheap for n <= ~30 and covers
-    # widely separated time scales.
+    # infinity (sigma_max(D)), at every pole modulus and imaginary part, and on
+    # a log grid over the poles' range.  The grid matters: when the bound
+    # starts at sigma_max(D) while the true peak lies above it, the Hamiltonian
+    # at gamma just above sigma_max(D) is nearly singular (gamma^2 - D'D ~ 0)
+    # and its imaginary eigenvalues are lost (seen here: a KS channel with
+    # |D| = 1.2664 whose peak 1.3893 at 108 rad/s both this iteration and
+    # AB13DD missed).  A start on the peak's hump keeps the test well posed.
     poles = np.linalg.eigvals(A)
-    candidates = [0.0] + sorted({float(abs(lam)) for lam in poles if abs(lam) > 0})
+    moduli = sorted({float(abs(lam)) for lam in poles if abs(lam) > 0}
+                    | {float(abs(lam.imag)) for lam in poles if abs(lam.imag) > 0})
+    grid = (np.logspace(np.log10(moduli[0]) - 1, np.log10(moduli[-1]) + 1,
+                        int(20 * (np.log10(moduli[-1] / moduli[0]) + 2)) + 1).tolist() if moduli else [])
+    candidates = [0.0] + moduli + grid
     gamma_lb = float(np.linalg.norm(D, 2))
     w_peak = float("inf")
     for w in candidates:
