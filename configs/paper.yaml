@@ -13,7 +13,9 @@ designs:
   simulation/position:                                             # Table II
     config: position.yaml
     inner_loop: simulation/attitude
-    override: {plant: {inner_loop: {controller: reduced}}}
+    # reduced_robust of position.yaml is designed around the PD attitude loop (its box includes motors twice as
+    # slow, where the reduced attitude loop inside is itself unstable): it is designed in the PD-inside stage
+    override: {plant: {inner_loop: {controller: reduced}}, controllers: {structured: {reduced_robust: {enabled: false}}}}
   # the same templates around the PD attitude loop (G(s) order 9): shown for comparison, not flown
   simulation/position-pd-inner: {config: position.yaml, inner_loop: simulation/attitude}
   # Sec. V: designed after the identification, with its tau_m (Table III)
