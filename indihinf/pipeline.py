@@ -241,8 +241,10 @@ def _sweep_stage(name: str, stage: SweepStage, path: Path, out: Path, designs: d
         dump = {k: v for k, v in canonical_dump(cfg).items() if k not in ("synth", "scenario")}
         return {**flight_inputs(), "sweep": content_key(dump)}
 
-    def work() -> None:
-        write_sweep_outputs(run_sweep(cfg, sweep_path, folder), folder)
+    def work(into: Path) -> None:
+        # the chunks stay in the stage's own folder (not the scratch one), so an interrupted run resumes; the
+        # results are written into the scratch folder that replaces it
+        write_sweep_outputs(run_sweep(cfg, sweep_path, folder), into)
 
     return Stage(f"sweep:{name}", folder, f"{cfg.samples} samples x {', '.join(list(scenario.controllers))}", inputs,
                  work, {"seed": cfg.seed})

@@ -365,7 +365,7 @@ def test_pipeline_stage_reuses_chunks_by_content_and_the_report_reads_it(small_s
                          tmp_path / "run", {"simulation/attitude": design})
     assert stage.folder == tmp_path / "run" / "sweeps" / "small" and stage.detail == "24 samples x pd, full, reduced"
     shutil.copytree(reference / "chunks", stage.folder / "chunks")   # the key ignores paths: nothing is flown
-    stage.work()
+    stage.work(stage.folder)   # the pipeline passes a scratch folder; the results go where it says
     doc, ref = (json.loads((d / "sweep.json").read_text()) for d in (stage.folder, reference))
     assert doc["key"] == ref["key"] and doc["controllers"] == ref["controllers"]
     section = _sweep_section(tmp_path / "run", "small")
