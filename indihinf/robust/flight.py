@@ -82,7 +82,7 @@ def fly_at_point(scenario: Path, synth: Path, controller: str, point: dict[str, 
         flown = cfg.model_copy(update={"vehicle": str(slow), "controllers": [controller],
                                        "synth": cfg.synth.model_copy(update={"attitude": str(Path(synth).resolve())}),
                                        "indi": cfg.indi.model_copy(update={"model": model})})
-        batch, _, _ = build_batch(flown, scenario)
+        batch = build_batch(flown, scenario).batch
         met, rec = fly(batch)
     names = [c for c, _ in CHANNELS]
     t, phi = rec[0][:, names.index("t")], rec[0][:, names.index("phi")]
