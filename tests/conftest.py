@@ -111,3 +111,13 @@ def scenario(tmp_path, synth_dirs):
         return path
 
     return _make
+
+
+# a test that needs a whole design or a pipeline run is slow by definition (``make test-fast`` leaves it out)
+EXPENSIVE_FIXTURES = {"attitude_synth_dir", "position_synth_dir", "experimental_synth_dirs", "quick_run", "flown", "synth_dirs"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        if EXPENSIVE_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

@@ -4,6 +4,7 @@ report), no import circle, the library never imports the CLI, and the public sur
 from __future__ import annotations
 
 import ast
+import functools
 import inspect
 import re
 import subprocess
@@ -22,6 +23,7 @@ def _module_name(path: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
+@functools.cache
 def _imports() -> dict[str, set[str]]:
     """Module -> the indihinf modules it imports anywhere (module level and inside functions: a lazy import is
     a dependency all the same)."""

@@ -107,6 +107,7 @@ def test_scaling_the_commands_scales_G12_inversely(scale, tmp_path_factory):
     assert np.allclose(b.fit_percent, a.fit_percent, atol=1e-3)
 
 
+@pytest.mark.slow
 def test_measured_rotor_speeds_replace_the_actuator_model(tmp_path):
     """With rpm1..rpm4 (here 0.1047 x the command-unit rotor state + 50, noisy), tau_m comes from the rotor
     speeds against the commands, and G12 is per rpm unit."""
@@ -216,6 +217,7 @@ def flight_log(synth_dirs, tmp_path_factory):
     return tmp / "log.csv", np.array(model["G12_truth"]), model["tau_m_truth_s"], tmp
 
 
+@pytest.mark.slow
 def test_round_trip_through_the_simulator_recovers_tau_m_and_G12(flight_log, tmp_path):
     """Acceptance: within 5 %, closed loop, realistic noise. Measured: tau_m -0.13 %, G12 0.13 % (rows p, q, r
     within 0.4 %; the a_z row 6 %, where unmodelled thrust nonlinearity of the manoeuvres dominates)."""
@@ -238,6 +240,7 @@ def test_round_trip_through_the_simulator_recovers_tau_m_and_G12(flight_log, tmp
     assert (out / "fit.png").stat().st_size > 10_000 and (out / "residual_spectrum.png").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_identified_file_feeds_synth_and_simulate(flight_log, tmp_path):
     """log -> identify -> a design config and a scenario referencing identified.yaml."""
     log, G12, tau, tmp = flight_log
@@ -270,6 +273,7 @@ def test_identified_file_feeds_synth_and_simulate(flight_log, tmp_path):
     assert np.allclose(model["G12"], ident["G12"], rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_hover_only_log_is_flagged_as_poorly_excited(synth_dirs, tmp_path):
     doc = resolved_scenario("identification-flight", synth_dirs)
     doc.update(duration_s=12.0, reference={})
@@ -331,6 +335,7 @@ def test_a_non_number_names_row_and_column(tmp_path):
     assert "row 11, column 'q': 'abc' is not a number" in msg
 
 
+@pytest.mark.slow
 def test_nan_rows_are_located_and_can_be_dropped(tmp_path):
     header, rows = _table()
     rows[100, 5] = np.nan
@@ -454,6 +459,7 @@ def test_shipped_identify_config_is_the_default():
     assert load_identify_config(None) == DEFAULT
 
 
+@pytest.mark.slow
 def test_files_written_are_complete(tmp_path):
     gen = generate(duration_s=6.0, seed=8)
     out = tmp_path / "out"

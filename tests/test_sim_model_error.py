@@ -58,6 +58,7 @@ def test_every_model_error_setting_changes_the_flight(scenario, tmp_path, settin
     # (and flown: run_scenario raises on a divergence and on a broken hover trim)
 
 
+@pytest.mark.slow
 def test_mass_scale_reaches_the_thrust_effectiveness(scenario):
     """Where the believed mass enters: the a_z row of G12 (thrust per command over the mass) and eq. (18);
     the rotational rows are unchanged."""

@@ -92,6 +92,7 @@ def test_small_roll_step_matches_the_linear_closed_loop(scenario, attitude_synth
     assert np.abs(phi[~after]).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_same_seed_same_flight_and_batch_size_does_not_matter(scenario):
     from indihinf.config import load_scenario_config
     from indihinf.sim.scenario import build_batch, fly
@@ -137,6 +138,7 @@ def test_saturation_is_measured_and_survived(scenario):
     assert 314.16 <= m["rotor_speed_min_rad_s"] < 500 and m["rotor_speed_max_rad_s"] <= 1256.6
 
 
+@pytest.mark.slow
 def test_nonzero_initial_attitude_and_heading_near_pi(scenario):
     """A scenario may start banked; a heading of pi flies like a heading of 0 (the filtered yaw is unwrapped):
     without sensor noise, the same wind gives the same peak deviation to 5 %."""

@@ -97,6 +97,7 @@ def test_goal_subgradients_match_finite_differences(attitude_plant, inner):
                 (problem.goals[k].name, ev.goal_grads[k], fd)
 
 
+@pytest.mark.slow
 def test_mimo_state_space_subgradient_matches_finite_differences():
     plant = load_plant_file(DATA / "compleib" / "AC8.npz")  # 5 measurements, MIMO T_wz (10 x 2)
     structure = output_feedback_structure(plant, 2)
@@ -212,6 +213,7 @@ def test_a_channel_that_is_identically_zero_has_norm_zero():
     assert ev.stable and ev.goal_values[0] == 0.0
 
 
+@pytest.mark.slow
 def test_same_seed_same_controller_on_one_or_two_cores():
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")
     structure = output_feedback_structure(plant, 1)
@@ -225,6 +227,7 @@ def test_same_seed_same_controller_on_one_or_two_cores():
     assert not np.allclose(other[1], start_points(structure, problem, 4, seed=3)[0][1])
 
 
+@pytest.mark.slow
 def test_hard_goal_is_met_and_soft_goals_minimised(attitude_plant):
     """pd_tuned of attitude.yaml: |KS| <= Wu hard; the soft maximum is then lower than the PD's 1.057."""
     structure = ControllerStructure(
@@ -288,6 +291,7 @@ def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new,
     assert "controllers.structured.reduced" in result.output
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["AC4", "HE1", "AC7", "NN2", "REA2"])
 def test_static_output_feedback_matches_hifoo(name):
     """gamma within 5 % of HIFOO 3.5 (index.json), a stabilizing K, recomputed independently."""
@@ -301,6 +305,7 @@ def test_static_output_feedback_matches_hifoo(name):
     assert result.gamma <= 1.05 * INDEX[name]["hifoo_static_gamma"]
 
 
+@pytest.mark.slow
 def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
     """AC4 (D12, D21 full rank: the optimum is attained by a finite controller): within 1 %."""
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")
@@ -311,6 +316,7 @@ def test_full_order_structured_reaches_the_lmi_gamma_on_a_regular_plant():
     assert result.gamma <= 1.01 * lmi.gamma
 
 
+@pytest.mark.slow
 def test_parameter_bounds_are_respected(write_config, tmp_path):
     """controllers.structured.<name>.blocks.<block>.bounds: the tuned K_Omega pole stays in [5, 50] rad/s and
     the outer high-frequency gain b1 below 8 (the unbounded design has a0 ~ 0 and b1 ~ 10)."""

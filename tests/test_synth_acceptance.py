@@ -226,6 +226,7 @@ def _position_model(tmp_path, inner_controller: str):
     return loop_model(load_design_config(path), path)
 
 
+@pytest.mark.slow
 def test_position_config_can_close_the_reduced_attitude_design_inside(tmp_path):
     """plant.inner_loop.controller: reduced without a synth.json designs the attitude config's structured
     controller (seeded) on the fly: G(s) of the guidance loop then has order 11 (paper Sec. IV-B: the
