@@ -114,7 +114,8 @@ def scenario(tmp_path, synth_dirs):
 
 
 # a test that needs a whole design or a pipeline run is slow by definition (``make test-fast`` leaves it out)
-EXPENSIVE_FIXTURES = {"attitude_synth_dir", "position_synth_dir", "experimental_synth_dirs", "quick_run", "flown", "synth_dirs"}
+EXPENSIVE_FIXTURES = {"attitude_synth_dir", "position_synth_dir", "experimental_synth_dirs", "quick_run", "flown",
+                      "synth_dirs"}
 
 
 def pytest_collection_modifyitems(items):
