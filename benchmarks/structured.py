@@ -171,7 +171,7 @@ def main() -> None:
         "geomean_ratio": float(np.exp(np.mean(np.log(ratios)))) if ratios else None,
         "worst_ratio": max(ratios) if ratios else None,
         "worse_than_1.05": [n for n, e in sof.items() if e.get("ratio", 0) > 1.05],
-        "hifoo_stabilised_we_did_not": missed,
+        "hifoo_stabilized_we_did_not": missed,
         "median_time_ratio_over_hifoo": statistics.median(time_ratios) if time_ratios else None,
         "total_time_s": sum(e["time_s"] for e in sof.values()),
         "hifoo_total_time_s": sum(e["hifoo_time_s"] or 0 for e in sof.values()),

@@ -17,7 +17,7 @@ class InputError(IndihinfError, ValueError):
 
 
 class DesignError(IndihinfError):
-    """A well-formed design that cannot be carried out: infeasible, unstabilisable, solver failure (exit 3)."""
+    """A well-formed design that cannot be carried out: infeasible, unstabilizable, solver failure (exit 3)."""
 
     exit_code = 3
 

@@ -64,7 +64,7 @@ def test_corrupt_plant_file(tmp_path):
                           "cannot read plant file")
 
 
-def test_unstabilisable_plant_exit_3_names_the_mode(tmp_path):
+def test_unstabilizable_plant_exit_3_names_the_mode(tmp_path):
     # an unstable mode at s = +1 that u cannot reach: no controller exists
     A = np.diag([1.0, -2.0])
     mats = dict(A=A, B1=np.ones((2, 1)), B2=np.array([[0.0], [1.0]]), C1=np.array([[1.0, 1.0], [0, 0]]),

@@ -245,7 +245,7 @@ def test_pid_structure_refused(hand, tmp_path):
         export_controller(path, "reduced", "paparazzi")
 
 
-def test_rate_hz_rediscretises_from_the_continuous_blocks(hand, tmp_path):
+def test_rate_hz_rediscretizes_from_the_continuous_blocks(hand, tmp_path):
     """At 512 Hz the blocks are Tustin at 512 Hz: their cascade equals Tustin of the whole continuous controller."""
     from indihinf.lti.discretize import tustin
 

@@ -53,7 +53,7 @@ def test_lmi_needs_a_generalized_plant():
         lmi_hinf_synthesis(attitude_plant().matrices())
 
 
-def test_design_error_unstabilisable():
+def test_design_error_unstabilizable():
     A = np.diag([1.0, -1.0]); B1 = np.eye(2); B2 = np.array([[0.0], [1.0]])
     C1 = np.eye(2); C2 = np.eye(2); D11 = np.zeros((2, 2)); D12 = np.array([[0.0], [1.0]])
     D21 = np.eye(2)

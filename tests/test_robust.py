@@ -16,7 +16,7 @@ from indihinf.robust.closedloop import UncertainClosedLoop
 from indihinf.robust.margins import margins
 from indihinf.robust.mu import Block, MuUpperBound, lower_bound
 from indihinf.robust.stability import certified_scaling, frequency_grid, mu_sweep
-from indihinf.robust.worstcase import SPECTRAL, destabilising_point, worst_case_goals
+from indihinf.robust.worstcase import SPECTRAL, destabilizing_point, worst_case_goals
 
 from conftest import CONFIGS, DATA
 
@@ -77,10 +77,10 @@ def test_input_margins_are_the_synth_json_numbers():
     assert all(m.closed_loop_stable and m.disk_margin > 0 for g in got.values() for m in g.outputs.values())
 
 
-def test_reduced_has_a_destabilising_point_inside_the_box():
+def test_reduced_has_a_destabilizing_point_inside_the_box():
     config, box = attitude()
     loop = UncertainClosedLoop(config, box, controllers()["reduced"])
-    found = destabilising_point(loop, box, random_rays=4)
+    found = destabilizing_point(loop, box, random_rays=4)
     assert found.scaling < 1
     p = found.point
     assert 0.7 <= p["effectiveness_scale"] <= 1.3 and 1.0 <= p["tau_m_ratio"] <= 2.0
@@ -110,7 +110,7 @@ def test_mu_upper_bound_is_never_below_the_worst_case_found():
     config, box = attitude()
     K = controllers()["reduced"]
     loop = UncertainClosedLoop(config, box, K)
-    found = destabilising_point(loop, box, random_rays=8)
+    found = destabilizing_point(loop, box, random_rays=8)
     # the destabilizing point, in the LFT's normalized coordinates, makes I - M(j w0) Delta singular at its
     # crossing frequency: mu(M(j w0)) >= 1 / max |delta|
     deltas = []

@@ -127,7 +127,7 @@ def test_abscissa_subgradient_matches_finite_differences(attitude_plant):
     assert np.allclose(grads[k], fd, rtol=1e-4, atol=1e-7)
 
 
-def test_gamma_does_not_depend_on_the_blocks_realisation(attitude_plant):
+def test_gamma_does_not_depend_on_the_blocks_realization(attitude_plant):
     """The tuned 2nd-order attitude controller entered as one state-space block, from similarity-transformed
     realizations in the full parameterization (A as given) and in the modal one (brought to 2x2 real modal
     form): every goal value equals the tuned ones to 1e-9."""
@@ -228,7 +228,7 @@ def test_same_seed_same_controller_on_one_or_two_cores():
 
 
 @pytest.mark.slow
-def test_hard_goal_is_met_and_soft_goals_minimised(attitude_plant):
+def test_hard_goal_is_met_and_soft_goals_minimized(attitude_plant):
     """pd_tuned of attitude.yaml: |KS| <= Wu hard; the soft maximum is then lower than the PD's 1.057."""
     structure = ControllerStructure(
         (StateSpaceBlock("K", 1, 2, 1),), {"K": "y"}, {"nu": "K"}, attitude_plant.y)
@@ -246,7 +246,7 @@ def _plant(A, B2, C2, nz=1):
                             D22=np.zeros((C2.shape[0], 1)))
 
 
-def test_static_feedback_cannot_stabilise_a_double_integrator_measured_in_position(tmp_path):
+def test_static_feedback_cannot_stabilize_a_double_integrator_measured_in_position(tmp_path):
     """u = k x1 on x1'' = u gives s^2 - k: never asymptotically stable; every start must fail, exit 3."""
     P = _plant(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
     path = tmp_path / "dint.npz"

@@ -143,7 +143,7 @@ def test_position_reduced_beats_the_pd_on_disturbances_at_low_frequency(position
     assert red["discrete_check"]["stable"] and all(p[0] <= 0 for p in red["controller_poles"])
 
 
-def test_position_synthesises_with_the_attitude_loop_inside(position):
+def test_position_synthesizes_with_the_attitude_loop_inside(position):
     data = position
     assert data["design_plant_order"] == 9
     assert data["inner_controller"] == "pd"

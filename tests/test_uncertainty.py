@@ -118,7 +118,7 @@ def test_mismatch_transfer_is_k_At_over_one_minus_H_Am_plus_k_H_At():
     assert abs(got - expected) < 1e-9 * abs(expected)
 
 
-def _destabilising_tau_ratio(config, K) -> float:
+def _destabilizing_tau_ratio(config, K) -> float:
     def stable(r):
         cl = close_loop(mismatch_loop_model(config, Mismatch(tau_m_ratio=r)).analysis, K)
         return np.linalg.eigvals(cl.A).real.max() < 0
@@ -130,10 +130,10 @@ def _destabilising_tau_ratio(config, K) -> float:
 
 
 @pytest.mark.slow
-def test_slow_motors_destabilise_reduced_first():
+def test_slow_motors_destabilize_reduced_first():
     # a linear INDI-with-mismatch model and an independent 500 Hz loop found 1.68 (reduced), 2.3 (pd), 4.3 (full)
     config = load_design_config(CONFIGS / "attitude.yaml")
-    ratios = {name: _destabilising_tau_ratio(config, K) for name, K in controllers().items()}
+    ratios = {name: _destabilizing_tau_ratio(config, K) for name, K in controllers().items()}
     assert ratios["reduced"] == pytest.approx(1.68, abs=0.01)
     assert ratios["pd"] == pytest.approx(2.3, abs=0.05)
     assert ratios["full"] == pytest.approx(4.3, abs=0.05)

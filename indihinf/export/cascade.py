@@ -248,7 +248,7 @@ def _check_against(from_blocks: Controller, stored: Controller, where: str, name
                          f"(relative mismatch {err:.2e}); rerun 'indihinf synth'")
 
 
-def discretise_block(block: ScalarBlock, dt: float) -> ScalarBlock:
+def discretize_block(block: ScalarBlock, dt: float) -> ScalarBlock:
     """Tustin of one block (a static block passes through)."""
     if not block.order:
         return ScalarBlock(block.name, 0.0, 0.0, 0.0, block.D, 0, dt)
@@ -292,7 +292,7 @@ def firmware_cascade(cascade: Cascade, rate_hz: float, error_scale: float,
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise InputError(f"--rate-hz must be positive, got {rate_hz}")
     dt = 1.0 / rate_hz
-    inner = realize(discretise_block(cascade.inner, dt))
-    outer_d = discretise_block(cascade.outer, dt).with_input_gain(error_scale)
+    inner = realize(discretize_block(cascade.inner, dt))
+    outer_d = discretize_block(cascade.outer, dt).with_input_gain(error_scale)
     outer = realize(outer_d, inner.B if match_outer_to_inner and inner.B else None)
     return FirmwareCascade(outer=outer, inner=inner, error_scale=error_scale, dt=dt)

@@ -6,7 +6,7 @@ For each controller, on the loop of the design config and over its ``uncertainty
 * the worst case of each goal of eq. (5) over the box (``robust.worstcase.worst_case_goals``);
 * the robust stability margin, the largest scaling of the box about the nominal point with every point stable,
   bracketed by the scaling the mu upper bound certifies (``robust.stability``) and that of the destabilizing point
-  found (``robust.worstcase.destabilising_point``);
+  found (``robust.worstcase.destabilizing_point``);
 * mu bounds of the box itself, frequency by frequency, and |S_di| at the worst point of the box.
 """
 
@@ -31,7 +31,7 @@ from indihinf.robust.closedloop import UncertainClosedLoop
 from indihinf.robust.flight import FlightCheck, fly_at_point
 from indihinf.robust.margins import LoopMargins, margins
 from indihinf.robust.stability import MuSweep, certified_scaling, frequency_grid, mu_sweep
-from indihinf.robust.worstcase import (SPECTRAL, DestabilisingPoint, WorstCase, destabilising_point,
+from indihinf.robust.worstcase import (SPECTRAL, DestabilizingPoint, WorstCase, destabilizing_point,
                                        worst_case_goals)
 
 
@@ -72,7 +72,7 @@ class ControllerRobustness:
     name: str
     margins: LoopMargins
     worst_case: dict[str, WorstCase]
-    destabilizing: DestabilisingPoint
+    destabilizing: DestabilizingPoint
     certified_scaling: float
     mu: MuSweep
     S_di_omega_rad_s: np.ndarray
@@ -97,7 +97,7 @@ class ControllerRobustness:
                 "lower_from": "mixed mu upper bound (D-G scalings, LMIs) on the frequency grid",
                 "upper_from": "destabilizing point found (rays from the nominal point)",
                 "robustly_stable_over_box": self.robustly_stable,
-                "destabilising_point": self.destabilizing.to_dict(),
+                "destabilizing_point": self.destabilizing.to_dict(),
             },
             "mu": self.mu.to_dict(),
             "flights": [f.to_dict() for f in self.flights],
@@ -151,7 +151,7 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     """The robust analysis of controller ``K`` (see the module docstring)."""
     loop = UncertainClosedLoop(config, box, K, inner)
     worst = worst_case_goals(loop, box, random_starts=options.random_starts)
-    destab = destabilising_point(loop, box, random_rays=options.random_rays)
+    destab = destabilizing_point(loop, box, random_rays=options.random_rays)
     omega = frequency_grid(config, options.points_per_decade, (destab.crossing_frequency_rad_s,
                                                                worst[SPECTRAL].peak_frequency_rad_s))
     cert = certified_scaling(config, box, K, omega, destab.scaling, inner)

@@ -4,7 +4,7 @@
   point and seeded random points are evaluated, and the best few starts of each goal are refined by a bounded
   derivative-free local search (Nelder-Mead, the goals being nonsmooth in the parameters). An unstable point makes
   the goal infinite: it is reported with that point.
-* ``destabilising_point``: the smallest scaling of the box about the nominal point that holds an unstable point
+* ``destabilizing_point``: the smallest scaling of the box about the nominal point that holds an unstable point
   (the upper bound of ``robstab``'s stability margin), by bisection along rays from the nominal point to the box's
   vertices and to seeded random points of its boundary.
 """
@@ -110,7 +110,7 @@ def worst_case_goals(loop: UncertainClosedLoop, box: UncertaintyBox, random_star
 
 
 @dataclass(frozen=True)
-class DestabilisingPoint:
+class DestabilizingPoint:
     """The least scaling of the box about the nominal point found to hold an unstable point (``inf``: none up to
     ``max_scaling``), the point and the frequency of its poles on the imaginary axis."""
 
@@ -129,12 +129,12 @@ def _ray_point(box: UncertaintyBox, target: dict[str, float], t: float) -> dict[
     return {k: float(nominal[k] + t * (target[k] - nominal[k])) for k in box.names}
 
 
-def destabilising_point(loop: UncertainClosedLoop, box: UncertaintyBox, random_rays: int = 24,
-                        max_scaling: float = 8.0, steps: int = 40, bisections: int = 30) -> DestabilisingPoint:
+def destabilizing_point(loop: UncertainClosedLoop, box: UncertaintyBox, random_rays: int = 24,
+                        max_scaling: float = 8.0, steps: int = 40, bisections: int = 30) -> DestabilizingPoint:
     """Smallest t such that nominal + t (v - nominal) is unstable, v over the vertices of ``box`` and random
     points of its boundary (every such ray point lies on the boundary of the box scaled by t)."""
     if not box.parameters:
-        return DestabilisingPoint(math.inf, None, math.nan, 0)
+        return DestabilizingPoint(math.inf, None, math.nan, 0)
     rng = np.random.default_rng(box.seed + 1)
     targets = box.vertices()
     for p in box.sample(random_rays, rng):
@@ -164,7 +164,7 @@ def destabilising_point(loop: UncertainClosedLoop, box: UncertaintyBox, random_r
         if hi < best_t:
             best_t, best_point = hi, _ray_point(box, target, hi)
     if best_point is None:
-        return DestabilisingPoint(math.inf, None, math.nan, len(targets))
+        return DestabilizingPoint(math.inf, None, math.nan, len(targets))
     poles = np.linalg.eigvals(loop.at(best_point).A)
     crossing = float(abs(poles[np.argmax(poles.real)].imag))
-    return DestabilisingPoint(float(best_t), best_point, crossing, len(targets))
+    return DestabilizingPoint(float(best_t), best_point, crossing, len(targets))

@@ -566,7 +566,7 @@ def _commanded_quaternion(eul_c, heading, qc_of, qc):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act, du_prev, eul_c,
+def _stabilization(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act, du_prev, eul_c,
                    f_att):
     """Stabilization INDI, eq. (14): the motor commands ``u_cmd``; returns whether a command saturated."""
     umax, mc = p[P_UMAX], p[P_CTRL_MASS]
@@ -754,7 +754,7 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
             loop = LOOP_ROLL + a
             nu_att[a] = _linear_controller(K_A[loop], K_B[loop], K_C[loop], K_D[loop], K_n[loop], xK[loop],
                                            e_att[a], gyro[a], xn) + dvec[a]
-        saturated = _stabilisation(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act,
+        saturated = _stabilization(p, opt, G12inv, G2, nu_att, f_gyro, thrust_c, f_Bf, f_act, incr, u_cmd, u_act,
                                    du_prev, eul_c, f_att)
         dev = _deviation(r, opt, s, eul)
         _update_metrics(met, window[k], dev, saturated, s, eul_c)

@@ -134,7 +134,7 @@ def _full_order_for_sampling(model: LoopModel, config: DesignConfig) -> Designed
         analysis = analyse(model, K)
         meta = dict(info, gamma_lmi=cand.gamma_lmi, gamma_recomputed_by_synthesis=cand.gamma,
                     solver_status=cand.status, chosen={"stage": cand.stage, "kind": cand.kind})
-        designed = _discretise(model, "full", "full", K, analysis, config, meta,
+        designed = _discretize(model, "full", "full", K, analysis, config, meta,
                                _verify(cand.gamma_lmi, _synthesis_gamma(plant, model, K, analysis)))
         tried.append(designed)
         if designed.discrete_check.stable:
@@ -161,7 +161,7 @@ def _riccati_for_sampling(model: LoopModel, config: DesignConfig, plant: General
     meta = dict(info, gamma_recomputed_by_synthesis=gamma, solver_status="solved")
     if plant is not model.design:
         meta["synthesis_plant"] = {"KS_corner_rad_s": config.templates.KS_corner_rad_s, "gamma": gamma}
-    return _discretise(model, "full", "full", K, analysis, config, meta, _verify(info["gamma_riccati"], gamma))
+    return _discretize(model, "full", "full", K, analysis, config, meta, _verify(info["gamma_riccati"], gamma))
 
 
 def _verify(gamma_lmi: float, gamma_recomputed: float) -> tuple[str, ...]:
@@ -184,7 +184,7 @@ def _stacked_gamma(plant: GeneralizedPlant, K: Controller) -> float:
     return hinf_norm(*closed_loop_of(plant, K)).value
 
 
-def _discretise(model: LoopModel, name: str, structure: str, K: Controller, analysis: ClosedLoopAnalysis,
+def _discretize(model: LoopModel, name: str, structure: str, K: Controller, analysis: ClosedLoopAnalysis,
                 config: DesignConfig, synthesis: dict, warnings: tuple[str, ...]) -> DesignedController:
     dt = config.sample_time_s
     residual = None
@@ -227,7 +227,7 @@ def _structured_controller(model: LoopModel, config: DesignConfig, name: str,
     result = tune_structured(config, name, model.design, spec)
     K = result.controller
     analysis = analyse(model, K)
-    return _discretise(model, name, "structured", K, analysis, config, _structured_info(result, spec.description),
+    return _discretize(model, name, "structured", K, analysis, config, _structured_info(result, spec.description),
                        tuple(result.notes))
 
 
@@ -263,7 +263,7 @@ def synthesize_config(config: DesignConfig, config_path: Path | None = None,
     pd = cascaded_pd(pd_cfg.K_angle, pd_cfg.K_rate)
     pd_analysis = analyse(model, pd)
     pd_warn = () if pd_analysis.stable else ("the PD does not stabilize the design plant",)
-    designed["pd"] = _discretise(model, "pd", "pd", pd, pd_analysis, config,
+    designed["pd"] = _discretize(model, "pd", "pd", pd, pd_analysis, config,
                                  {"method": "fixed gains", "source": pd_cfg.source}, pd_warn)
 
     if config.controllers.full.enabled:

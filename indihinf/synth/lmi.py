@@ -70,7 +70,7 @@ DEFAULT_BACKOFFS = (1e-3, 3e-3)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
 # regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
-_LQG_REGULARISATION = 1e-6
+_LQG_REGULARiZATION = 1e-6
 
 
 @dataclass(frozen=True)
@@ -135,7 +135,7 @@ def _check_partitions(plant: GeneralizedPlant) -> None:
             raise InputError(f"{name} has no columns/rows; the problem needs at least one")
 
 
-def _check_stabilisable_detectable(A, B2, C2, tol):
+def _check_stabilizable_detectable(A, B2, C2, tol):
     """PBH tests on the closed right half-plane; raise DesignError naming the mode."""
     n = A.shape[0]
     lam, wl, vr = _eig_lr(A)
@@ -409,7 +409,7 @@ def _lqg_balancing(p: _Scaled):
     """
     n = p.A.shape[0]
     scale = max(1.0, float(np.linalg.norm(p.A, 2)))
-    reg = _LQG_REGULARISATION * scale
+    reg = _LQG_REGULARiZATION * scale
     R = p.D12.T @ p.D12 + reg * np.eye(p.D12.shape[1])
     P = sla.solve_continuous_are(p.A, p.B2, p.C1.T @ p.C1 + reg * np.eye(n), R, s=p.C1.T @ p.D12)
     V = p.D21 @ p.D21.T + reg * np.eye(p.D21.shape[0])
@@ -501,7 +501,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     margin_rel : float
         Strictness margin of the LMIs, relative to the data scale.
     stab_tol : float
-        PBH test tolerance (relative) for unstabilisable / undetectable modes.
+        PBH test tolerance (relative) for unstabilizable / undetectable modes.
     rebalance_steps : int
         After the bound search, at most this many re-solves in coordinates where the best solution has
         X = Y diagonal (bounds ``rebalance_growths`` times that solution's); stops when gamma stops falling.
@@ -523,7 +523,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     InputError
         A plant without disturbances, controls, performance outputs or measurements.
     DesignError
-        A plant too large for the limits (before anything is built), an unstabilisable/undetectable plant,
+        A plant too large for the limits (before anything is built), an unstabilizable/undetectable plant,
         infeasible LMIs, or no verified stabilizing controller.
     """
     t_start = time.perf_counter()
@@ -534,7 +534,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
     p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
     # on the balanced plant, so that a badly scaled but controllable mode is not refused
-    _check_stabilisable_detectable(p.A, p.B2, p.C2, stab_tol)
+    _check_stabilizable_detectable(p.A, p.B2, p.C2, stab_tol)
     notes = [f"states balanced by TB01ID (scales {p.state_scales.min():.3g}..{p.state_scales.max():.3g}); "
              "u and y scaled to unit column/row norms"]
     if np.any(D22 != 0):

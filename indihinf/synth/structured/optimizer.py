@@ -346,11 +346,11 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
         x, ok, alpha, stab_iters, n = stabilize(problem, x, options)
         evals += n
         if not ok:
-            return _unstabilised(x, alpha, stab_iters, evals, start)
+            return _unstabilized(x, alpha, stab_iters, evals, start)
         ev = problem.evaluate(x)
         evals += 1
         if not ev.stable:  # the decay test of evaluate and the eigenvalue phase disagree at the boundary
-            return _unstabilised(x, ev.abscissa, stab_iters, evals, start)
+            return _unstabilized(x, ev.abscissa, stab_iters, evals, start)
     mu = options.penalty
     offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
     H = _initial_metric(x, ev.piece_grads)
@@ -415,7 +415,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
                        certificate=cert, time_s=time.perf_counter() - start, history=tuple(history))
 
 
-def _unstabilised(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:
+def _unstabilized(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:
     return LocalResult(x=x, evaluation=None, stable=False, abscissa=abscissa, soft=np.inf, hard=np.inf, iterations=0,
                        stabilize_iterations=stab_iters, evaluations=evals, status="not stabilized", certificate=None,
                        time_s=time.perf_counter() - start)
