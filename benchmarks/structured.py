@@ -31,7 +31,8 @@ import numpy as np
 
 from indihinf.config import load_design_config
 from indihinf.synth.inner import loop_model
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured import from_config

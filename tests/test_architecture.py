@@ -25,26 +25,19 @@ def _module_name(path: Path) -> str:
 
 @functools.cache
 def _imports() -> dict[str, set[str]]:
-    """Module -> the indihinf modules it imports anywhere (module level and inside functions: a lazy import is
-    a dependency all the same)."""
+    """Module -> the indihinf modules it imports anywhere (module level, inside functions and under
+    ``TYPE_CHECKING``: a lazy or annotation-only import is a dependency all the same)."""
     modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
     graph: dict[str, set[str]] = {}
     for name, path in modules.items():
         found = set()
-        tree = ast.parse(path.read_text())
-        # imports under ``if TYPE_CHECKING:`` serve annotations only and never run
-        typing_only = {id(n) for block in ast.walk(tree) if isinstance(block, ast.If)
-                       and getattr(block.test, "id", None) == "TYPE_CHECKING" for n in ast.walk(block)}
-        for node in ast.walk(tree):
-            if id(node) in typing_only:
-                continue
+        for node in ast.walk(ast.parse(path.read_text())):
             targets = []
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                # ``from package import submodule`` depends on the submodule, not on the package's __init__
-                subs = [f"{node.module}.{a.name}" for a in node.names if f"{node.module}.{a.name}" in modules]
-                targets = subs if len(subs) == len(node.names) else [node.module] + subs
+                # the module itself (its __init__ runs) and any submodule named
+                targets = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
             found |= {t for t in targets if t in modules and t != name}
         graph[name] = found
     return graph

@@ -13,7 +13,8 @@ import pytest
 from conftest import DATA
 
 from indihinf.errors import DesignError, InputError
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import MAX_FLOPS_PER_SOLVE, LmiProgress, lmi_hinf_synthesis, lmi_size
 

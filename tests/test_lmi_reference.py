@@ -14,7 +14,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.lmi import lmi_hinf_synthesis
 

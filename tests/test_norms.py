@@ -19,14 +19,13 @@ from indihinf.lti.norms import (
     HinfNorm,
     as_matrix,
     closed_loop,
-    closed_loop_of,
     discrete_hinf_norm,
     hinf_norm,
     hinf_norm_bisection,
     is_stable,
     stability_threshold,
 )
-from indihinf.lti.plant import GeneralizedPlant
+from indihinf.lti.plant import GeneralizedPlant, closed_loop_of
 
 from conftest import DATA
 

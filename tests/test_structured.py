@@ -17,7 +17,8 @@ from indihinf.config import load_design_config
 from indihinf.errors import DesignError
 from indihinf.lti.analysis import GOAL_CHANNELS
 from indihinf.synth.inner import loop_model
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain

@@ -14,7 +14,8 @@ import pytest
 from conftest import CONFIGS
 
 from indihinf.lti.controller import Controller
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 
 

@@ -13,7 +13,8 @@ import numpy as np
 
 from indihinf.config import load_identified
 from indihinf.errors import InputError
-from indihinf.export import cheader, paparazzi
+import indihinf.export.cheader as cheader
+import indihinf.export.paparazzi as paparazzi
 from indihinf.export.cascade import FirmwareCascade, firmware_cascade, read_cascade
 from indihinf.lti.controller import Controller
 from indihinf.lti.discretize import residualize_fast_poles, tustin

@@ -19,7 +19,8 @@ from scipy.linalg import expm
 
 from indihinf.lti.loops import LoopModel, close_loop
 from indihinf.lti.margins import Margins, loop_margins
-from indihinf.lti.norms import closed_loop_of, discrete_hinf_norm, hinf_norm
+from indihinf.lti.norms import discrete_hinf_norm, hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 

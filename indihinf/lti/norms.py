@@ -27,7 +27,6 @@ Algorithms and sources
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -35,9 +34,6 @@ import slycot
 
 from indihinf.errors import DesignError, InputError
 
-if TYPE_CHECKING:  # only for annotations: the plant module imports this one
-    from indihinf.lti.controller import Controller
-    from indihinf.lti.plant import GeneralizedPlant
 
 __all__ = [
     "STABILITY_RTOL",
@@ -45,7 +41,6 @@ __all__ = [
     "HinfNorm",
     "as_matrix",
     "closed_loop",
-    "closed_loop_of",
     "discrete_hinf_norm",
     "hinf_norm",
     "hinf_norm_bisection",
@@ -488,33 +483,6 @@ class ClosedLoop:
     def stable(self) -> bool:
         """Hurwitz by the project's one definition (`is_stable`, `STABILITY_RTOL`)."""
         return is_stable(self.A)
-
-
-def closed_loop_of(plant: GeneralizedPlant, controller: Controller, *,
-                   well_posedness_tol: float = 1e-10) -> ClosedLoop:
-    """Lower LFT F_l(P, K) of a generalized plant and a controller u = K y.
-
-    Parameters
-    ----------
-    plant : GeneralizedPlant
-        The plant with partitions w, u, z, y.
-    controller : Controller
-        Any object with state-space matrices ``A, B, C, D`` (a `Controller`), from y to u.
-    well_posedness_tol : float, optional
-        See `closed_loop`.
-
-    Returns
-    -------
-    ClosedLoop
-        Realization from w to z with state [x; x_K].
-
-    Raises
-    ------
-    InputError
-        If the controller's sizes do not match the plant's y and u, or the loop is ill-posed.
-    """
-    K = controller
-    return closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D, well_posedness_tol=well_posedness_tol)
 
 
 def closed_loop(

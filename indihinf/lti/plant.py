@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from indihinf.errors import InputError
-from indihinf.lti.norms import as_matrix
+from indihinf.lti.controller import Controller
+from indihinf.lti.norms import ClosedLoop, as_matrix, closed_loop
 
 _MATRICES = ("A", "B1", "B2", "C1", "C2", "D11", "D12", "D21", "D22")
 
@@ -286,3 +287,30 @@ def load_plant_file(path: Path) -> GeneralizedPlant:
         return GeneralizedPlant(**mats)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
+
+
+def closed_loop_of(plant: GeneralizedPlant, controller: Controller, *,
+                   well_posedness_tol: float = 1e-10) -> ClosedLoop:
+    """Lower LFT F_l(P, K) of a generalized plant and a controller u = K y.
+
+    Parameters
+    ----------
+    plant : GeneralizedPlant
+        The plant with partitions w, u, z, y.
+    controller : Controller
+        Any object with state-space matrices ``A, B, C, D`` (a `Controller`), from y to u.
+    well_posedness_tol : float, optional
+        See `closed_loop`.
+
+    Returns
+    -------
+    ClosedLoop
+        Realization from w to z with state [x; x_K].
+
+    Raises
+    ------
+    InputError
+        If the controller's sizes do not match the plant's y and u, or the loop is ill-posed.
+    """
+    K = controller
+    return closed_loop(*plant.matrices(), K.A, K.B, K.C, K.D, well_posedness_tol=well_posedness_tol)

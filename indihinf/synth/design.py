@@ -19,7 +19,8 @@ from indihinf.errors import DesignError
 from indihinf.lti.analysis import ClosedLoopAnalysis, DiscreteCheck, analyse, bandwidths, discrete_check
 from indihinf.lti.discretize import residualize_fast_poles, tustin
 from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, full_order_plant
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.synth.lmi import lmi_hinf_synthesis

@@ -57,7 +57,8 @@ import slycot
 
 from indihinf.errors import DesignError, InputError
 from indihinf.lti.controller import Controller
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 
 __all__ = ["LmiCandidate", "LmiProgress", "LmiSize", "LmiSynthesis", "lmi_hinf_synthesis", "lmi_size"]

@@ -18,7 +18,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from indihinf.errors import DesignError
-from indihinf.lti.norms import closed_loop_of, hinf_norm
+from indihinf.lti.norms import hinf_norm
+from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 from indihinf.synth.structured.optimizer import Certificate, LocalResult, OptimizerOptions, minimize
