@@ -11,6 +11,7 @@ import json
 
 import numpy as np
 import pytest
+from scipy.signal import cont2discrete
 
 from indihinf.errors import InputError
 from indihinf.lti.controller import Controller
@@ -343,3 +344,25 @@ def test_a_peak_just_above_the_feedthrough_is_found():
         assert grid * (1 - 1e-9) <= norm.value <= grid * (1 + 1e-4)
         assert norm.value == pytest.approx(1.3893233, rel=1e-6)
         assert norm.peak_frequency == pytest.approx(108.08, rel=1e-3)
+
+
+def test_discrete_norm_cross_check_keeps_every_value_of_the_response():
+    """The discrete norm's second route flies the continuous system G((1 + s) / (1 - s)); it must equal G(z) at
+    z = e^{j theta} for s = j tan(theta / 2) (the bilinear map, exact to rounding), and on the Tustin form of the
+    KS channel above at 500 Hz the norm must be the dense-grid maximum (1.3893233, the continuous peak kept)."""
+    from indihinf.lti.norms import _cayley_continuous
+
+    data = np.load(DATA / "ks_channel_peak_above_d.npz")
+    A, B, C, D = (data[k] for k in "ABCD")
+    dt = 0.002
+    Ad, Bd, Cd, Dd, _ = cont2discrete((A, B, C, D), dt, method="bilinear")
+    Ac, Bc, Cc, Dc = _cayley_continuous(Ad, Bd, Cd, Dd)
+    for theta in (1e-3, 0.2, 1.0, 3.0):
+        zd = Cd @ np.linalg.solve(np.exp(1j * theta) * np.eye(len(Ad)) - Ad, Bd) + Dd
+        zc = Cc @ np.linalg.solve(1j * np.tan(theta / 2) * np.eye(len(Ac)) - Ac, Bc) + Dc
+        assert np.allclose(zd, zc, rtol=1e-9, atol=1e-12)
+    theta = np.linspace(1e-6, np.pi, 20001)
+    grid = max(_sigma_max(Ad, Bd, Cd, Dd, np.exp(1j * t)) for t in theta)
+    norm = discrete_hinf_norm(Ad, Bd, Cd, Dd, dt)
+    assert grid * (1 - 1e-9) <= norm.value <= grid * (1 + 1e-5)
+    assert norm.value == pytest.approx(1.3893233, rel=1e-6)

@@ -316,7 +316,36 @@ def discrete_hinf_norm(
         gpeak, fpeak = slycot.ab13dd("D", "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=tol)
     except Exception as exc:
         raise DesignError(f"SLICOT AB13DD failed to compute the discrete H-infinity norm: {exc}") from exc
-    return HinfNorm(float(gpeak), float(fpeak) / dt, True)
+    # The same cross-check as the continuous norm: AB13DD can miss a peak, so the level-set iteration also runs,
+    # on the continuous system the bilinear map z = (1 + s) / (1 - s) makes of G(z). The map sends the unit
+    # circle onto the imaginary axis (theta = 2 atan(w)) and keeps every value of G, hence its H-infinity norm.
+    # Each candidate is re-evaluated on the unit circle at its own frequency, so the larger one is a true value.
+    candidates = [(float(gpeak), float(fpeak))]
+    cayley = _cayley_continuous(A, B, C, D)
+    if cayley is not None:
+        other = hinf_norm_bisection(*cayley, stability_tol=stability_tol)
+        if other.stable:
+            candidates.append((other.value, 2.0 * float(np.arctan(other.peak_frequency))))
+    best = max(candidates, key=lambda c: _certified_discrete_gain(A, B, C, D, c[1], c[0]))
+    return HinfNorm(_certified_discrete_gain(A, B, C, D, best[1], best[0]), best[1] / dt, True)
+
+
+def _cayley_continuous(A, B, C, D):
+    """The continuous realization of G((1 + s) / (1 - s)), or None when A has an eigenvalue near -1."""
+    n = A.shape[0]
+    M = A + np.eye(n)
+    if np.linalg.cond(M) > 1e10:
+        return None
+    MinvB = np.linalg.solve(M, B)
+    CMinv = np.linalg.solve(M.T, C.T).T
+    return (np.linalg.solve(M, A - np.eye(n)), np.sqrt(2.0) * MinvB, np.sqrt(2.0) * CMinv, D - C @ MinvB)
+
+
+def _certified_discrete_gain(A, B, C, D, theta: float, claimed: float) -> float:
+    """sigma_max on the unit circle at ``theta`` rad/sample (the claimed peak), or the claim where it cannot be."""
+    if not np.isfinite(theta):
+        return claimed
+    return max(_sigma_max(A, B, C, D, complex(np.cos(theta), np.sin(theta))), 0.0)
 
 
 # ---------------------------------------------------------------------------
