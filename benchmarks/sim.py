@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -139,53 +140,126 @@ def noise_tails(n_draws: int = 20_000_000, n_flights: int = 2000) -> dict:
     return out
 
 
-def against_positional_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3) -> dict:
-    """The kernel of git revision ``rev`` (one with the positional 26-array ``simulate_batch``, e.g. 8dba8f6)
-    against the current one, interleaved in this process on the same batch: the ratio is what the changes
-    since bought, whatever else loads the cores."""
+MAIN_KERNEL = "4cfe2c2"   # main's kernel before the one-loop port: step functions taking arrays one by one
+
+
+def kernel_at(rev: str):
+    """The kernel module of git revision ``rev``, imported from a copy in a folder of its own (kept across runs,
+    so numba's cache of it is too)."""
     import importlib.util
     import tempfile
 
+    source = subprocess.run(["git", "show", f"{rev}:indihinf/sim/kernel.py"], cwd=ROOT, check=True,
+                            capture_output=True, text=True).stdout
+    name = f"kernel_{rev}"
+    folder = Path(tempfile.gettempdir()) / f"indihinf-{name}"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{name}.py"
+    if not path.is_file() or path.read_text() != source:
+        path.write_text(source)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def fly_with(kernel, batch):
+    """``scenario.fly`` with another kernel module (one with the named-tuple ``simulate_batch``)."""
+    import numba
+    import numpy as np
+
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import CHUNK_VEHICLES
+
+    rec_every = batch.options.rec_every
+    n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
+    out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
+                    rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
+    with numba.parallel_chunksize(CHUNK_VEHICLES):
+        kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
+    return out
+
+
+def identity_cases():
+    """Every shipped scenario as ``indihinf simulate`` flies it (all its controllers, recording on), and
+    variants of position-disturbance and attitude-disturbance that reach the other branches of the kernel:
+    command delays of 3 ms (between samples) and 4 ms (a whole number of samples), exact-normal noise, eq.
+    (19)'s norm thrust increment, f_Bf from the accelerometer, rotor-speed feedback, no G2, the position
+    sampled every 5 steps. Yields (name, batch)."""
+    from indihinf.config import load_scenario_config
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import build_batch
+
+    scenarios = sorted((ROOT / "configs" / "scenarios").glob("*.yaml"))
+    for path in scenarios:
+        cfg = load_scenario_config(path)
+        yield path.stem, build_batch(cfg, path).batch
+    for stem in ("position-disturbance", "attitude-disturbance"):
+        path = ROOT / "configs" / "scenarios" / f"{stem}.yaml"
+        base = build_batch(load_scenario_config(path), path).batch
+        for delay in (0.003, 0.004):
+            par = base.fleet.par.copy()
+            par[:, K.P_DELAY] = delay
+            yield f"{stem} delay {delay * 1e3:g} ms", replace(base, fleet=base.fleet._replace(par=par))
+        for name, change in (("noise exact", {"noise": K.NOISE_EXACT}),
+                             ("increment norm", {"thrust_increment": K.INCREMENT_NORM}),
+                             ("thrust from accelerometer", {"thrust_estimate": K.THRUST_ACCELEROMETER}),
+                             ("rpm feedback", {"rpm_feedback": 1}), ("no G2", {"use_g2": 0}),
+                             ("position every 5", {"pos_every": 5})):
+            yield f"{stem} {name}", base.with_options(**change)
+        yield f"{stem} 40 seeds", base.repeated(40, seed=3).with_options(rec_every=0)
+
+
+def identity(rev: str = MAIN_KERNEL) -> list[dict]:
+    """Fly every case of ``identity_cases`` with the kernel of ``rev`` and the current one: whether metrics
+    and records are identical bit for bit (NaN where both are), and the largest relative difference."""
+    import numpy as np
+
+    from indihinf.sim.scenario import fly
+
+    old = kernel_at(rev)
+    rows = []
+    for name, batch in identity_cases():
+        a, b = fly_with(old, batch), fly(batch)
+        same = all(np.array_equal(x, y, equal_nan=True) for x, y in ((a.met, b.met), (a.rec, b.rec)))
+        scale = max(1e-300, float(np.nanmax(np.abs(a.rec)))) if a.rec.size else 1.0
+        rel = float(np.nanmax(np.abs(a.rec - b.rec)) / scale) if a.rec.size else 0.0
+        rows.append({"case": name, "vehicles": len(batch.names), "steps": batch.n_steps, "identical": same,
+                     "record_max_rel_diff": rel,
+                     "diverged": int((a.met[:, old.M_DIVERGED_STEP] >= 0).sum())})
+    return rows
+
+
+def against_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3) -> dict:
+    """The kernel of git revision ``rev`` (one with the named-tuple ``simulate_batch``) against the current one,
+    interleaved in this process on the same batch: the ratio is what the changes since bought, whatever else
+    loads the cores."""
     import numba
     import numpy as np
 
     from indihinf.sim.scenario import fly
 
-    source = subprocess.run(["git", "show", f"{rev}:indihinf/sim/kernel.py"], cwd=ROOT, check=True,
-                            capture_output=True, text=True).stdout
-    folder = Path(tempfile.mkdtemp(prefix="indihinf-kernel-"))
-    (folder / "kernel_before.py").write_text(source)
-    spec = importlib.util.spec_from_file_location("kernel_before", folder / "kernel_before.py")
-    old = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(old)
+    old = kernel_at(rev)
     batch = _batch(BATCH_S).with_options(rec_every=0).repeated(n_vehicles)
-    f, sch, o = batch.fleet, batch.schedules, batch.options
-    iopt = np.zeros(8, dtype=np.int64)
-    for name, value in (("I_MODE", o.mode), ("I_STEPS", o.n_steps), ("I_SUBSTEPS", o.substeps),
-                        ("I_POS_EVERY", o.pos_every), ("I_RPM_FEEDBACK", o.rpm_feedback), ("I_USE_G2", o.use_g2),
-                        ("I_AXIS", o.axis)):
-        iopt[getattr(old, name)] = value
 
     def before():
-        met = np.zeros((f.par.shape[0], old.N_MET))
-        old.simulate_batch(f.par, f.G12inv, f.G2, f.K_A, f.K_B, f.K_C, f.K_D, f.K_n, f.seeds, old.NORMAL_TABLE,
-                           sch.ref, iopt, np.array([o.dt]), sch.d_kind, sch.d_t0, sch.d_t1, sch.d_val, sch.w_t0,
-                           sch.w_t1, sch.w_vel, sch.w_shape, sch.w_box, sch.w_edge, sch.window, met,
-                           np.zeros((f.par.shape[0], 0, old.N_CH)))
-        return met
+        return fly_with(old, batch).met
 
     def now():
         return fly(batch).met
 
     same = bool(np.array_equal(before(), now()))
-    result = {"revision": rev, "vehicles": n_vehicles, "flight_s": BATCH_S, "metrics_identical": same}
+    result = {"revision": rev, "vehicles": n_vehicles, "flight_s": BATCH_S, "metrics_identical": same,
+              "loadavg": _loadavg()}
     for threads in (1, 2):
         wall = {"before": [], "now": []}
         for _ in range(repeats):
             for name, fn in (("before", before), ("now", now)):
                 wall[name].append(_with_threads(threads, lambda: _times(fn, 1)[0][0]))
-        rates = {k: n_vehicles * o.n_steps / statistics.median(v) for k, v in wall.items()}
-        result[f"{threads}_threads"] = {"vehicle_steps_per_s": rates, "ratio": rates["now"] / rates["before"]}
+        rates = {k: n_vehicles * batch.n_steps / statistics.median(v) for k, v in wall.items()}
+        result[f"{threads}_threads"] = {"vehicle_steps_per_s": rates, "ratio": rates["now"] / rates["before"],
+                                        "wall_s_runs": wall}
+    result["loadavg_end"] = _loadavg()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     return result
 
@@ -221,14 +295,27 @@ def main() -> None:
     parser.add_argument("--baseline-repeats", type=int, default=3)
     parser.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--noise-only", action="store_true", help="only the noise-table tail statistics")
-    parser.add_argument("--against", default="8dba8f6", help="git revision whose (positional) kernel the batch "
-                                                             "speed is compared with, interleaved in one process")
+    parser.add_argument("--against", default=MAIN_KERNEL, help="git revision whose kernel the batch speed is "
+                                                               "compared with, interleaved in one process")
+    parser.add_argument("--against-only", action="store_true", help="only the comparison with --against")
+    parser.add_argument("--against-vehicles", type=int, default=200)
+    parser.add_argument("--identity", action="store_true", help="only: every scenario flown with the kernel of "
+                                                                 "--against and the current one, compared exactly")
     args = parser.parse_args()
     if args.noise_only:
         print(json.dumps(noise_tails(), indent=1))
         return
     if args.baseline_child:
         _baseline_child(args.baseline_s, args.baseline_repeats)
+        return
+    if args.identity:
+        rows = identity(args.against)
+        for row in rows:
+            print(json.dumps(row))
+        print(f"{sum(r['identical'] for r in rows)} of {len(rows)} cases bit-identical")
+        return
+    if args.against_only:
+        print(json.dumps(against_kernel(args.against, args.against_vehicles, args.batch_repeats), indent=1))
         return
 
     import numba
@@ -348,7 +435,7 @@ def main() -> None:
           f"vehicle-steps/s for 1000")
 
     # 5. the kernel before the speed-up, interleaved with the current one
-    report["against"] = against_positional_kernel(args.against)
+    report["against"] = against_kernel(args.against, args.against_vehicles, args.batch_repeats)
     print(f"\nagainst the kernel of {args.against}: {json.dumps(report['against'])}")
 
     # 6. noise tails: the quantile table against the exact normal
