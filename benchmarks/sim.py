@@ -159,6 +159,7 @@ def kernel_at(rev: str):
         path.write_text(source)
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module    # numba's cache rebuilds the compiled functions' environment by module name
     spec.loader.exec_module(module)
     return module
 

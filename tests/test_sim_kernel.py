@@ -1,0 +1,56 @@
+"""The simulator kernel against the kernel it replaced: the one-loop kernel (no array views in the step loop)
+must fly every flight bit for bit as main's step-function kernel of revision 4cfe2c2 did (metrics and every
+recorded channel), on the branches a flight can take: position and attitude mode, command delays between
+samples and of whole samples, exact-normal noise, the norm thrust increment, f_Bf from the accelerometer,
+rotor-speed feedback. When the kernel's results change on purpose, this reference revision must move with
+them (and the commit say what changed)."""
+
+import subprocess
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = "4cfe2c2"
+
+
+@pytest.fixture(scope="module")
+def reference_kernel():
+    from benchmarks.sim import kernel_at
+
+    try:
+        return kernel_at(REFERENCE)
+    except (subprocess.CalledProcessError, FileNotFoundError):
+        pytest.skip(f"revision {REFERENCE} is not in this checkout's history")
+
+
+def _short(doc):
+    doc.update(duration_s=3.0)
+    doc["metrics"]["windows"] = [[0.5, 3.0]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["position-disturbance", "attitude-disturbance"])
+def test_every_branch_flies_bit_identical_to_the_step_function_kernel(scenario, reference_kernel, name):
+    from benchmarks.sim import fly_with
+    from indihinf.config import load_scenario_config
+    from indihinf.sim import kernel as K
+    from indihinf.sim.scenario import build_batch, fly
+
+    path = scenario(name, _short)
+    base = build_batch(load_scenario_config(path), path).batch
+    delayed = [replace(base, fleet=base.fleet._replace(par=base.fleet.par.copy())) for _ in range(2)]
+    for batch, delay in zip(delayed, (0.003, 0.004)):   # 1.5 and 2 control periods
+        batch.fleet.par[:, K.P_DELAY] = delay
+    variants = [base, *delayed, base.with_options(noise=K.NOISE_EXACT),
+                base.with_options(thrust_increment=K.INCREMENT_NORM),
+                base.with_options(thrust_estimate=K.THRUST_ACCELEROMETER), base.with_options(rpm_feedback=1),
+                base.repeated(8, seed=5).with_options(rec_every=0)]
+    for i, batch in enumerate(variants):
+        now, before = fly(batch), fly_with(reference_kernel, batch)
+        assert np.array_equal(now.met, before.met, equal_nan=True), i
+        assert np.array_equal(now.rec, before.rec, equal_nan=True), i
+        # the flights are real ones: every recorded row filled, nothing diverged
+        assert np.isfinite(now.rec).all() and (now.met[:, K.M_DIVERGED_STEP] == -1).all(), i
