@@ -166,19 +166,9 @@ def kernel_at(rev: str):
 
 def fly_with(kernel, batch):
     """``scenario.fly`` with another kernel module (one with the named-tuple ``simulate_batch``)."""
-    import numba
-    import numpy as np
+    from indihinf.sim.scenario import fly
 
-    from indihinf.sim import kernel as K
-    from indihinf.sim.scenario import CHUNK_VEHICLES
-
-    rec_every = batch.options.rec_every
-    n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
-    out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
-                    rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
-    with numba.parallel_chunksize(CHUNK_VEHICLES):
-        kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
-    return out
+    return fly(batch, kernel)
 
 
 def identity_cases():

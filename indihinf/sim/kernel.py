@@ -288,30 +288,38 @@ def _thrust_axis(s):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _acceleration(v0, v1, v2, thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, p):
+def _body(p):
+    """The vehicle's constants the derivative uses, as a tuple of scalars read (and reciprocals taken) once per
+    flight: in the loop every read of ``p`` is a load (numba cannot tell that the loop's stores leave it alone)."""
+    return (p[P_IXX], p[P_IYY], p[P_IZZ], p[P_KT], p[P_KQ], p[P_IR], 1.0 / p[P_TAU], 1.0 / p[P_MASS], p[P_G],
+            p[P_DRAG], p[P_DRAG_LIN], p[P_LX], p[P_LY])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _acceleration(v0, v1, v2, thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, body):
     """World acceleration, eq. (6), with aerodynamic drag on the air-relative velocity: quadratic (body) +
     linear (rotor drag)."""
-    inv_m, g = 1.0 / p[P_MASS], p[P_G]
+    _, _, _, _, _, _, _, inv_m, g, drag, drag_lin, _, _ = body
     vr0, vr1, vr2 = v0 - wi0, v1 - wi1, v2 - wi2
-    c = p[P_DRAG] * math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2) + p[P_DRAG_LIN]
+    c = drag * math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2) + drag_lin
     return ((-thrust * r02 - c * vr0 + fd0) * inv_m, (-thrust * r12 - c * vr1 + fd1) * inv_m,
             g + (-thrust * r22 - c * vr2 + fd2) * inv_m)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, p):
+def _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body):
     """The world acceleration alone (what the accelerometer needs): the rotors' thrust, no torques."""
-    kT = p[P_KT]
+    kT = body[3]
     thrust = 0.0
     for i in range(4):
         w = s[13 + i]
         thrust += kT * w * w
     r02, r12, r22 = _thrust_axis(s)
-    return _acceleration(s[3], s[4], s[5], thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, p)
+    return _acceleration(s[3], s[4], s[5], thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rk4(s, t, h, w_cmd, p, sch, work):
+def _rk4(s, t, h, w_cmd, body, sch, work):
     """One RK4 step of length h; ``work`` (5 x 17) holds the stage derivatives and the stage state. Force and
     torque disturbances are taken at the middle of the step (they are steps: exact unless an edge falls inside
     it); the wind at every stage."""
@@ -339,7 +347,7 @@ def _rk4(s, t, h, w_cmd, p, sch, work):
                 work[4, i] = s[i] + h * work[2, i]
         if windy:
             wi0, wi1, wi2 = _wind(ts, work[4, 0], work[4, 1], work[4, 2], sch)
-        _derivative(work, stage, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, p)
+        _derivative(work, stage, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
     for i in range(17):
         s[i] += h / 6 * (work[0, i] + 2 * work[1, i] + 2 * work[2, i] + work[3, i])
     n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
@@ -348,13 +356,12 @@ def _rk4(s, t, h, w_cmd, p, sch, work):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _derivative(work, row, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, p):
+def _derivative(work, row, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body):
     """The derivative f(s) of the 17-state, s the stage state ``work[4]``, into ``work[row]``.
 
     Written out by hand (tuples for the motor signs, only the third column of the rotation, reciprocals):
     this function is evaluated four times per step and is most of the simulator's time."""
-    ixx, iyy, izz = p[P_IXX], p[P_IYY], p[P_IZZ]
-    kT, kQ, ir, inv_tau = p[P_KT], p[P_KQ], p[P_IR], 1.0 / p[P_TAU]
+    ixx, iyy, izz, kT, kQ, ir, inv_tau, _, _, _, _, lx, ly = body
     qw, qx, qy, qz = work[4, 6], work[4, 7], work[4, 8], work[4, 9]
     r02, r12, r22 = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
     thrust = tx = ty = tz = 0.0
@@ -370,11 +377,11 @@ def _derivative(work, row, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, p
         # drag reaction and spin-up reaction (the G2 term of eqs. 8-9) of rotor i
         tz += SIGN_YAW[i] * (kQ * w * w + ir * w_dot)
         h_rotor -= SIGN_YAW[i] * ir * w
-    tx *= p[P_LY]
-    ty *= p[P_LX]
+    tx *= ly
+    ty *= lx
     work[row, 0], work[row, 1], work[row, 2] = work[4, 3], work[4, 4], work[4, 5]
     work[row, 3], work[row, 4], work[row, 5] = _acceleration(work[4, 3], work[4, 4], work[4, 5], thrust, r02, r12,
-                                                             r22, fd0, fd1, fd2, wi0, wi1, wi2, p)
+                                                             r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
     wx, wy, wz = work[4, 10], work[4, 11], work[4, 12]
     work[row, 6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
     work[row, 7] = 0.5 * (qw * wx + qy * wz - qz * wy)
@@ -448,6 +455,7 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
     mode, noise, axis, rec_every, rpm_feedback = opt.mode, opt.noise, opt.axis, opt.rec_every, opt.rpm_feedback
     g, mc, umax, wmin, wmax = p[P_G], p[P_CTRL_MASS], p[P_UMAX], p[P_WMIN], p[P_WMAX]
     tan_max_tilt = math.tan(p[P_MAX_TILT])
+    body = _body(p)
     rng, spare = fleet.seeds[v], np.nan       # the stream and the second value of a Box-Muller pair
     s = np.zeros(17)
     work = np.zeros((5, 17))
@@ -480,6 +488,7 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
     qc0 = qc1 = qc2 = qc3 = 0.0
     tilt_of0 = tilt_of1 = np.nan
     tilt_cos = 1.0
+    tan_demand = 0.0      # tan of the largest tilt demand so far
     met[M_MIN_ROTOR] = np.inf
     met[M_MAX_TILT] = -1.0
     met[M_MAX_ROTOR] = 0.0
@@ -492,7 +501,7 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
         fd0, fd1, fd2 = _disturbance(t, D_FORCE, sch)
         td0, td1, td2 = _disturbance(t, D_TORQUE, sch)
         wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
-        aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, p)
+        aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body)
         Rt = _rotation(s[6], s[7], s[8], s[9])
         for a in range(3):
             rng, spare, z = _draw(noise, rng, spare, normals)
@@ -567,7 +576,14 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
             # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
             up = max(-T_c2, 1e-3 * mc * g)
             horiz = math.sqrt(T_c0 ** 2 + T_c1 ** 2)
-            met[M_MAX_TILT_DEMAND] = max(met[M_MAX_TILT_DEMAND], math.atan2(horiz, up))
+            # the tilt demand's maximum: atan2 only when horiz / up may pass tan(max so far), with a margin of
+            # 1e-9 (below a tan of 1e5 that is at least 1e-14 rad, far beyond atan2's and tan's rounding: a
+            # skipped step could not have raised the maximum)
+            if tan_demand > 1e5 or horiz >= up * tan_demand * (1.0 - 1e-9):
+                demand = math.atan2(horiz, up)
+                if demand > met[M_MAX_TILT_DEMAND]:
+                    met[M_MAX_TILT_DEMAND] = demand
+                    tan_demand = math.tan(demand)
             lim = up * tan_max_tilt
             if horiz > lim:
                 T_c0 *= lim / horiz
@@ -678,7 +694,7 @@ def _fly(v, fleet, sch, opt, normals, met, rec):
         for i in range(4):
             w_cmd[i] = wmin + (wmax - wmin) * u_applied[i] / umax        # commanded rotor speeds (linear map)
         for sub in range(opt.substeps):
-            _rk4(s, t + sub * h, h, w_cmd, p, sch, work)
+            _rk4(s, t + sub * h, h, w_cmd, body, sch, work)
     met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))
 
 

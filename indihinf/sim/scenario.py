@@ -341,9 +341,10 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
 
 # ---- flying ---------------------------------------------------------------------------------------------
 
-def fly(batch: Batch) -> K.Outputs:
+def fly(batch: Batch, kernel=K) -> K.Outputs:
     """Run the kernel: the online metrics (V x N_MET, columns ``kernel.M_*``) and the record (V x samples x
-    N_CH, channels ``kernel.CHANNELS``; no samples without recording)."""
+    N_CH, channels ``kernel.CHANNELS``; no samples without recording). ``kernel``: another version of the kernel
+    module (same ``simulate_batch`` signature), for comparing versions."""
     rec_every = batch.options.rec_every
     n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
     out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
@@ -351,7 +352,7 @@ def fly(batch: Batch) -> K.Outputs:
     # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
     # batch per thread leaves the faster thread idle at the end
     with numba.parallel_chunksize(CHUNK_VEHICLES):
-        K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
+        kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
     return out
 
 
