@@ -242,14 +242,21 @@ def against_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3) -> dict:
     same = bool(np.array_equal(before(), now()))
     result = {"revision": rev, "vehicles": n_vehicles, "flight_s": BATCH_S, "metrics_identical": same,
               "loadavg": _loadavg()}
+    steps = n_vehicles * batch.n_steps
     for threads in (1, 2):
-        wall = {"before": [], "now": []}
+        wall, cpu = {"before": [], "now": []}, {"before": [], "now": []}
         for _ in range(repeats):
             for name, fn in (("before", before), ("now", now)):
-                wall[name].append(_with_threads(threads, lambda: _times(fn, 1)[0][0]))
-        rates = {k: n_vehicles * batch.n_steps / statistics.median(v) for k, v in wall.items()}
+                w, c = _with_threads(threads, lambda: _times(fn, 1))
+                wall[name].append(w[0])
+                cpu[name].append(c[0])
+        rates = {k: steps / statistics.median(v) for k, v in wall.items()}
+        # per CPU-second of the process: what the kernel does with the share of the cores it got
+        per_cpu = {k: steps / statistics.median(v) for k, v in cpu.items()}
         result[f"{threads}_threads"] = {"vehicle_steps_per_s": rates, "ratio": rates["now"] / rates["before"],
-                                        "wall_s_runs": wall}
+                                        "vehicle_steps_per_cpu_s": per_cpu,
+                                        "ratio_per_cpu_s": per_cpu["now"] / per_cpu["before"],
+                                        "wall_s_runs": wall, "cpu_s_runs": cpu}
     result["loadavg_end"] = _loadavg()
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     return result
