@@ -5,6 +5,7 @@ samples and of whole samples, exact-normal noise, the norm thrust increment, f_B
 rotor-speed feedback. When the kernel's results change on purpose, this reference revision must move with
 them (and the commit say what changed)."""
 
+import importlib.util
 import subprocess
 from dataclasses import replace
 from pathlib import Path
@@ -17,11 +18,18 @@ REFERENCE = "4cfe2c2"
 
 
 @pytest.fixture(scope="module")
-def reference_kernel():
-    from benchmarks.sim import kernel_at
+def bench():
+    """benchmarks/sim.py (its loader of a revision's kernel; the benchmarks are not an installed package)."""
+    spec = importlib.util.spec_from_file_location("benchmarks_sim", ROOT / "benchmarks" / "sim.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
+
+@pytest.fixture(scope="module")
+def reference_kernel(bench):
     try:
-        return kernel_at(REFERENCE)
+        return bench.kernel_at(REFERENCE)
     except (subprocess.CalledProcessError, FileNotFoundError):
         pytest.skip(f"revision {REFERENCE} is not in this checkout's history")
 
@@ -34,7 +42,6 @@ def _short(doc):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["position-disturbance", "attitude-disturbance"])
 def test_every_branch_flies_bit_identical_to_the_step_function_kernel(scenario, reference_kernel, name):
-    from benchmarks.sim import fly_with
     from indihinf.config import load_scenario_config
     from indihinf.sim import kernel as K
     from indihinf.sim.scenario import build_batch, fly
@@ -49,7 +56,7 @@ def test_every_branch_flies_bit_identical_to_the_step_function_kernel(scenario, 
                 base.with_options(thrust_estimate=K.THRUST_ACCELEROMETER), base.with_options(rpm_feedback=1),
                 base.repeated(8, seed=5).with_options(rec_every=0)]
     for i, batch in enumerate(variants):
-        now, before = fly(batch), fly_with(reference_kernel, batch)
+        now, before = fly(batch), fly(batch, reference_kernel)
         assert np.array_equal(now.met, before.met, equal_nan=True), i
         assert np.array_equal(now.rec, before.rec, equal_nan=True), i
         # the flights are real ones: every recorded row filled, nothing diverged
