@@ -35,6 +35,10 @@ def reference_kernel(bench):
 
 
 def _short(doc):
+    """3 s of flight, the disturbances moved in proportion (they still act)."""
+    scale = 3.0 / doc["duration_s"]
+    for d in doc.get("disturbances", []):
+        d["start_s"], d["end_s"] = d["start_s"] * scale, d["end_s"] * scale
     doc.update(duration_s=3.0)
     doc["metrics"]["windows"] = [[0.5, 3.0]]
 
@@ -51,13 +55,16 @@ def test_every_branch_flies_bit_identical_to_the_step_function_kernel(scenario, 
     delayed = [replace(base, fleet=base.fleet._replace(par=base.fleet.par.copy())) for _ in range(2)]
     for batch, delay in zip(delayed, (0.003, 0.004)):   # 1.5 and 2 control periods
         batch.fleet.par[:, K.P_DELAY] = delay
-    variants = [base, *delayed, base.with_options(noise=K.NOISE_EXACT),
-                base.with_options(thrust_increment=K.INCREMENT_NORM),
-                base.with_options(thrust_estimate=K.THRUST_ACCELEROMETER), base.with_options(rpm_feedback=1),
-                base.repeated(8, seed=5).with_options(rec_every=0)]
-    for i, batch in enumerate(variants):
+    variants = {"as shipped": base, "delay 3 ms": delayed[0], "delay 4 ms": delayed[1],
+                "exact noise": base.with_options(noise=K.NOISE_EXACT),
+                "norm increment": base.with_options(thrust_increment=K.INCREMENT_NORM),
+                "f_Bf from the accelerometer": base.with_options(thrust_estimate=K.THRUST_ACCELEROMETER),
+                "rpm feedback": base.with_options(rpm_feedback=1),
+                "8 seeds": base.repeated(8, seed=5).with_options(rec_every=0)}
+    for what, batch in variants.items():
         now, before = fly(batch), fly(batch, reference_kernel)
-        assert np.array_equal(now.met, before.met, equal_nan=True), i
-        assert np.array_equal(now.rec, before.rec, equal_nan=True), i
-        # the flights are real ones: every recorded row filled, nothing diverged
-        assert np.isfinite(now.rec).all() and (now.met[:, K.M_DIVERGED_STEP] == -1).all(), i
+        assert np.array_equal(now.met, before.met, equal_nan=True), what
+        assert np.array_equal(now.rec, before.rec, equal_nan=True), what
+        if what != "norm increment":   # eq. (19)'s norm cannot ask for less thrust: it may diverge (identically)
+            # the flights are real ones: every recorded row filled, nothing diverged
+            assert np.isfinite(now.rec).all() and (now.met[:, K.M_DIVERGED_STEP] == -1).all(), what
