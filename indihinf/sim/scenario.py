@@ -341,9 +341,10 @@ def build_batch(cfg: ScenarioConfig, path: Path, *, record: bool = True) -> Buil
 
 # ---- flying ---------------------------------------------------------------------------------------------
 
-def fly(batch: Batch) -> K.Outputs:
+def fly(batch: Batch, kernel=K) -> K.Outputs:
     """Run the kernel: the online metrics (V x N_MET, columns ``kernel.M_*``) and the record (V x samples x
-    N_CH, channels ``kernel.CHANNELS``; no samples without recording)."""
+    N_CH, channels ``kernel.CHANNELS``; no samples without recording). ``kernel``: another version of the kernel
+    module (same ``simulate_batch`` signature), for comparing versions."""
     rec_every = batch.options.rec_every
     n_rec = -(-batch.n_steps // rec_every) if rec_every > 0 else 0
     out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
@@ -351,7 +352,7 @@ def fly(batch: Batch) -> K.Outputs:
     # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
     # batch per thread leaves the faster thread idle at the end
     with numba.parallel_chunksize(CHUNK_VEHICLES):
-        K.simulate_batch(batch.fleet, batch.schedules, batch.options, K.NORMAL_TABLE, out)
+        kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
     return out
 
 
@@ -430,7 +431,7 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
 
 
 def kernel_needs_compiling() -> bool:
-    """True when the next flight compiles the kernel (about 30 s): not yet compiled in this process, and no
+    """True when the next flight compiles the kernel (about a minute): not yet compiled in this process, and no
     fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
     if K.simulate_batch.signatures:
         return False
@@ -465,7 +466,7 @@ def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str],
     built = build_batch(cfg, path)
     batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
     if on_compile is not None and kernel_needs_compiling():
-        on_compile("compiling the simulator kernel (first run only, about 30 s; numba caches it)")
+        on_compile("compiling the simulator kernel (first run only, about a minute; numba caches it)")
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
