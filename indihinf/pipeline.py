@@ -26,11 +26,11 @@ from typing import Callable
 from indihinf.config import (canonical_dump, load_design_config, load_identified, load_identify_config,
                              load_scenario_config, load_vehicle_config, merge)
 from indihinf.config.models import resolve_relative
-from indihinf.config.pipeline import PipelineConfig, ScenarioStage, SweepStage
+from indihinf.config.pipeline import PipelineConfig, RobustStage, ScenarioStage, SweepStage
 from indihinf.errors import IndihinfError, InputError
 from indihinf.outdir import atomic_folder
 from indihinf.runfolder import (PIPELINE_FILE, MANIFEST_FILE, STAGE_FILE, StageRecord, code_version, content_key,
-                                is_cached, now, output_hashes, synth_hash, write_json_atomic, write_manifest,
+                                is_cached, now, output_hashes, sha, synth_hash, write_json_atomic, write_manifest,
                                 write_stage_record)
 
 LOCK_FILE = ".indihinf-run.lock"  # held (flock) by the run writing the folder
@@ -250,6 +250,53 @@ def _sweep_stage(name: str, stage: SweepStage, path: Path, out: Path, designs: d
                  work, {"seed": cfg.seed})
 
 
+FRONT_FOLDER = "front"   # a robust stage's copy of its robust front (json and figure)
+
+
+def _robust_stage(key: str, stage: RobustStage, cfg: PipelineConfig, path: Path, out: Path,
+                  designs: dict[str, Path]) -> Stage:
+    """``indihinf robust`` on the synth.json of design stage ``key`` (the position design's inner loop is the
+    attitude stage it was designed around), into ``robust/<key>/``; a robust front named by ``front`` is copied
+    into its ``front/`` folder."""
+    import shutil
+
+    from indihinf.robust.analysis import RobustOptions, robust_analysis
+    from indihinf.robust.output import write_robust_outputs
+
+    design_stage = cfg.designs[key]
+    config_path = resolve_relative(path, design_stage.config)
+    design = load_design_config(config_path, design_stage.override)
+    if design.uncertainty is None:
+        raise InputError(f"robust.{key}: {design_stage.config} has no uncertainty: section (the box to analyse)")
+    synth = designs[key] / "synth.json"
+    inner_synth = designs[design_stage.inner_loop] / "synth.json" if design_stage.inner_loop else None
+    front = resolve_relative(path, stage.front) if stage.front else None
+    if front is not None and not (front.is_file() and front.with_suffix(".png").is_file()):
+        raise InputError(f"robust.{key}.front: {stage.front} (and its .png) not found; write it with "
+                         f"'python -m benchmarks.structured --front'")
+    options = RobustOptions(stage.random_starts, stage.random_rays, stage.points_per_decade)
+
+    def inputs() -> dict[str, str]:
+        found = {"synth": synth_hash(synth), "options": content_key({**options.to_dict(),
+                                                                     "controllers": stage.controllers})}
+        if inner_synth is not None:
+            found["inner_loop_synth"] = synth_hash(inner_synth)
+        if front is not None:
+            found["front"] = sha(front.read_bytes() + front.with_suffix(".png").read_bytes())
+        return found
+
+    def work(into: Path) -> None:
+        result = robust_analysis(synth, stage.controllers, options, config_path=config_path, inner_synth=inner_synth)
+        write_robust_outputs(result, into)
+        if front is not None:
+            (into / FRONT_FOLDER).mkdir()
+            for f in (front, front.with_suffix(".png")):
+                shutil.copyfile(f, into / FRONT_FOLDER / f"front{f.suffix}")
+
+    return Stage(f"robust:{key}", out / "robust" / key, ", ".join(stage.controllers or ["every controller"]),
+                 inputs, work, {"seed": design.uncertainty.seed})
+
+
 def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     """Every stage of ``cfg``, its config loaded and validated, in the order they run."""
     path, out = Path(path), Path(out).resolve()
@@ -264,6 +311,7 @@ def plan(cfg: PipelineConfig, path: Path, out: Path) -> list[Stage]:
     stages += [_design_stage(key, stage, path, out, designs) for key, stage in cfg.designs.items() if key in late]
     stages += [_flight_stage(name, stage, path, out, designs) for name, stage in cfg.scenarios.items()]
     stages += [_sweep_stage(name, stage, path, out, designs) for name, stage in cfg.sweeps.items()]
+    stages += [_robust_stage(key, stage, cfg, path, out, designs) for key, stage in cfg.robust.items()]
     return stages
 
 

@@ -51,6 +51,21 @@ class SweepStage(_Strict):
                                      "(e.g. fewer samples than the sweep file's)")
 
 
+class RobustStage(_Strict):
+    """``indihinf robust`` on one of the run's designs (its synth.json), into ``robust/<design>/``: margins,
+    worst-case goals and robust stability margin of each controller over the design config's box."""
+
+    controllers: list[str] | None = Field(None, description="controllers analysed (default: every one)")
+    random_starts: int = Field(8, ge=0, description="random points of the box besides its vertices, as starts of "
+                               "the worst-case search")
+    random_rays: int = Field(24, ge=0, description="random rays searched for the destabilizing point")
+    points_per_decade: int = Field(10, ge=2, description="the mu sweep's frequency grid (the certificate covers "
+                                   "the intervals between its points)")
+    front: str | None = Field(None, description="a robust front (.json, with its .png beside it, written by "
+                              "'python -m benchmarks.structured --front'), relative to the pipeline file: copied "
+                              "into the stage and shown in the report")
+
+
 # where each quantity is read: a design's synth.json (and its loop model), a flight's metrics.json and time
 # series, or the identification stage's identified.yaml
 DESIGN_QUANTITIES = ("controller_order", "bandwidth_rad_s", "bandwidth_ratio", "bandwidth_T_rad_s", "goal_value",
@@ -148,6 +163,7 @@ class PipelineConfig(_Versioned):
     scenarios: dict[str, ScenarioStage] = {}
     identification: IdentificationStage | None = None
     sweeps: dict[str, SweepStage] = {}
+    robust: dict[DesignKey, RobustStage] = Field({}, description="design -> its robust analysis (indihinf robust)")
     claims: list[Claim] = []
     ablations: list[Ablation] = Field([], description="report tables: a claim on variants of its scenario")
     goal_threshold: float = Field(1.0, gt=0, description="a design goal passes when its value is at most this")
@@ -181,6 +197,9 @@ class PipelineConfig(_Versioned):
                 if loop is not None and loop not in self.designs:
                     raise ValueError(f"sweeps.{name}: design '{loop}' is not among designs "
                                      f"({', '.join(self.designs)})")
+        for key in self.robust:
+            if key not in self.designs:
+                raise ValueError(f"robust.{key}: not among designs ({', '.join(self.designs)})")
         for claim in self.claims:
             if claim.quantity in IDENTIFICATION_QUANTITIES and self.identification is None:
                 raise ValueError(f"claim '{claim.statement}': {claim.quantity} needs an identification stage")

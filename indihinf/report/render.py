@@ -133,34 +133,91 @@ def _identification_section(files: RunFiles) -> Section | None:
                     Figure(Path("identification") / "residual_spectrum.png", "residual spectrum")))
 
 
+def _unbounded(x):
+    """robust.json writes inf as null."""
+    return float("inf") if x is None else x
+
+
+def _point_text(point: dict | None) -> str:
+    return ", ".join(f"{k} {_fmt(v, 3)}" for k, v in point.items()) if point else "none found"
+
+
+def _coverage_text(cert: dict | None) -> str:
+    """How the mu certificate covers the frequency axis (robust.json's stability_margin.certificate)."""
+    if not cert:
+        return "grid points only"
+    if not cert.get("covered", False):
+        return f"not covered ({cert.get('reason', 'interval left')})"
+    return (f"{_fmt(cert['omega_min_rad_s'], 2)}-{_fmt(cert['omega_max_rad_s'], 2)} rad/s and infinity: "
+            f"{cert['grid_points']} LMI points, {cert['lmi_solves']} LMIs, {cert['eigenvalue_checks']} eigenvalue "
+            f"checks, widest step {_fmt(cert['max_step_ratio'], 3)}x")
+
+
+def _front_section(design: str, folder: Path, out: Path) -> tuple[str, Figure] | None:
+    """The robust front a robust stage copied (``front/front.json`` and ``.png``), as a sentence and a figure."""
+    path = out / folder / "front" / "front.json"
+    if not path.is_file():
+        return None
+    try:
+        rows = json.loads(path.read_text())
+        meets = [r for r in rows if r.get("meets")]
+        margins = [r["nominal_disk_margin"] for r in rows]
+        peaks = [_unbounded(r["worst_peak_ratio"]) for r in rows]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise InputError(f"{path}: not a robust front ({type(exc).__name__})") from None
+    text = (f" The robust front of {design} (`{folder / 'front' / 'front.png'}`, computed by `python -m "
+            f"benchmarks.structured --front`, not by this run, and copied by the stage): {len(rows)} designs, nominal "
+            f"disk margin {_fmt(min(margins), 3)}-{_fmt(max(margins), 3)}, worst peak over the box "
+            f"{_fmt(min(peaks), 3)}-{_fmt(max(peaks), 3)} times the PD's; {len(meets)} meet every requirement.")
+    return text, Figure(folder / "front" / "front.png", f"{design}: robust front, nominal disk margin against "
+                        f"the worst-case disturbance rejection over the box")
+
+
 def _robustness_section(out: Path, design: str) -> Section | None:
-    """Per controller: margins, worst-case goals and robust stability margin, from ``robust/<design>/robust.json``
-    (written by ``indihinf robust``) when the run has one."""
-    path = Path(out) / "robust" / design / "robust.json"
+    """Per controller: margins, worst-case goals, robust stability margin (both bounds, gap and how the mu
+    certificate covers the frequency axis), the worst-case |S_di| figure and the robust front, from
+    ``robust/<design>/`` (the robust stage, or ``indihinf robust --out``) when the run has one."""
+    folder = Path("robust") / design
+    path = Path(out) / folder / "robust.json"
     if not path.is_file():
         return None
     try:
         doc = json.loads(path.read_text())
         box = ", ".join(f"{k} [{_fmt(v['min'], 3)}, {_fmt(v['max'], 3)}]" for k, v in doc["box"]["parameters"].items())
-        rows = []
+        margin_rows, worst_rows = [], []
         for name, c in doc["controllers"].items():
             m, sm = c["margins"]["input"], c["stability_margin"]
-            def unbounded(x):  # robust.json writes inf as null
-                return float("inf") if x is None else x
-            worst = [_fmt(unbounded(c["worst_case"][g]["value"])) for g in GOALS]
-            rows.append([name, _fmt(m["disk_margin"], 3), _fmt(m["phase_margin_deg"], 3), *worst,
-                         f"{_fmt(unbounded(sm['lower']), 3)} .. {_fmt(unbounded(sm['upper']), 3)}",
-                         _fmt(sm["robustly_stable_over_box"])])
+            lower, upper = _unbounded(sm["lower"]), _unbounded(sm["upper"])
+            margin_rows.append([name, _fmt(m["disk_margin"], 3), _fmt(m["disk_gain_margin_db"], 3),
+                                _fmt(m["disk_phase_margin_deg"], 3), _fmt(m["phase_margin_deg"], 3),
+                                _fmt(lower, 3), _fmt(upper, 3), _fmt(_unbounded(sm["gap"]), 2),
+                                _fmt(sm["robustly_stable_over_box"]), _point_text(sm["destabilizing_point"]["point"]),
+                                _coverage_text(sm.get("certificate"))])
+            cells = []
+            for g in GOALS:
+                w = c["worst_case"][g]
+                value = _fmt(_unbounded(w["value"]), 3) if w["stable_at_point"] else "inf (unstable)"
+                freq = "" if w["peak_frequency_rad_s"] is None else f", {_fmt(w['peak_frequency_rad_s'], 3)} rad/s"
+                cells.append(f"{_fmt(w['nominal_value'], 3)} -> {value} at {_point_text(w['point'])}{freq}")
+            worst_rows.append([name, *cells])
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise InputError(f"{path}: not a robust.json of 'indihinf robust' ({type(exc).__name__})") from None
-    table = Table(["controller", "disk margin", "PM (deg)", *[f"worst {g}" for g in GOALS],
-                   "stability margin (certified .. found)", "robustly stable over the box"], rows)
-    text = (f"Over the box {box}. Worst cases of the eq. (5) goals (inf: the box holds an unstable point); the "
-            f"stability margin is the largest scaling of the box with every point stable, certified by the mixed mu "
-            f"upper bound and bounded above by the destabilizing point found.")
-    return Section(f"Robustness {design}", text, (table,),
-                   (Figure(Path("robust") / design / "s_di_worst_case.png", f"{design}: worst-case |S_di| over the "
-                           f"box and the mu upper bound"),))
+    margins = Table(["controller", "disk margin (input)", "disk GM (dB)", "disk PM (deg)", "PM (deg)",
+                     "stability margin, certified", "stability margin, found", "gap", "robustly stable over the box",
+                     "destabilizing point", "certificate over frequency"], margin_rows)
+    worst = Table(["controller", *[f"{g}: nominal -> worst, where, peak" for g in GOALS]], worst_rows)
+    text = (f"Over the box {box}. The stability margin is the largest scaling of the box about its nominal point "
+            f"with every point stable: certified (lower bound) by the mixed mu upper bound with D-G scalings, found "
+            f"(upper bound) at the destabilizing point, the smallest scaling with an unstable point; the gap is their "
+            f"difference. Worst cases of the eq. (5) goals are maximized over the box (inf: the box holds an "
+            f"unstable point). Computed by this run's robust stage (`indihinf robust` on the design's synth.json).")
+    figures = [Figure(folder / "s_di_worst_case.png", f"{design}: |S_di| at the nominal point and its worst case "
+                      f"over the box (or the part of it the mu bound certifies), and the mu upper bound")]
+    front = _front_section(design, folder, Path(out))
+    if front is not None:
+        text += front[0]
+        figures.append(front[1])
+    return Section(f"Robustness {design}", text, (margins, worst), tuple(figures))
 
 
 def _claims_summary(claims: list[Check]) -> str:

@@ -202,7 +202,7 @@ def _check_box(config: DesignConfig, source: Path, config_path: Path | None) -> 
     return box
 
 
-def _load(source: Path):
+def _load(source: Path, config_path: Path | None = None):
     """Design config, its path, and the controllers: from a synth.json, or designed from a config."""
     from indihinf.synth.synthfile import read_synth_file
 
@@ -212,8 +212,9 @@ def _load(source: Path):
             config = DesignConfig.model_validate(synth.config)
         except ValidationError as exc:
             raise InputError(f"{source}: its config does not validate ({exc.errors()[0]['msg']})") from None
-        origin = Path(synth.document.get("source", ""))
-        config_path = origin if origin.is_file() else None
+        if config_path is None:
+            origin = Path(synth.document.get("source", ""))
+            config_path = origin if origin.is_file() else None
         _check_box(config, source, config_path)
         controllers = {n: synth.controller(n) for n in synth.controller_names}
         return config, config_path, controllers, source, None
@@ -226,7 +227,8 @@ def _load(source: Path):
 
 
 def robust_analysis(source: Path, controllers: list[str] | None = None,
-                    options: RobustOptions = RobustOptions(), scenario: Path | None = None) -> RobustResult:
+                    options: RobustOptions = RobustOptions(), scenario: Path | None = None, *,
+                    config_path: Path | None = None, inner_synth: Path | None = None) -> RobustResult:
     """Robust analysis of the controllers of a design config (designed here) or of a ``synth.json``.
 
     Parameters
@@ -239,6 +241,12 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
     scenario : Path, optional
         An attitude scenario (e.g. configs/scenarios/attitude-input-disturbance.yaml) in which the verdicts are
         flown with the nonlinear simulator (``check_in_flight``); attitude designs only.
+    config_path : Path, optional
+        The design config a synth.json was made from (default: its ``source`` when that file exists); the
+        position design's inner loop and the box's files are relative to it.
+    inner_synth : Path, optional
+        A position design: the synth.json of the attitude design its inner loop flies (the main job passes its
+        attitude stage's), in place of the config's ``plant.inner_loop.synth``.
 
     Returns
     -------
@@ -252,7 +260,7 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
     source = Path(source)
     if scenario is not None and load_scenario_config(scenario).mode != "attitude":
         raise InputError(f"--scenario {scenario}: the flight check flies the roll loop: give an attitude scenario")
-    config, config_path, designed, synth_path, design_result = _load(source)
+    config, config_path, designed, synth_path, design_result = _load(source, config_path)
     box = _check_box(config, source, config_path)
     names = controllers or list(designed)
     for n in names:
@@ -263,7 +271,7 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
         if config_path is None:
             raise InputError(f"{source}: the position design's inner loop is relative to its config, which was "
                              f"not found; run 'indihinf robust' on the config")
-        inner = resolve_inner_loop(config, config_path)
+        inner = resolve_inner_loop(config, config_path, inner_synth)
     model = build_loop_model(config, inner)
     results = {n: analyse_controller(config, model, box, n, designed[n], inner, options) for n in names}
     if scenario is not None:

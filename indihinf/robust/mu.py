@@ -67,6 +67,15 @@ def _embedded(blocks: tuple[Block, ...], which: str) -> list[np.ndarray]:
     return out
 
 
+@dataclass(frozen=True)
+class Scalings:
+    """D-G scalings and the bound ``value`` they prove for the matrix they were found for (``certified``)."""
+
+    value: float
+    D: np.ndarray
+    G: np.ndarray
+
+
 class MuUpperBound:
     """The D-G LMI of one block structure, compiled once and re-solved for each matrix and beta.
 
@@ -135,10 +144,26 @@ class MuUpperBound:
         DesignError
             If the solver fails at every beta (ill-conditioned M).
         """
+        return self.bound_with_scalings(M, rtol=rtol, max_steps=max_steps).value
+
+    def bound_with_scalings(self, M: np.ndarray, lower: float = 0.0, warm: Scalings | None = None,
+                            rtol: float = 1e-3, max_steps: int = 30) -> Scalings:
+        """The D-G bound on mu(M) with the scalings that prove it, bisecting beta between ``lower`` (a known lower
+        bound of mu) and what ``warm`` scalings (e.g. a neighbouring frequency's) or D = I, G = 0 prove.
+
+        Raises
+        ------
+        DesignError
+            If the solver fails at every beta (ill-conditioned M).
+        """
         M = np.asarray(M, complex)
-        hi = max(float(np.linalg.norm(M, 2)), 1e-12)   # D = I, G = 0 proves the largest singular value
-        lo = 0.0
-        best = hi
+        eye = np.eye(self.n, dtype=complex)
+        best = Scalings(max(float(np.linalg.norm(M, 2)), 1e-12), eye, np.zeros_like(eye))
+        if warm is not None:
+            proved = self.certified(M, warm.D, warm.G)
+            if proved < best.value:
+                best = Scalings(proved, warm.D, warm.G)
+        hi, lo = best.value, min(max(lower, 0.0), best.value)
         for _ in range(max_steps):
             if hi - lo <= rtol * hi:
                 break
@@ -148,22 +173,33 @@ class MuUpperBound:
                 lo = beta
                 continue
             proved = self.certified(M, *found)
-            best = min(best, proved)
+            if proved < best.value:
+                best = Scalings(proved, *found)
             if proved <= beta * (1 + 1e-9):
                 hi = proved
             else:
                 lo = beta
-        if not np.isfinite(best):
+        if not np.isfinite(best.value):
             raise DesignError("mu upper bound: the LMI solver failed")
         return best
 
     def below_one(self, M: np.ndarray) -> bool:
         """Whether the D-G scalings prove mu(M) < 1 (one LMI at beta = 1, re-checked in floating point)."""
+        return self.scalings_below_one(M) is not None
+
+    def scalings_below_one(self, M: np.ndarray) -> Scalings | None:
+        """Scalings proving mu(M) < 1 (D = I, G = 0 when the largest singular value is below 1; else one LMI at
+        beta = 1, re-checked in floating point), or None."""
         M = np.asarray(M, complex)
-        if np.linalg.norm(M, 2) < 1:
-            return True
+        norm = float(np.linalg.norm(M, 2))
+        if norm < 1:
+            eye = np.eye(self.n, dtype=complex)
+            return Scalings(norm, eye, np.zeros_like(eye))
         found = self._scalings(M, 1.0)
-        return found is not None and self.certified(M, *found) < 1.0
+        if found is None:
+            return None
+        proved = self.certified(M, *found)
+        return Scalings(proved, *found) if proved < 1.0 else None
 
 
 def lower_bound(M: np.ndarray, blocks: tuple[Block, ...], phases: int = 8) -> float:

@@ -1,9 +1,14 @@
 """Worst case over an uncertainty box: of each goal of eq. (5), and of stability.
 
-* ``worst_case_goals``: each goal maximized over the box, as MATLAB's ``wcgain`` does: every vertex, the nominal
-  point and seeded random points are evaluated, and the best few starts of each goal are refined by a bounded
-  derivative-free local search (Nelder-Mead, the goals being nonsmooth in the parameters). An unstable point makes
-  the goal infinite: it is reported with that point.
+* ``worst_case_goals``: each goal maximized over the box, as MATLAB's ``wcgain`` does: a nonsmooth ascent from
+  several starts. Every vertex, the nominal point and seeded random points are evaluated; the best few starts of
+  each goal (vertices among them) are refined by bounded quasi-Newton ascent (L-BFGS-B in the box's unit
+  coordinates). The goal is the peak over frequency of |T(j w, p)|; at a peak w* its derivative with respect to a
+  parameter is that of sigma_max at w* (Danskin), d sigma = Re(u^H dT v) with the singular vectors u, v of the peak
+  (``indihinf.synth.structured.peaks``), and dT = P12 (I - Delta P22)^-1 dDelta (I - P22 Delta)^-1 P21 is the
+  derivative of the closed loop's LFT in the parameter (``goal_gradient``). Where several peaks are active the
+  one found is a subgradient; every point evaluated is kept, so the result is never below a start. An unstable
+  point makes the goal infinite: it is reported with that point.
 * ``destabilizing_point``: the smallest scaling of the box about the nominal point that holds an unstable point
   (the upper bound of ``robstab``'s stability margin), by bisection along rays from the nominal point to the box's
   vertices and to seeded random points of its boundary.
@@ -14,14 +19,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import control as ct
 import numpy as np
 from scipy.optimize import minimize
 
 from indihinf.config.uncertainty import UncertaintyBox
 from indihinf.lti.analysis import GOAL_CHANNELS
-from indihinf.robust.closedloop import UncertainClosedLoop
+from indihinf.robust.closedloop import EXOGENOUS, PERFORMANCE, UncertainClosedLoop
+from indihinf.synth.structured.peaks import _peak_at
 
 SPECTRAL = "spectral_abscissa"   # the pseudo-goal max Re(pole): the least stable point of the box
+UNSTABLE = 1e12                   # the ascent's value at an unstable point (the goal is infinite there)
 
 
 @dataclass(frozen=True)
@@ -35,10 +43,12 @@ class WorstCase:
     nominal_value: float
     stable: bool
     evaluations: int
+    local_searches: int = 0
 
     def to_dict(self) -> dict:
         return {"value": self.value, "point": self.point, "peak_frequency_rad_s": self.peak_frequency_rad_s,
-                "nominal_value": self.nominal_value, "stable_at_point": self.stable, "evaluations": self.evaluations}
+                "nominal_value": self.nominal_value, "stable_at_point": self.stable, "evaluations": self.evaluations,
+                "local_searches": self.local_searches}
 
 
 def _evaluate(loop: UncertainClosedLoop, point: dict[str, float]) -> dict[str, tuple[float, float]]:
@@ -52,8 +62,125 @@ def _evaluate(loop: UncertainClosedLoop, point: dict[str, float]) -> dict[str, t
     return values
 
 
-def worst_case_goals(loop: UncertainClosedLoop, box: UncertaintyBox, random_starts: int = 8, refine: int = 2,
-                     max_evaluations: int = 40) -> dict[str, WorstCase]:
+def _pade_response(T: float, order: int, s: complex) -> complex:
+    if T <= 0:
+        return 1.0 + 0j
+    num, den = ct.pade(T, order)
+    return complex(np.polyval(num, s) / np.polyval(den, s))
+
+
+def goal_gradient(loop: UncertainClosedLoop, box: UncertaintyBox, point: dict[str, float], goal: str,
+                  omega: float) -> np.ndarray:
+    """d ||goal|| / d x at ``point`` (x: the box's unit coordinates), the goal's peak being at ``omega`` (rad/s;
+    inf: the feedthrough).
+
+    The goal channel of the closed loop at ``point`` is the LFT T = P11 + P12 Delta (I - P22 Delta)^-1 P21 of the
+    centre loop P(j omega) (``loop``'s matrices); its derivative in the block delta_k of Delta is
+    P12 (I - Delta P22)^-1 E_k (I - P22 Delta)^-1 P21, E_k the identity on block k, and the peak's
+    d sigma = Re(u^H dT v).
+
+    Parameters
+    ----------
+    loop : UncertainClosedLoop
+    box : UncertaintyBox
+        The box the unit coordinates are of.
+    point : dict
+        Parameter values.
+    goal : str
+        A goal of ``GOAL_CHANNELS``.
+    omega : float
+        Its peak frequency at ``point`` (rad/s).
+
+    Returns
+    -------
+    numpy.ndarray
+        One derivative per parameter of ``box``.
+    """
+    w, z, _ = GOAL_CHANNELS[goal]
+    j, i = EXOGENOUS.index(w), PERFORMANCE.index(z)
+    n = loop.A.shape[0]
+    if math.isfinite(omega):
+        s = 1j * omega
+        X = np.linalg.solve(s * np.eye(n) - loop.A, np.hstack([loop.B1[:, [j]], loop.B2]))
+        P11 = loop.C1[[i]] @ X[:, :1] + loop.D11[i, j]
+        P12 = loop.C1[[i]] @ X[:, 1:] + loop.D12[[i]]
+        P21 = loop.C2 @ X[:, :1] + loop.D21[:, [j]]
+        P22 = loop.C2 @ X[:, 1:] + loop.D22
+    else:
+        s = None
+        P11, P12 = np.array([[loop.D11[i, j]]], complex), loop.D12[[i]].astype(complex)
+        P21, P22 = loop.D21[:, [j]].astype(complex), loop.D22.astype(complex)
+    nq = P22.shape[0]
+    delta = np.zeros(nq, complex)
+    ddelta = []   # (rows of the block, d delta / d parameter)
+    row = 0
+    for p in loop.parameters:
+        rows = slice(row, row + p.size)
+        if p.kind == "real":
+            value = point.get(p.name, box[p.name].nominal)
+            if p.name == "tau_m_ratio":   # the LFT's parameter is 1 / tau_m_ratio (see uncertain_plant)
+                delta[rows] = (1 / value - p.center) / p.half_width
+                ddelta.append((rows, -1 / (value ** 2 * p.half_width)))
+            else:
+                delta[rows] = (value - p.center) / p.half_width
+                ddelta.append((rows, 1 / p.half_width))
+        else:
+            T = point.get(p.name, 0.0)
+            if s is None:   # the Pade system's feedthrough is (-1)^order: not a function of T
+                delta[rows] = (-1) ** loop.pade_order - 1 if T > 0 else 0.0
+                ddelta.append((rows, 0.0))
+            else:
+                h = max(1e-7, 1e-6 * T)
+                delta[rows] = _pade_response(T, loop.pade_order, s) - 1
+                ddelta.append((rows, (_pade_response(T + h, loop.pade_order, s)
+                                      - _pade_response(max(T - h, 0.0), loop.pade_order, s)) / (T + h - max(T - h, 0))))
+        row += p.size
+    Dl = np.diag(delta)
+    left = P12 @ np.linalg.inv(np.eye(nq) - Dl @ P22)
+    right = np.linalg.solve(np.eye(nq) - P22 @ Dl, P21)
+    T_value = P11 + P12 @ Dl @ right
+    peak = _peak_at(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), T_value, math.inf)
+    _, u, v = peak.directions[0]
+    by_name = {}
+    for p, (rows, d) in zip(loop.parameters, ddelta):
+        dT = d * (left[:, rows] @ right[rows])
+        by_name[p.name] = float(np.real(np.vdot(u, dT @ v)))
+    return np.array([by_name.get(p.name, 0.0) * (p.high - p.low) / 2 for p in box.parameters])
+
+
+def _spectral_gradient(loop: UncertainClosedLoop, box: UncertaintyBox, x: np.ndarray, h: float = 1e-6
+                       ) -> np.ndarray:
+    """d alpha / d x by central differences (the spectral abscissa is cheap: one eigenvalue problem)."""
+    grad = np.zeros(x.size)
+    for k in range(x.size):
+        up, down = x.copy(), x.copy()
+        up[k], down[k] = min(x[k] + h, 1.0), max(x[k] - h, -1.0)
+        grad[k] = (loop.at(box.from_unit(up)).spectral_abscissa
+                   - loop.at(box.from_unit(down)).spectral_abscissa) / (up[k] - down[k])
+    return grad
+
+
+def _ascend(loop: UncertainClosedLoop, box: UncertaintyBox, goal: str, start: dict[str, float],
+            max_evaluations: int, found: list) -> None:
+    """Bounded quasi-Newton ascent of ``goal`` from ``start``; every point evaluated is appended to ``found``."""
+    def negative(x):
+        x = np.clip(x, -1, 1)
+        p = box.from_unit(x)
+        v = _evaluate(loop, p)
+        found.append((p, v))
+        value, omega = v[goal]
+        if not math.isfinite(value) or (goal != SPECTRAL and v[SPECTRAL][0] >= 0):
+            return -UNSTABLE, np.zeros(x.size)
+        if goal == SPECTRAL:
+            return -value, -_spectral_gradient(loop, box, x)
+        return -value, -goal_gradient(loop, box, p, goal, omega)
+
+    minimize(negative, box.to_unit(start), jac=True, method="L-BFGS-B", bounds=[(-1, 1)] * len(box.names),
+             options={"maxfun": max_evaluations, "ftol": 1e-10, "gtol": 1e-9})
+
+
+def worst_case_goals(loop: UncertainClosedLoop, box: UncertaintyBox, random_starts: int = 8, refine: int = 3,
+                     max_evaluations: int = 25) -> dict[str, WorstCase]:
     """Worst value of each goal of eq. (5) (and of the spectral abscissa) over ``box``.
 
     Parameters
@@ -65,9 +192,9 @@ def worst_case_goals(loop: UncertainClosedLoop, box: UncertaintyBox, random_star
     random_starts : int
         Random points evaluated besides the vertices and the nominal point.
     refine : int
-        Best starts of each goal refined by the local search.
+        Best distinct starts of each goal refined by the local ascent.
     max_evaluations : int
-        Function evaluations of each local search.
+        Function (and gradient) evaluations of each local ascent.
 
     Returns
     -------
@@ -84,28 +211,25 @@ def worst_case_goals(loop: UncertainClosedLoop, box: UncertaintyBox, random_star
     nominal_values = evaluated[0][1]
     out = {}
     for goal in [*GOAL_CHANNELS, SPECTRAL]:
-        count = len(evaluated)
-        best_point, best = max(evaluated, key=lambda pv: pv[1][goal][0])
-        if math.isfinite(best[goal][0]):
-            ranked = sorted(evaluated, key=lambda pv: -pv[1][goal][0])[:refine]
+        found = list(evaluated)
+        searches = 0
+        if math.isfinite(max(v[goal][0] for _, v in evaluated)):
+            ranked = sorted(evaluated, key=lambda pv: -pv[1][goal][0])
+            chosen: list[dict[str, float]] = []
             for point, _ in ranked:
-                found = {}
-
-                def negative(x, goal=goal, found=found):
-                    p = box.from_unit(np.clip(x, -1, 1))
-                    v = _evaluate(loop, p)
-                    found[tuple(np.round(x, 12))] = (p, v)
-                    return -v[goal][0] if math.isfinite(v[goal][0]) else -1e12
-
-                minimize(negative, box.to_unit(point), method="Nelder-Mead", bounds=[(-1, 1)] * len(box.names),
-                         options={"maxfev": max_evaluations, "xatol": 1e-4, "fatol": 1e-6})
-                count += len(found)
-                for p, v in found.values():
-                    if v[goal][0] > best[goal][0]:
-                        best_point, best = p, v
+                if len(chosen) == refine:
+                    break
+                if all(np.max(np.abs(box.to_unit(point) - box.to_unit(c))) > 1e-6 for c in chosen):
+                    chosen.append(point)
+            for point in chosen:
+                _ascend(loop, box, goal, point, max_evaluations, found)
+                searches += 1
+                if not math.isfinite(max(v[goal][0] for _, v in found)):
+                    break   # an unstable point: the goal is infinite
+        best_point, best = max(found, key=lambda pv: pv[1][goal][0])
         value, freq = best[goal]
         out[goal] = WorstCase(goal, float(value), best_point, float(freq), float(nominal_values[goal][0]),
-                              bool(best[SPECTRAL][0] < 0), count)
+                              bool(best[SPECTRAL][0] < 0), len(found), searches)
     return out
 
 
