@@ -92,6 +92,19 @@ sweeps:   # Monte-Carlo robustness (indihinf sweep): a tenth of configs/sweeps/a
     attitude: simulation/attitude
     # 0 failures in 1024 flights bound a rate by 3.6e-3 (95 %): the limit is set above it
     override: {samples: 1024, chunk_size: 256, check: {max_failure_rate: {reduced_robust: 0.01}}}
+# indihinf robust on the run's designs (robust/<design>/, the report's Robustness sections): disk margins, the
+# worst case of each eq. (5) goal over the design config's uncertainty: box, and the robust stability margin
+# (certified by the mixed mu bound on the whole frequency axis .. the destabilizing point found)
+robust:
+  simulation/attitude: {controllers: [pd, full, reduced, reduced_robust], points_per_decade: 5}
+  simulation/position: {controllers: [pd, full, reduced], points_per_decade: 5}
+  # position.yaml's reduced_robust, designed around the PD attitude loop, and its front (16 designs trading the
+  # nominal disk margin against the worst-case rejection over the box): too long for this run, it is written by
+  # 'python -m benchmarks.structured --front' (then copied into docs/) and copied here
+  simulation/position-pd-inner:
+    controllers: [pd, reduced_robust]
+    points_per_decade: 5
+    front: ../docs/robust_front_position.json
 goal_threshold: 1.0
 required_goals: [simulation/attitude/reduced]
 claims:

@@ -146,6 +146,11 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     sm = reduced["stability_margin"]
     assert sm["upper"] < 1 and sm["lower"] <= sm["upper"] and not sm["robustly_stable_over_box"]
     assert full["stability_margin"]["robustly_stable_over_box"]
+    # the certificate of the certified scaling covers the whole frequency axis, not only the grid points: the
+    # neighbouring frequencies checked are at most 1 % apart and every bound proved there is below 1
+    for c in (reduced, full):
+        cert = c["stability_margin"]["certificate"]
+        assert cert["covered"] and cert["max_step_ratio"] <= 1.01 + 1e-12 and cert["worst_bound"] < 1
     # the destabilizing point loses stability in the nonlinear simulator; the certified box's vertices fly
     assert [f["lost_stability"] for f in reduced["flights"]] == [True]
     assert full["flights"] and all(f["agrees"] for f in full["flights"] + reduced["flights"])
@@ -157,8 +162,11 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     (run / "robust").mkdir(parents=True)
     (out).rename(run / "robust" / "attitude")
     section = _robustness_section(run, "attitude")
-    rows = {r[0]: r for r in section.tables[0].rows}
-    assert rows["reduced"][1] == "0.497" and rows["full"][-1] == "yes" and rows["reduced"][-1] == "no"
+    header = section.tables[0].header
+    rows = {r[0]: dict(zip(header, r)) for r in section.tables[0].rows}
+    stable = "robustly stable over the box"
+    assert rows["reduced"]["disk margin (input)"] == "0.497" and rows["full"][stable] == "yes"
+    assert rows["reduced"][stable] == "no" and rows["full"]["certificate over frequency"].startswith("0.01-1e+04")
 
 
 def test_cli_a_position_scenario_is_refused_before_designing(tmp_path):

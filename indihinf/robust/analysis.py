@@ -30,7 +30,8 @@ from indihinf.lti.loops import InnerLoop, LoopModel
 from indihinf.robust.closedloop import UncertainClosedLoop
 from indihinf.robust.flight import FlightCheck, fly_at_point
 from indihinf.robust.margins import LoopMargins, margins
-from indihinf.robust.stability import MuSweep, certified_scaling, frequency_grid, mu_sweep
+from indihinf.robust.stability import (FrequencyCertificate, MuSweep, certified_scaling_with_certificate,
+                                      frequency_grid, mu_sweep)
 from indihinf.robust.worstcase import (SPECTRAL, DestabilizingPoint, WorstCase, destabilizing_point,
                                        worst_case_goals)
 
@@ -74,6 +75,7 @@ class ControllerRobustness:
     worst_case: dict[str, WorstCase]
     destabilizing: DestabilizingPoint
     certified_scaling: float
+    certificate: FrequencyCertificate | None   # how the certified scaling's proof covers the frequency axis
     mu: MuSweep
     S_di_omega_rad_s: np.ndarray
     S_di_nominal: np.ndarray
@@ -94,7 +96,9 @@ class ControllerRobustness:
             "stability_margin": {
                 "lower": self.certified_scaling, "upper": upper,
                 "gap": (upper - self.certified_scaling) if math.isfinite(upper) else math.inf,
-                "lower_from": "mixed mu upper bound (D-G scalings, LMIs) on the frequency grid",
+                "lower_from": "mixed mu upper bound (D-G scalings, LMIs on a frequency grid, eigenvalue tests of the "
+                              "scalings between its points, intervals bisected until covered)",
+                "certificate": None if self.certificate is None else self.certificate.to_dict(),
                 "upper_from": "destabilizing point found (rays from the nominal point)",
                 "robustly_stable_over_box": self.robustly_stable,
                 "destabilizing_point": self.destabilizing.to_dict(),
@@ -154,7 +158,8 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     destab = destabilizing_point(loop, box, random_rays=options.random_rays)
     omega = frequency_grid(config, options.points_per_decade, (destab.crossing_frequency_rad_s,
                                                                worst[SPECTRAL].peak_frequency_rad_s))
-    cert = certified_scaling(config, box, K, omega, destab.scaling, inner)
+    certified = certified_scaling_with_certificate(config, box, K, omega, destab.scaling, inner)
+    cert = certified.scaling
     sweep = mu_sweep(loop, omega) if box.parameters else MuSweep(omega, np.zeros(omega.size), np.zeros(omega.size))
     omega_plot = np.geomspace(config.analysis.frequency_min_rad_s, config.analysis.frequency_max_rad_s, 300)
     plot_scaling = min(1.0, cert)
@@ -163,7 +168,8 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     else:
         nominal, envelope = loop.at(box.nominal()).magnitude("e", "d", omega_plot) / config.templates.Md, None
     return ControllerRobustness(name=name, margins=margins(model, K), worst_case=worst, destabilizing=destab,
-                                certified_scaling=cert, mu=sweep, S_di_omega_rad_s=omega_plot,
+                                certified_scaling=cert, certificate=certified.certificate, mu=sweep,
+                                S_di_omega_rad_s=omega_plot,
                                 S_di_nominal=nominal, S_di_worst=envelope, S_di_box_scaling=plot_scaling)
 
 
