@@ -350,3 +350,34 @@ def test_designs_made_from_the_identification_run_after_it(tmp_path):
     path.write_text(yaml.safe_dump(doc))
     result = runner.invoke(app, ["run", str(path), "--out", str(tmp_path / "out")])
     assert result.exit_code == 2 and "identified: true needs an identification stage" in result.output
+
+
+def test_a_robust_stage_is_cached_and_reported(quick_run, tmp_path):
+    """A robust: entry adds one stage (the designs and flights are reused) whose robust.json the report shows:
+    margins, worst cases, the stability margin with its certificate over frequency, and the figure."""
+    config, out, _ = quick_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    doc = yaml.safe_load(config.read_text())
+    doc["robust"] = {"simulation/attitude": {"controllers": ["reduced"], "random_starts": 2, "random_rays": 4,
+                                             "points_per_decade": 3}}
+    edited = tmp_path / "robust.yaml"
+    edited.write_text(yaml.safe_dump(doc))
+    assert runner.invoke(app, ["run", str(edited), "--out", str(run)]).exit_code == 0
+    manifest = json.loads((run / "manifest.json").read_text())
+    reused = {s["name"]: s["reused"] for s in manifest["stages"]}
+    assert reused.pop("robust:simulation/attitude") is False and all(reused.values())
+    robust = json.loads((run / "robust/simulation/attitude/robust.json").read_text())
+    sm = robust["controllers"]["reduced"]["stability_margin"]
+    # reduced loses stability inside the box (README: certified 0.510 .. found 0.514 on the full effort)
+    assert 0 < sm["lower"] <= sm["upper"] < 1 and sm["certificate"]["covered"]
+    text = (run / "report.md").read_text()
+    assert "## Robustness simulation/attitude" in text and "(robust/simulation/attitude/s_di_worst_case.png)" in text
+    assert runner.invoke(app, ["run", str(edited), "--out", str(run)]).exit_code == 0
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert all(s["reused"] for s in manifest["stages"])
+    bad = tmp_path / "bad.yaml"
+    doc["robust"] = {"simulation/nothing": {}}
+    bad.write_text(yaml.safe_dump(doc))
+    result = runner.invoke(app, ["run", str(bad), "--out", str(tmp_path / "bad")])
+    assert result.exit_code == 2 and "robust.simulation/nothing" in result.output

@@ -166,7 +166,7 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     rows = {r[0]: dict(zip(header, r)) for r in section.tables[0].rows}
     stable = "robustly stable over the box"
     assert rows["reduced"]["disk margin (input)"] == "0.497" and rows["full"][stable] == "yes"
-    assert rows["reduced"][stable] == "no" and rows["full"]["certificate over frequency"].startswith("0.01-1e+04")
+    assert rows["reduced"][stable] == "no" and rows["full"]["certificate over frequency"].startswith("0 to infinity")
 
 
 def test_cli_a_position_scenario_is_refused_before_designing(tmp_path):
@@ -197,3 +197,38 @@ def test_cli_bad_box_is_one_line_exit_2(write_config, tmp_path, section, key):
     assert result.exit_code == 2
     assert key in result.output and result.output.count("\n") == 1
     assert not (tmp_path / "out").exists()
+
+
+def test_the_batched_pencil_test_is_the_certified_bound():
+    # the certificate's eigenvalue test between grid points (batched) proves exactly what MuUpperBound.certified
+    # proves for the same scalings, to rounding
+    from indihinf.robust.mu import Scalings
+    from indihinf.robust.stability import _pencil_bounds
+
+    rng = np.random.default_rng(3)
+    Ms = rng.normal(size=(5, 4, 4)) + 1j * rng.normal(size=(5, 4, 4))
+    A = rng.normal(size=(4, 4)) + 1j * rng.normal(size=(4, 4))
+    D = A @ A.conj().T + np.eye(4)
+    G = np.diag(np.r_[rng.normal(size=3), 0.0]).astype(complex)   # real blocks only carry G
+    got = _pencil_bounds(Ms, Scalings(0.0, D, G))
+    assert got == pytest.approx([MuUpperBound.certified(M, D, G) for M in Ms], rel=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["full", "pd"])
+def test_the_worst_case_gradient_is_the_finite_difference_of_the_goal(name):
+    # d ||goal|| / d x from the LFT derivative at the peak (Re u^H dT v) against central differences of the
+    # certified norm, h = 1e-6 in unit coordinates: agreement to 1e-3 relative (or 1e-6 absolute)
+    from indihinf.robust.worstcase import _evaluate, goal_gradient
+
+    config, box = attitude()
+    loop = UncertainClosedLoop(config, box, controllers()[name])
+    x = np.array([0.3, -0.6])
+    point = box.from_unit(x)
+    values = _evaluate(loop, point)
+    for goal in ("We_S", "KS", "S_n"):
+        analytic = goal_gradient(loop, box, point, goal, values[goal][1])
+        h = 1e-6
+        numeric = [(_evaluate(loop, box.from_unit(x + h * e))[goal][0]
+                    - _evaluate(loop, box.from_unit(x - h * e))[goal][0]) / (2 * h) for e in np.eye(2)]
+        assert analytic == pytest.approx(numeric, rel=1e-3, abs=1e-6), goal

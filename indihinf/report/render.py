@@ -148,9 +148,10 @@ def _coverage_text(cert: dict | None) -> str:
         return "grid points only"
     if not cert.get("covered", False):
         return f"not covered ({cert.get('reason', 'interval left')})"
-    return (f"{_fmt(cert['omega_min_rad_s'], 2)}-{_fmt(cert['omega_max_rad_s'], 2)} rad/s and infinity: "
-            f"{cert['grid_points']} LMI points, {cert['lmi_solves']} LMIs, {cert['eigenvalue_checks']} eigenvalue "
-            f"checks, widest step {_fmt(cert['max_step_ratio'], 3)}x")
+    return (f"0 to infinity (grid {_fmt(cert['omega_min_rad_s'], 2)}-{_fmt(cert['omega_max_rad_s'], 2)} rad/s, "
+            f"{cert['grid_points']} points; LMI solves in the last step: {cert['lmi_solves']}, the other scalings "
+            f"reused; {cert['eigenvalue_checks']} eigenvalue checks, frequencies at most "
+            f"{_fmt(100 * (cert['max_step_ratio'] - 1), 2)} % apart; largest bound {_fmt(cert['worst_bound'], 4)})")
 
 
 def _front_section(design: str, folder: Path, out: Path) -> tuple[str, Figure] | None:
