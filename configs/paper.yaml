@@ -97,7 +97,8 @@ sweeps:   # Monte-Carlo robustness (indihinf sweep): a tenth of configs/sweeps/a
 # (certified by the mixed mu bound on the whole frequency axis .. the destabilizing point found)
 robust:
   simulation/attitude: {controllers: [pd, full, reduced, reduced_robust], points_per_decade: 5}
-  simulation/position: {controllers: [pd, full, reduced], points_per_decade: 5}
+  # (simulation/position, the paper's pairing, costs another ~17 s: indihinf robust on its synth.json shows that
+  # its reduced attitude loop inside loses stability at a box scaling of 0.51)
   # position.yaml's reduced_robust, designed around the PD attitude loop, and its front (16 designs trading the
   # nominal disk margin against the worst-case rejection over the box): too long for this run, it is written by
   # 'python -m benchmarks.structured --front' (then copied into docs/) and copied here
