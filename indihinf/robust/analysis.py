@@ -30,7 +30,8 @@ from indihinf.lti.loops import InnerLoop, LoopModel
 from indihinf.robust.closedloop import UncertainClosedLoop
 from indihinf.robust.flight import FlightCheck, fly_at_point
 from indihinf.robust.margins import LoopMargins, margins
-from indihinf.robust.stability import MuSweep, certified_scaling, frequency_grid, mu_sweep
+from indihinf.robust.stability import (FrequencyCertificate, MuSweep, certified_scaling_with_certificate,
+                                      frequency_grid, mu_sweep)
 from indihinf.robust.worstcase import (SPECTRAL, DestabilizingPoint, WorstCase, destabilizing_point,
                                        worst_case_goals)
 
@@ -74,6 +75,7 @@ class ControllerRobustness:
     worst_case: dict[str, WorstCase]
     destabilizing: DestabilizingPoint
     certified_scaling: float
+    certificate: FrequencyCertificate | None   # how the certified scaling's proof covers the frequency axis
     mu: MuSweep
     S_di_omega_rad_s: np.ndarray
     S_di_nominal: np.ndarray
@@ -94,7 +96,9 @@ class ControllerRobustness:
             "stability_margin": {
                 "lower": self.certified_scaling, "upper": upper,
                 "gap": (upper - self.certified_scaling) if math.isfinite(upper) else math.inf,
-                "lower_from": "mixed mu upper bound (D-G scalings, LMIs) on the frequency grid",
+                "lower_from": "mixed mu upper bound (D-G scalings, LMIs on a frequency grid, eigenvalue tests of the "
+                              "scalings between its points, intervals bisected until covered)",
+                "certificate": None if self.certificate is None else self.certificate.to_dict(),
                 "upper_from": "destabilizing point found (rays from the nominal point)",
                 "robustly_stable_over_box": self.robustly_stable,
                 "destabilizing_point": self.destabilizing.to_dict(),
@@ -154,7 +158,8 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     destab = destabilizing_point(loop, box, random_rays=options.random_rays)
     omega = frequency_grid(config, options.points_per_decade, (destab.crossing_frequency_rad_s,
                                                                worst[SPECTRAL].peak_frequency_rad_s))
-    cert = certified_scaling(config, box, K, omega, destab.scaling, inner)
+    certified = certified_scaling_with_certificate(config, box, K, omega, destab.scaling, inner)
+    cert = certified.scaling
     sweep = mu_sweep(loop, omega) if box.parameters else MuSweep(omega, np.zeros(omega.size), np.zeros(omega.size))
     omega_plot = np.geomspace(config.analysis.frequency_min_rad_s, config.analysis.frequency_max_rad_s, 300)
     plot_scaling = min(1.0, cert)
@@ -163,7 +168,8 @@ def analyse_controller(config: DesignConfig, model: LoopModel, box: UncertaintyB
     else:
         nominal, envelope = loop.at(box.nominal()).magnitude("e", "d", omega_plot) / config.templates.Md, None
     return ControllerRobustness(name=name, margins=margins(model, K), worst_case=worst, destabilizing=destab,
-                                certified_scaling=cert, mu=sweep, S_di_omega_rad_s=omega_plot,
+                                certified_scaling=cert, certificate=certified.certificate, mu=sweep,
+                                S_di_omega_rad_s=omega_plot,
                                 S_di_nominal=nominal, S_di_worst=envelope, S_di_box_scaling=plot_scaling)
 
 
@@ -202,7 +208,7 @@ def _check_box(config: DesignConfig, source: Path, config_path: Path | None) -> 
     return box
 
 
-def _load(source: Path):
+def _load(source: Path, config_path: Path | None = None):
     """Design config, its path, and the controllers: from a synth.json, or designed from a config."""
     from indihinf.synth.synthfile import read_synth_file
 
@@ -212,8 +218,9 @@ def _load(source: Path):
             config = DesignConfig.model_validate(synth.config)
         except ValidationError as exc:
             raise InputError(f"{source}: its config does not validate ({exc.errors()[0]['msg']})") from None
-        origin = Path(synth.document.get("source", ""))
-        config_path = origin if origin.is_file() else None
+        if config_path is None:
+            origin = Path(synth.document.get("source", ""))
+            config_path = origin if origin.is_file() else None
         _check_box(config, source, config_path)
         controllers = {n: synth.controller(n) for n in synth.controller_names}
         return config, config_path, controllers, source, None
@@ -226,7 +233,8 @@ def _load(source: Path):
 
 
 def robust_analysis(source: Path, controllers: list[str] | None = None,
-                    options: RobustOptions = RobustOptions(), scenario: Path | None = None) -> RobustResult:
+                    options: RobustOptions = RobustOptions(), scenario: Path | None = None, *,
+                    config_path: Path | None = None, inner_synth: Path | None = None) -> RobustResult:
     """Robust analysis of the controllers of a design config (designed here) or of a ``synth.json``.
 
     Parameters
@@ -239,6 +247,12 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
     scenario : Path, optional
         An attitude scenario (e.g. configs/scenarios/attitude-input-disturbance.yaml) in which the verdicts are
         flown with the nonlinear simulator (``check_in_flight``); attitude designs only.
+    config_path : Path, optional
+        The design config a synth.json was made from (default: its ``source`` when that file exists); the
+        position design's inner loop and the box's files are relative to it.
+    inner_synth : Path, optional
+        A position design: the synth.json of the attitude design its inner loop flies (the main job passes its
+        attitude stage's), in place of the config's ``plant.inner_loop.synth``.
 
     Returns
     -------
@@ -252,7 +266,7 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
     source = Path(source)
     if scenario is not None and load_scenario_config(scenario).mode != "attitude":
         raise InputError(f"--scenario {scenario}: the flight check flies the roll loop: give an attitude scenario")
-    config, config_path, designed, synth_path, design_result = _load(source)
+    config, config_path, designed, synth_path, design_result = _load(source, config_path)
     box = _check_box(config, source, config_path)
     names = controllers or list(designed)
     for n in names:
@@ -263,7 +277,7 @@ def robust_analysis(source: Path, controllers: list[str] | None = None,
         if config_path is None:
             raise InputError(f"{source}: the position design's inner loop is relative to its config, which was "
                              f"not found; run 'indihinf robust' on the config")
-        inner = resolve_inner_loop(config, config_path)
+        inner = resolve_inner_loop(config, config_path, inner_synth)
     model = build_loop_model(config, inner)
     results = {n: analyse_controller(config, model, box, n, designed[n], inner, options) for n in names}
     if scenario is not None:
