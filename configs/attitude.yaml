@@ -58,22 +58,25 @@ controllers:
       seed: 0
     reduced_robust:
       # the structure of reduced, designed for a vehicle off its model: every point of the uncertainty box below
-      # (effectiveness k in [0.7, 1.3], true/modelled motor time constant in [1, 2]; the paper's identification
-      # found 2.1) must stay stable with a peak roll after an input-disturbance step at most half the PD's there,
-      # and the nominal disk margin must be at least the PD's 0.76 (reduced has 0.50 and loses stability at a
-      # time-constant ratio of 1.68). Multi-model: the plant at the box's four vertices besides the nominal one;
-      # S_di and S_n count on every model, the tracking/control-effort trade-off (We_S, KS) and the margin on the
-      # nominal one (off-nominal, they would only tie the nominal design to the worst vertex's |S| and |KS|)
+      # (effectiveness k in [0.7, 1.3], true/modelled motor time constant in [1, 2], the paper's identification
+      # found 2.1; a command delay of 0 to 4 ms, two control periods) must stay stable with a peak roll after an
+      # input-disturbance step at most half the PD's there, and the nominal disk margin must be at least the PD's
+      # 0.76 (reduced has 0.50 and loses stability at a time-constant ratio of 1.68). Multi-model: the plant at
+      # the box's eight vertices besides the nominal one; S_di and S_n count on every model, the tracking/
+      # control-effort trade-off (We_S, KS) and the margin on the nominal one (off-nominal, they would only tie
+      # the nominal design to the worst vertex's |S| and |KS|).
+      # The start is the design over k and the time constant alone (no delay; from the PD start it reaches soft
+      # maximum 1.389): from the PD start itself, the delay vertices (where the PD is unstable, at 24 rad/s) lead
+      # the optimizer to a point without integral action (soft maximum 1.8e4, peak roll 1.45 times the PD's)
       blocks:
-        K_mu: {type: first_order, input: e, start: {b1: 10.7, b0: 107.0, a0: 10.0}}
-        K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 28.0, b0: 280.0, a0: 10.0}}
+        K_mu: {type: first_order, input: e, start: {b1: 10.7, b0: 74.0, a0: 0.001}}
+        K_Omega: {type: first_order, input: K_mu - rate, start: {b1: 94.0, b0: 4100.0, a0: 87.0}}
       output: K_Omega
       goals: {We_S: soft, Wd_S_di: soft, KS: soft, S_n: soft}
       disk_margin: {min: 0.76, kind: hard}
       models: vertices
       nominal_only: [We_S, KS, disk_margin]
-      # the PD start alone: on this problem the random starts end without integral action (Wd_S_di ~ 1e4), and
-      # ten starts take eight times as long for the same point (the PD's, soft maximum 1.389)
+      # one start: random starts end without integral action on this problem (Wd_S_di ~ 1e4)
       starts: 1
       seed: 0
 discretization:
@@ -84,8 +87,10 @@ analysis:
 uncertainty:
   # how far the vehicle may be from the design model (indihinf robust, and the multi-model design of
   # reduced_robust): the roll and pitch effectiveness
-  # k = G12_true / G12_model within 30 %, and motors up to twice as slow as modelled (the paper's own
-  # identification found 1/25.65 s against the datasheet's 1/53.94 s)
+  # k = G12_true / G12_model within 30 %, motors up to twice as slow as modelled (the paper's own
+  # identification found 1/25.65 s against the datasheet's 1/53.94 s), and a transport delay of the motor
+  # commands of up to two control periods (INDI assumes none; the box of the Monte-Carlo sweep)
   effectiveness_scale: {roll: [0.7, 1.3], pitch: [0.7, 1.3]}
   tau_m_ratio: [1.0, 2.0]
+  command_delay_s: [0.0, 0.004]
   seed: 0

@@ -3,10 +3,12 @@ recomputed on a loop built here from transfer functions (not through indihinf.lt
 analysis):
 
 * the INDI loop with the vehicle off its model: the law uses A_m(s) = 1/(tau s + 1), the vehicle has the
-  effectiveness k (true over modelled) and A_t(s) = 1/(rho tau s + 1); H(s) filters the actuator model and the
-  measured acceleration, so nu -> omega_dot = k A_t / (1 - H A_m + k H A_t);
-* the box: k in [0.7, 1.3], rho (true over modelled time constant) in [1, 2], on a 7 x 6 grid with its vertices,
-  and stability on a finer 13 x 11 grid;
+  effectiveness k (true over modelled), A_t(s) = 1/(rho tau s + 1) and gets the command after a delay T (D(s) =
+  exp(-s T), here its Pade approximation of order 5, where the library uses order 3); H(s) filters the actuator
+  model and the measured acceleration, so nu -> omega_dot = k A_t D / (1 - H A_m + k H A_t D);
+* the box: k in [0.7, 1.3], rho (true over modelled time constant) in [1, 2], T in [0, 4 ms] for the attitude
+  design (the position design's box has no delay), on a 7 x 6 x 3 grid with its vertices, and stability on a
+  finer 13 x 11 x 5 grid;
 * requirements: nominal balanced disk margin >= 0.76 (1/||S - 1/2||, from the frequency response of L = -K G on a
   dense grid here, against lti.margins' value in synth.json); closed-loop stability at every point; the peak
   roll after a unit step on the input disturbance (added to nu) at most half the PD's at the same point (where
@@ -25,7 +27,8 @@ import pytest
 
 from indihinf.lti.controller import Controller
 
-K_RANGE, RHO_RANGE = (0.7, 1.3), (1.0, 2.0)
+K_RANGE, RHO_RANGE, DELAY_RANGE_S = (0.7, 1.3), (1.0, 2.0), (0.0, 0.004)
+PADE_ORDER = 5
 
 
 def _controller(doc: dict, name: str) -> ct.StateSpace:
@@ -35,11 +38,13 @@ def _controller(doc: dict, name: str) -> ct.StateSpace:
     return ct.ss(K.A, K.B, K.C, K.D) if K.order else ct.ss([], [], [], K.D)
 
 
-def _nu_to_accel(k: float, rho: float, tau: float, wn: float, zeta: float) -> ct.TransferFunction:
+def _nu_to_accel(k: float, rho: float, tau: float, wn: float, zeta: float, delay_s: float = 0.0
+                 ) -> ct.TransferFunction:
     s = ct.tf("s")
     A_m, A_t = 1 / (tau * s + 1), 1 / (rho * tau * s + 1)
     H = wn ** 2 / (s ** 2 + 2 * zeta * wn * s + wn ** 2)
-    return ct.minreal(k * A_t / (1 - H * A_m + k * H * A_t), verbose=False)
+    D = ct.tf(*ct.pade(delay_s, PADE_ORDER)) if delay_s > 0 else ct.tf(1, 1)
+    return ct.minreal(k * A_t * D / (1 - H * A_m + k * H * A_t * D), verbose=False)
 
 
 def _measured(G: ct.TransferFunction) -> ct.StateSpace:
@@ -49,10 +54,10 @@ def _measured(G: ct.TransferFunction) -> ct.StateSpace:
                        [[(-G / s ** 2).den[0][0]], [(G / s).den[0][0]]]))
 
 
-def _attitude_plant(k: float, rho: float, plant: dict) -> ct.StateSpace:
+def _attitude_plant(k: float, rho: float, plant: dict, delay_s: float = 0.0) -> ct.StateSpace:
     """u (= nu + d_i) -> [e, rate] with r = 0: e = -phi, rate = p."""
     return _measured(_nu_to_accel(k, rho, plant["tau_m_s"], plant["filter"]["omega_n_rad_s"],
-                                  plant["filter"]["zeta"]))
+                                  plant["filter"]["zeta"], delay_s))
 
 
 def _closed(G: ct.StateSpace, K: ct.StateSpace) -> ct.StateSpace:
@@ -89,20 +94,28 @@ def _grid(nk: int, nr: int):
     return [(k, r) for k in np.linspace(*K_RANGE, nk) for r in np.linspace(*RHO_RANGE, nr)]
 
 
+def _grid_with_delay(nk: int, nr: int, nt: int):
+    return [(k, r, T) for k, r in _grid(nk, nr) for T in np.linspace(*DELAY_RANGE_S, nt)]
+
+
 @pytest.mark.slow
 def test_attitude_reduced_robust_meets_its_requirements_on_the_box(attitude):
     doc, plant = attitude
+    box = doc["config"]["uncertainty"]     # the box tested here is the one the design was made for
+    got = [(r["min"], r["max"]) for r in (box["effectiveness_scale"]["roll"], box["effectiveness_scale"]["pitch"],
+                                          box["tau_m_ratio"], box["command_delay_s"])]
+    assert got == [K_RANGE, K_RANGE, RHO_RANGE, DELAY_RANGE_S]
     K, pd = _controller(doc, "reduced_robust"), _controller(doc, "pd")
     nominal = _attitude_plant(1.0, 1.0, plant)
     alpha = _disk_margin(nominal, K)
     assert alpha == pytest.approx(doc["controllers"]["reduced_robust"]["margins"]["disk_margin"], rel=1e-3)
     assert alpha >= 0.76 * (1 - 1e-3)
-    for k, rho in _grid(13, 11):
-        assert _stable(_closed(_attitude_plant(k, rho, plant), K)), (k, rho)
-    for k, rho in _grid(7, 6):
-        G = _attitude_plant(k, rho, plant)
+    for k, rho, T in _grid_with_delay(13, 11, 5):
+        assert _stable(_closed(_attitude_plant(k, rho, plant, T), K)), (k, rho, T)
+    for k, rho, T in _grid_with_delay(7, 6, 3):
+        G = _attitude_plant(k, rho, plant, T)
         robust, reference = _peak_roll(_closed(G, K)), _peak_roll(_closed(G, pd))
-        assert robust <= 0.5 * reference, (k, rho, robust, reference)
+        assert robust <= 0.5 * reference, (k, rho, T, robust, reference)
 
 
 

@@ -84,8 +84,9 @@ def test_reduced_has_a_destabilizing_point_inside_the_box():
     assert found.scaling < 1
     p = found.point
     assert 0.7 <= p["effectiveness_scale"] <= 1.3 and 1.0 <= p["tau_m_ratio"] <= 2.0
-    assert loop.at({k: 1 + 1.01 * (v - 1) for k, v in p.items()}).spectral_abscissa > 0
-    assert loop.at({k: 1 + 0.99 * (v - 1) for k, v in p.items()}).spectral_abscissa < 0
+    nominal = box.nominal()     # 1 for the ratios, 0 s for the delay
+    assert loop.at({k: nominal[k] + 1.01 * (v - nominal[k]) for k, v in p.items()}).spectral_abscissa > 0
+    assert loop.at({k: nominal[k] + 0.99 * (v - nominal[k]) for k, v in p.items()}).spectral_abscissa < 0
 
 
 @pytest.mark.slow
