@@ -6,9 +6,9 @@
 # identification found 1/25.65 s against the datasheet's 1/53.94 s, a factor 2.1), and a transport delay of
 # the motor commands of 0 to 4 ms (two control periods; INDI assumes none).
 # The controllers: pd, reduced and reduced_robust of configs/attitude.yaml (reduced_robust: the structure of
-# reduced designed over this box's k and tau_m ratio, not over the delay). Measured (all 10,000 samples): pd
-# fails 166, reduced 5857, reduced_robust 11 (saturated 0.5-0.9 s, all at the corner its design box leaves
-# out: delay >= 3.5 ms with tau ratio >= 1.93).
+# reduced designed over this same box, delay included). Measured (all 10,000 samples): pd fails 165, reduced
+# 5857, reduced_robust 0 (peak deviation at most 0.061 rad; 11 failed, all saturated at delays >= 3.5 ms, while
+# its design box left the delay out).
 format_version: 1
 name: attitude-robustness
 description: attitude-input-disturbance over k in [0.7, 1.3], tau_true/tau_model in [1, 2], delay 0-4 ms
@@ -30,7 +30,7 @@ failure:
   max_tilt_rad: 0.78       # the paper's saturation (45 deg)
   max_saturated_s: 0.5
 check:
-  # the target: reduced_robust never fails in this box (0 failures in 10,000 flights bound the rate by 3.7e-4 at
-  # 95 %). Not met yet: 11 of 10,000 fail (upper bound 2.0e-3), at delays its design box does not include
-  max_failure_rate: {reduced_robust: 0.001}
+  # the target: reduced_robust never fails in this box. 0 failures in 10,000 flights bound the rate by 3.7e-4 at
+  # 95 % (one failure would give 5.6e-4): the limit asks for none
+  max_failure_rate: {reduced_robust: 0.0004}
   confidence: 0.95
