@@ -123,17 +123,24 @@ def test_multi_model_tuning_takes_every_goal_at_its_worst_model(attitude):
 
 @pytest.mark.slow
 def test_box_check_of_the_shipped_controllers():
-    """On the 5 x 5 grid of attitude.yaml's box: the PD against itself (ratio 1) is unstable only at k = 0.7 with
-    twice the modelled time constant (abscissa +0.039 rad/s, a linear check of its own); reduced, which loses
-    stability at a time-constant ratio of 1.68 (k = 1), is unstable at 1.75 and 2 there."""
+    """On the 5 x 5 x 5 grid of attitude.yaml's box (k, time-constant ratio, delay 0-4 ms): the PD against itself
+    (ratio 1) is unstable at 11 points, all with a slow motor: without delay only at k = 0.7 with twice the
+    modelled time constant (abscissa +0.039 rad/s, a linear check of its own), there at every delay, and at the
+    longer delays further along k. reduced, which loses stability at a time-constant ratio of 1.68 (k = 1, no
+    delay), is unstable at 1.75 and 2 there, and at 68 of the 125 points."""
     from indihinf.synth.structured.front import check_on_box
 
     config = load_design_config(CONFIGS / "attitude.yaml")
     pd = check_on_box(config, cascaded_pd(10.7, 28.0))
     assert pd.worst_peak_ratio == pytest.approx(1.0, rel=1e-12)
-    assert pd.unstable_points == pd.pd_unstable_points == ({"effectiveness_scale": 0.7, "tau_m_ratio": 2.0},)
+    assert pd.unstable_points == pd.pd_unstable_points
+    got = sorted((p["effectiveness_scale"], p["tau_m_ratio"], round(p["command_delay_s"] * 1e3))
+                 for p in pd.unstable_points)
+    assert got == sorted([(0.7, 1.75, 4), *((0.7, 2.0, ms) for ms in range(5)), (0.85, 2.0, 3), (0.85, 2.0, 4),
+                          (1.0, 2.0, 4), (1.15, 2.0, 4), (1.3, 2.0, 4)])
     assert pd.nominal_disk_margin == pytest.approx(0.762, abs=5e-4)
     reduced = check_on_box(config, _reduced())
-    at_nominal_k = sorted(p["tau_m_ratio"] for p in reduced.unstable_points if p["effectiveness_scale"] == 1.0)
-    assert at_nominal_k == [1.75, 2.0]
+    at_nominal = sorted(p["tau_m_ratio"] for p in reduced.unstable_points
+                        if p["effectiveness_scale"] == 1.0 and p["command_delay_s"] == 0)
+    assert at_nominal == [1.75, 2.0] and len(reduced.unstable_points) == 68
     assert not reduced.meets
