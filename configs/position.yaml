@@ -92,8 +92,8 @@ analysis:
   frequency_min_rad_s: 1.0e-4
   frequency_max_rad_s: 1.0e3
 uncertainty:
-  # the attitude config's box, applied to the attitude loop inside this design (indihinf robust, and the
-  # multi-model design of reduced_robust)
+  # the attitude config's box without its command delay, applied to the attitude loop inside this design
+  # (indihinf robust, and the multi-model design of reduced_robust)
   effectiveness_scale: {roll: [0.7, 1.3], pitch: [0.7, 1.3]}
   tau_m_ratio: [1.0, 2.0]
   seed: 0

@@ -92,7 +92,8 @@ def test_reduced_has_a_destabilizing_point_inside_the_box():
 @pytest.mark.slow
 @pytest.mark.parametrize("name, box", [
     ("full", None),                                                                   # robustly stable box
-    ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8]}),  # pd's own stable box
+    # pd's own stable box (without the delay of attitude.yaml's box, which destabilizes it with a slow motor)
+    ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8], "command_delay_s": None}),
 ])
 def test_worst_cases_are_never_below_300_random_samples(name, box):
     config, box = attitude(box)
