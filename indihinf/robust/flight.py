@@ -10,7 +10,7 @@ having lost stability if the flight diverges or the roll still oscillates at the
 from __future__ import annotations
 
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +19,7 @@ import yaml
 from indihinf.config import load_scenario_config, load_yaml
 from indihinf.config.models import resolve_relative
 from indihinf.errors import InputError
-from indihinf.sim.kernel import CHANNELS
+from indihinf.sim.kernel import CHANNELS, P_DELAY
 from indihinf.sim.scenario import build_batch, divergence_message, flight_metrics, fly
 
 TAIL_S = 1.0
@@ -59,14 +59,14 @@ def fly_at_point(scenario: Path, synth: Path, controller: str, point: dict[str, 
         The attitude synth.json holding ``controller``.
     controller : str
     point : dict
-        ``effectiveness_scale`` and ``tau_m_ratio`` (others are refused: the simulator has no command delay or
+        ``effectiveness_scale``, ``tau_m_ratio`` and ``command_delay_s`` (others are refused: the simulator has no
         separate gyro filter).
 
     Returns
     -------
     FlightCheck
     """
-    unsupported = set(point) - {"effectiveness_scale", "tau_m_ratio"}
+    unsupported = set(point) - {"effectiveness_scale", "tau_m_ratio", "command_delay_s"}
     if unsupported:
         raise InputError(f"uncertainty.{sorted(unsupported)[0]}: the nonlinear check cannot fly this parameter")
     k, ratio = float(point.get("effectiveness_scale", 1.0)), float(point.get("tau_m_ratio", 1.0))
@@ -83,6 +83,12 @@ def fly_at_point(scenario: Path, synth: Path, controller: str, point: dict[str, 
                                        "synth": cfg.synth.model_copy(update={"attitude": str(Path(synth).resolve())}),
                                        "indi": cfg.indi.model_copy(update={"model": model})})
         batch = build_batch(flown, scenario).batch
+        delay = float(point.get("command_delay_s", 0.0))
+        if delay:
+            # the kernel's transport delay of the motor commands, which INDI's actuator model does not know
+            par = batch.fleet.par.copy()
+            par[:, P_DELAY] = delay
+            batch = replace(batch, fleet=batch.fleet._replace(par=par))
         met, rec = fly(batch)
     names = [c for c, _ in CHANNELS]
     t, phi = rec[0][:, names.index("t")], rec[0][:, names.index("phi")]
