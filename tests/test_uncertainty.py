@@ -17,7 +17,8 @@ from indihinf.lti.mismatch import Mismatch, center_point, mismatch_loop_model, u
 
 from conftest import CONFIGS, DATA
 
-BOX = {"effectiveness_scale": {"roll": [0.7, 1.3]}, "tau_m_ratio": [1.0, 2.0]}
+# k and the time constant alone (attitude.yaml's box also has a command delay, merged in unless set to null)
+BOX = {"effectiveness_scale": {"roll": [0.7, 1.3]}, "tau_m_ratio": [1.0, 2.0], "command_delay_s": None}
 
 
 def controllers() -> dict[str, Controller]:
