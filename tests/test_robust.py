@@ -84,14 +84,16 @@ def test_reduced_has_a_destabilizing_point_inside_the_box():
     assert found.scaling < 1
     p = found.point
     assert 0.7 <= p["effectiveness_scale"] <= 1.3 and 1.0 <= p["tau_m_ratio"] <= 2.0
-    assert loop.at({k: 1 + 1.01 * (v - 1) for k, v in p.items()}).spectral_abscissa > 0
-    assert loop.at({k: 1 + 0.99 * (v - 1) for k, v in p.items()}).spectral_abscissa < 0
+    nominal = box.nominal()     # 1 for the ratios, 0 s for the delay
+    assert loop.at({k: nominal[k] + 1.01 * (v - nominal[k]) for k, v in p.items()}).spectral_abscissa > 0
+    assert loop.at({k: nominal[k] + 0.99 * (v - nominal[k]) for k, v in p.items()}).spectral_abscissa < 0
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, box", [
     ("full", None),                                                                   # robustly stable box
-    ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8]}),  # pd's own stable box
+    # pd's own stable box (without the delay of attitude.yaml's box, which destabilizes it with a slow motor)
+    ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8], "command_delay_s": None}),
 ])
 def test_worst_cases_are_never_below_300_random_samples(name, box):
     config, box = attitude(box)
@@ -145,15 +147,23 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     assert reduced["margins"]["input"]["disk_margin"] == pytest.approx(0.497, abs=5e-4)
     sm = reduced["stability_margin"]
     assert sm["upper"] < 1 and sm["lower"] <= sm["upper"] and not sm["robustly_stable_over_box"]
-    assert full["stability_margin"]["robustly_stable_over_box"]
     # the certificate of the certified scaling covers the whole frequency axis, not only the grid points: the
     # neighbouring frequencies checked are at most 1 % apart and every bound proved there is below 1
     for c in (reduced, full):
         cert = c["stability_margin"]["certificate"]
         assert cert["covered"] and cert["max_step_ratio"] <= 1.01 + 1e-12 and cert["worst_bound"] < 1
-    # the destabilizing point loses stability in the nonlinear simulator; the certified box's vertices fly
+    # the destabilizing point loses stability in the nonlinear simulator
     assert [f["lost_stability"] for f in reduced["flights"]] == [True]
-    assert full["flights"] and all(f["agrees"] for f in full["flights"] + reduced["flights"])
+    assert all(f["agrees"] for f in reduced["flights"])
+    # with the command delay in the box (0-4 ms) the full-order controller is not robustly stable either: it
+    # loses stability at ~330 rad/s (its fast poles) at a delay near 2.7 ms (measured: margin 0.611 .. 0.668).
+    # Flown there, the motors saturate almost the whole 8 s flight while the roll stays small (3.6e-3 rad): an
+    # oscillation bounded by the motor limits, which the flight verdict counts as lost stability, as predicted
+    fm = full["stability_margin"]
+    assert not fm["robustly_stable_over_box"] and 0.5 < fm["lower"] <= fm["upper"] < 0.8
+    assert fm["destabilizing_point"]["crossing_frequency_rad_s"] > 200
+    assert full["flights"] and all(f["saturation_s"] > 7.0 for f in full["flights"])
+    assert all(f["lost_stability"] and f["agrees"] for f in full["flights"])
     assert (out / "s_di_worst_case.png").stat().st_size > 0
     # the report's Robustness section reads the same file
     from indihinf.report.render import _robustness_section
@@ -165,7 +175,7 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     header = section.tables[0].header
     rows = {r[0]: dict(zip(header, r)) for r in section.tables[0].rows}
     stable = "robustly stable over the box"
-    assert rows["reduced"]["disk margin (input)"] == "0.497" and rows["full"][stable] == "yes"
+    assert rows["reduced"]["disk margin (input)"] == "0.497" and rows["full"][stable] == "no"
     assert rows["reduced"][stable] == "no" and rows["full"]["certificate over frequency"].startswith("0 to infinity")
 
 
