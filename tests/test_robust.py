@@ -233,12 +233,12 @@ def test_the_worst_case_gradient_is_the_finite_difference_of_the_goal(name):
 
     config, box = attitude()
     loop = UncertainClosedLoop(config, box, controllers()[name])
-    x = np.array([0.3, -0.6])
+    x = np.array([0.3, -0.6, 0.2][: len(box.parameters)])  # one unit coordinate per parameter of the box
     point = box.from_unit(x)
     values = _evaluate(loop, point)
     for goal in ("We_S", "KS", "S_n"):
         analytic = goal_gradient(loop, box, point, goal, values[goal][1])
         h = 1e-6
         numeric = [(_evaluate(loop, box.from_unit(x + h * e))[goal][0]
-                    - _evaluate(loop, box.from_unit(x - h * e))[goal][0]) / (2 * h) for e in np.eye(2)]
+                    - _evaluate(loop, box.from_unit(x - h * e))[goal][0]) / (2 * h) for e in np.eye(len(x))]
         assert analytic == pytest.approx(numeric, rel=1e-3, abs=1e-6), goal
