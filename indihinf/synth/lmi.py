@@ -68,6 +68,8 @@ __all__ = ["LmiCandidate", "LmiProgress", "LmiSize", "LmiSynthesis", "lmi_hinf_s
 DEFAULT_RHOS = (1e4, 1e5, 1e6, 1e7, 1e8)
 DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
+# growths of the singular directions of X and Y before a controller is reconstructed from a projection solution
+DEFAULT_KAPPAS = (1e2, 1e4, 1e6, 1e8)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
 # regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
@@ -287,8 +289,8 @@ class _ChangeOfVariablesLmi:
     """
 
     def __init__(self, p: _Scaled, margin: float):
-        A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
-        n, nw, nz, nu, ny = A.shape[0], B1.shape[1], C1.shape[0], B2.shape[1], C2.shape[0]
+        A, B2, C2 = p.A, p.B2, p.C2
+        n, nu, ny = A.shape[0], B2.shape[1], C2.shape[0]
         self.p, self.n = p, n
         self.X = cp.Variable((n, n), symmetric=True)
         self.Y = cp.Variable((n, n), symmetric=True)
@@ -303,19 +305,7 @@ class _ChangeOfVariablesLmi:
         self.gamma_b = cp.Parameter(nonneg=True)
         X, Y, Ah, Bh, Ch, Dh, g = self.X, self.Y, self.Ah, self.Bh, self.Ch, self.Dh, self.gamma
         I = np.eye(n)
-        m11 = A @ X + B2 @ Ch
-        m22 = Y @ A + Bh @ C2
-        m21 = Ah + (A + B2 @ Dh @ C2).T
-        m31 = (B1 + B2 @ Dh @ D21).T
-        m32 = (Y @ B1 + Bh @ D21).T
-        m41 = C1 @ X + D12 @ Ch
-        m42 = C1 + D12 @ Dh @ C2
-        m43 = D11 + D12 @ Dh @ D21
-        L = cp.bmat([[m11 + m11.T, m21.T, m31.T, m41.T],
-                     [m21, m22 + m22.T, m32.T, m42.T],
-                     [m31, m32, -g * np.eye(nw), m43.T],
-                     [m41, m42, m43, -g * np.eye(nz)]])
-        L = (L + L.T) / 2
+        L = _bounded_real(p, X, Y, (Ah, Bh, Ch, Dh), g)
         coupling = cp.bmat([[X, I], [I, Y]])
         coupling = (coupling + coupling.T) / 2
         hats = cp.hstack([cp.vec(Ah, order="F"), cp.vec(Bh, order="F"), cp.vec(Ch, order="F"),
@@ -342,30 +332,121 @@ class _ChangeOfVariablesLmi:
 
     def controller(self):
         """(A_K, B_K, C_K, D_K) of the scaled plant from the current variable values."""
-        p, n = self.p, self.n
-        X, Y = _sym(self.X.value), _sym(self.Y.value)
-        # balanced split of I - X Y: both factors carry half of its conditioning
-        U, s, Vt = np.linalg.svd(np.eye(n) - X @ Y)
-        if s.min() <= np.finfo(float).eps * s.max():
-            raise DesignError("I - X Y is singular at the solver's point")
-        M, N = U * np.sqrt(s), Vt.T * np.sqrt(s)
-        DK = self.Dh.value
-        CK = np.linalg.solve(M, (self.Ch.value - DK @ p.C2 @ X).T).T
-        BK = np.linalg.solve(N, self.Bh.value - Y @ p.B2 @ DK)
-        T = (self.Ah.value - N @ BK @ p.C2 @ X - Y @ p.B2 @ CK @ M.T
-             - Y @ (p.A + p.B2 @ DK @ p.C2) @ X)
-        AK = np.linalg.solve(N, np.linalg.solve(M, T.T).T)
-        return AK, BK, CK, DK
+        return _recover(self.p, _sym(self.X.value), _sym(self.Y.value),
+                        (self.Ah.value, self.Bh.value, self.Ch.value, self.Dh.value))
+
+
+def _bounded_real(p: _Scaled, X, Y, hats, g):
+    """The closed loop's bounded-real LMI matrix in the change of variables (X, Y constants or variables)."""
+    A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
+    nw, nz = B1.shape[1], C1.shape[0]
+    Ah, Bh, Ch, Dh = hats
+    m11 = A @ X + B2 @ Ch
+    m22 = Y @ A + Bh @ C2
+    m21 = Ah + (A + B2 @ Dh @ C2).T
+    m31 = (B1 + B2 @ Dh @ D21).T
+    m32 = (Y @ B1 + Bh @ D21).T
+    m41 = C1 @ X + D12 @ Ch
+    m42 = C1 + D12 @ Dh @ C2
+    m43 = D11 + D12 @ Dh @ D21
+    L = cp.bmat([[m11 + m11.T, m21.T, m31.T, m41.T],
+                 [m21, m22 + m22.T, m32.T, m42.T],
+                 [m31, m32, -g * np.eye(nw), m43.T],
+                 [m41, m42, m43, -g * np.eye(nz)]])
+    return (L + L.T) / 2
+
+
+def _recover(p: _Scaled, X, Y, hats):
+    """(A_K, B_K, C_K, D_K) of the scaled plant from (X, Y) and the hat variables (formulas of the class above)."""
+    n = X.shape[0]
+    Ah, Bh, Ch, Dh = hats
+    # balanced split of I - X Y: both factors carry half of its conditioning
+    U, s, Vt = np.linalg.svd(np.eye(n) - X @ Y)
+    if s.min() <= np.finfo(float).eps * s.max():
+        raise DesignError("I - X Y is singular at the solver's point")
+    M, N = U * np.sqrt(s), Vt.T * np.sqrt(s)
+    DK = Dh
+    CK = np.linalg.solve(M, (Ch - DK @ p.C2 @ X).T).T
+    BK = np.linalg.solve(N, Bh - Y @ p.B2 @ DK)
+    T = Ah - N @ BK @ p.C2 @ X - Y @ p.B2 @ CK @ M.T - Y @ (p.A + p.B2 @ DK @ p.C2) @ X
+    AK = np.linalg.solve(N, np.linalg.solve(M, T.T).T)
+    return AK, BK, CK, DK
 
 
 def _sym(M):
     return (M + M.T) / 2
 
 
-def _verify_into(found, lmi, q, plant: GeneralizedPlant, stage, kind, level, status):
-    """Controller from the solver point, rebuilt on the original plant and verified; appended to found."""
+class _ProjectionLmi:
+    """Projection (elimination) form of Gahinet and Apkarian (1994): LMIs in X and Y only, D22 = 0.
+
+    With N_R a basis of the null space of [B2' D12'] and N_S one of [C2 D21]:
+      N_R' [A X + X A', X C1', B1; C1 X, -g I, D11; B1', D11', -g I] N_R < 0  (N_R padded by I on w),
+      N_S' [A' Y + Y A, Y B1, C1'; B1' Y, -g I, D11'; C1, D11, -g I] N_S < 0  (N_S padded by I on z),
+    and the coupling [X I; I Y] >= 0.  Where the problem is singular the coupling is relaxed exactly:
+    with C_r = V' C2 (V spanning the left null space of D21: the noise-free measurements), adding
+    k C_r' C_r to Y leaves the second LMI unchanged (C_r x = 0 on N_S), and likewise k B_r B_r' to X
+    (B_r = B2 times the null space of D12: the unpenalized controls).  By Finsler's lemma some finite k
+    makes the full coupling hold iff diag(W, Z)' [X I; I Y] diag(W, Z) > 0 (W, Z spanning the null spaces
+    of B_r' and C_r): the optimum no longer lies at infinity in those directions.
+    """
+
+    def __init__(self, p: _Scaled, margin: float):
+        A, B1, B2, C1, C2, D11, D12, D21 = p.A, p.B1, p.B2, p.C1, p.C2, p.D11, p.D12, p.D21
+        n, nw, nz = A.shape[0], B1.shape[1], C1.shape[0]
+        self.p = p
+        self.Cr = sla.null_space(D21.T).T @ C2
+        self.Br = B2 @ sla.null_space(D12)
+        W = sla.null_space(self.Br.T) if self.Br.shape[1] else np.eye(n)
+        Z = sla.null_space(self.Cr) if self.Cr.shape[0] else np.eye(n)
+        WR = sla.block_diag(sla.null_space(np.hstack([B2.T, D12.T])), np.eye(nw))
+        WS = sla.block_diag(sla.null_space(np.hstack([C2, D21])), np.eye(nz))
+        self.X = cp.Variable((n, n), symmetric=True)
+        self.Y = cp.Variable((n, n), symmetric=True)
+        self.gamma = cp.Variable()
+        X, Y, g = self.X, self.Y, self.gamma
+        MR = cp.bmat([[A @ X + X @ A.T, X @ C1.T, B1], [C1 @ X, -g * np.eye(nz), D11],
+                      [B1.T, D11.T, -g * np.eye(nw)]])
+        MS = cp.bmat([[A.T @ Y + Y @ A, Y @ B1, C1.T], [B1.T @ Y, -g * np.eye(nw), D11.T],
+                      [C1, D11, -g * np.eye(nz)]])
+        NE = sla.block_diag(W, Z)
+        coupling = NE.T @ cp.bmat([[X, np.eye(n)], [np.eye(n), Y]]) @ NE
+        lmis = [_sym(WR.T @ MR @ WR), _sym(WS.T @ MS @ WS)]
+        self._problem = cp.Problem(cp.Minimize(g), [M << -margin * np.eye(M.shape[0]) for M in lmis]
+                                   + [_sym(coupling) >> margin * np.eye(coupling.shape[0])])
+        self.margin = margin
+
+    @property
+    def singular(self) -> bool:
+        return bool(self.Cr.shape[0] or self.Br.shape[1])
+
+    def min_gamma(self, settings: dict) -> str:
+        return _solve(self._problem, settings)
+
+    def full_coupling(self, kappa: float):
+        """(X, Y) of the last solve with the singular directions grown by kappa."""
+        return (_sym(self.X.value) + kappa * self.Br @ self.Br.T,
+                _sym(self.Y.value) + kappa * self.Cr.T @ self.Cr)
+
+    def reconstruct(self, X, Y, settings: dict):
+        """The controller for fixed (X, Y): the change-of-variables LMI, linear in the hat variables alone,
+        minimizing the level.  Returns (status, level, scaled controller matrices or None)."""
+        p = self.p
+        n, nu, ny = X.shape[0], p.B2.shape[1], p.C2.shape[0]
+        hats = (cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n)), cp.Variable((nu, ny)))
+        g = cp.Variable()
+        L = _bounded_real(p, X, Y, hats, g)
+        status = _solve(cp.Problem(cp.Minimize(g), [L << -self.margin * np.eye(L.shape[0])]), settings)
+        if status not in _SOLVED or g.value is None:
+            return status, None, None
+        return status, float(g.value), _recover(p, X, Y, tuple(h.value for h in hats))
+
+
+def _verify_into(found, controller: Callable, q, plant: GeneralizedPlant, stage, kind, level, status):
+    """Controller from the solver point (``controller()``: its scaled matrices), rebuilt on the original plant
+    and verified; appended to found."""
     try:
-        AK, BK, CK, DK = _unscale(q, plant.D22, *lmi.controller())
+        AK, BK, CK, DK = _unscale(q, plant.D22, *controller())
         K = Controller(A=AK, B=BK, C=CK, D=DK, inputs=plant.y, outputs=plant.u)
     except (DesignError, InputError, np.linalg.LinAlgError, TypeError):
         return
@@ -475,8 +556,8 @@ class _Attempt:
 
 
 def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DEFAULT_H2_RHOS,
-                       backoffs=DEFAULT_BACKOFFS,
-                       accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
+                       backoffs=DEFAULT_BACKOFFS, projection=True, kappas=DEFAULT_KAPPAS,
+                       projection_rtol=1e-3, accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
                        rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0,
                        max_flops_per_solve=MAX_FLOPS_PER_SOLVE, max_memory_bytes=MAX_MEMORY_BYTES,
                        progress: Callable[[LmiProgress], None] | None = None) -> LmiSynthesis:
@@ -496,6 +577,14 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         the H2 Riccati solutions, as multiples of their size.
     backoffs : sequence of float
         Relative levels above each minimum at which central (well-conditioned) points are computed.
+    projection : bool
+        First minimize gamma in the projection form (X, Y only, singular directions relaxed exactly) in the
+        balanced and the H2-balanced coordinates, and reconstruct controllers from (X, Y).
+    kappas : sequence of float
+        Growths of the singular directions of X and Y tried at each reconstruction (singular plants only).
+    projection_rtol : float
+        Where a verified projection controller is within this of the projection's smallest level, the
+        bounded-variable stages are skipped (they cannot go below that level).
     accept_rtol : float
         Candidates whose recomputed gamma is within this of the best are considered equal; among them
         the controller with the slowest fastest pole is returned.
@@ -559,9 +648,11 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
             progress(LmiProgress(n_solves, stage, kind, status, float("nan") if level is None else float(level),
                                  time.perf_counter() - t_start, size_estimate))
 
+    def margin_of(q: _Scaled) -> float:
+        return margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
+
     def lmi_in(q: _Scaled) -> _ChangeOfVariablesLmi:
-        margin = margin_rel * max(1.0, *(np.linalg.norm(M, 2) for M in (q.A, q.B1, q.C1, q.D11)))
-        return _ChangeOfVariablesLmi(q, margin)
+        return _ChangeOfVariablesLmi(q, margin_of(q))
 
     def attempt(lmi: _ChangeOfVariablesLmi, rho: float, rho_hat: float, label: str) -> _Attempt | None:
         """Minimize gamma within the bounds, verify, add central points."""
@@ -573,7 +664,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         if not solved or lmi.gamma.value is None:
             return None
         gamma_min = float(lmi.gamma.value)
-        _verify_into(found, lmi, lmi.p, plant, label, "min-gamma", gamma_min, status)
+        _verify_into(found, lmi.controller, lmi.p, plant, label, "min-gamma", gamma_min, status)
         solution = lmi.solution()
         levels.append(gamma_min)
         for backoff in backoffs:
@@ -583,7 +674,8 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
             report(label, f"central +{backoff:.1%}", st, (1 + backoff) * gamma_min if st in _SOLVED else None)
             if st not in _SOLVED or lmi.t.value is None or lmi.t.value <= 0:
                 continue
-            _verify_into(found, lmi, lmi.p, plant, label, f"central +{backoff:.1%}", (1 + backoff) * gamma_min, st)
+            _verify_into(found, lmi.controller, lmi.p, plant, label, f"central +{backoff:.1%}",
+                         (1 + backoff) * gamma_min, st)
         return _Attempt(gamma_min, solution, lmi.p)
 
     def bound_search(lmi: _ChangeOfVariablesLmi, factors, unit: float, prefix: str):
@@ -600,8 +692,41 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
                 best = out
         return best, False
 
+    # stage 0: the projection form in (X, Y), a controller reconstructed from each solution
+    proj_levels: list[float] = []
+    for label, coordinates in (("projection", lambda: p),
+                               ("projection H2-balanced", lambda: _transform(p, _lqg_balancing(p)[0]))):
+        if not projection:
+            break
+        try:
+            q = coordinates()
+        except (np.linalg.LinAlgError, ValueError):
+            continue
+        proj = _ProjectionLmi(q, margin_of(q))
+        status = proj.min_gamma(settings)
+        statuses.append(f"{label}: {status}")
+        solved = status in _SOLVED and proj.gamma.value is not None
+        report(label, "min-gamma (X, Y)", status, proj.gamma.value if solved else None)
+        if not solved:
+            continue
+        proj_levels.append(float(proj.gamma.value))
+        for kappa in kappas if proj.singular else (0.0,):
+            X, Y = proj.full_coupling(kappa)
+            try:
+                st, level, matrices = proj.reconstruct(X, Y, settings)
+            except (DesignError, np.linalg.LinAlgError):
+                continue
+            kind = f"reconstructed (kappa {kappa:g})" if proj.singular else "reconstructed"
+            report(label, kind, st, level)
+            if matrices is not None:
+                _verify_into(found, lambda m=matrices: m, q, plant, label, kind, level, st)
+    good = [c.gamma for c in found if np.isfinite(c.gamma)]
+    skip_bounded = bool(good and proj_levels and min(good) <= (1 + projection_rtol) * min(proj_levels))
+    if skip_bounded:
+        notes.append(f"projection form: smallest level {min(proj_levels):.6g}, verified controller "
+                     f"{min(good):.6g} within {projection_rtol:g}: the bounded-variable stages were skipped")
     # stage 1: bounds on the variables in the balanced coordinates
-    best, numerical_failure = bound_search(lmi_in(p), rhos, 1.0, "")
+    best, numerical_failure = (None, False) if skip_bounded else bound_search(lmi_in(p), rhos, 1.0, "")
     if numerical_failure:
         # Clarabel's numerical error where the plant's time scales are far apart: move to coordinates where
         # the H2 Riccati solutions are balanced, with bounds relative to their size
