@@ -69,7 +69,7 @@ DEFAULT_RHOS = (1e4, 1e5, 1e6, 1e7, 1e8)
 DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
 # growths of the singular directions of X and Y before a controller is reconstructed from a projection solution
-DEFAULT_KAPPAS = (1e2, 1e4, 1e6, 1e8)
+DEFAULT_KAPPAS = (1e3, 1e4, 1e5, 1e6, 1e7)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
 # regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
@@ -431,8 +431,12 @@ class _ProjectionLmi:
     def reconstruct(self, X, Y, settings: dict):
         """The controller for fixed (X, Y): the change-of-variables LMI, linear in the hat variables alone,
         minimizing the level.  Returns (status, level, scaled controller matrices or None)."""
-        p = self.p
-        n, nu, ny = X.shape[0], p.B2.shape[1], p.C2.shape[0]
+        # in coordinates where this X and Y are equal and diagonal (the controller does not depend on them)
+        n = X.shape[0]
+        T = _equalizing(X, Y)
+        p, Ti = _transform(self.p, T), np.linalg.inv(T)
+        X, Y = _sym(Ti @ X @ Ti.T), _sym(T.T @ Y @ T)
+        nu, ny = p.B2.shape[1], p.C2.shape[0]
         hats = (cp.Variable((n, n)), cp.Variable((n, ny)), cp.Variable((nu, n)), cp.Variable((nu, ny)))
         g = cp.Variable()
         L = _bounded_real(p, X, Y, hats, g)
@@ -462,6 +466,14 @@ def _transform(q: _Scaled, T) -> _Scaled:
     return replace(q, A=Ti @ q.A @ T, B1=Ti @ q.B1, B2=Ti @ q.B2, C1=q.C1 @ T, C2=q.C2 @ T)
 
 
+def _equalizing(X, Y, with_values=False):
+    """T with inv(T) X inv(T)' = T' Y T = diag(S) (X, Y positive definite); with S if asked."""
+    Lx, Ly = np.linalg.cholesky(X), np.linalg.cholesky(Y)
+    _, S, Vt = np.linalg.svd(Ly.T @ Lx)
+    T = Lx @ Vt.T / np.sqrt(S)
+    return (T, S) if with_values else T
+
+
 def _solution_balancing(solution):
     """Coordinates in which the solver's X and Y are equal and diagonal, and the solution's size there
     (largest eigenvalue of X = Y, norm of the hat variables): the bounds of a re-solve grow from these.
@@ -470,9 +482,7 @@ def _solution_balancing(solution):
     The hat variables transform as A^ -> T' A^ inv(T)', B^ -> T' B^, C^ -> C^ inv(T)'.
     """
     X, Y, Ah, Bh, Ch, Dh = solution
-    Lx, Ly = np.linalg.cholesky(X), np.linalg.cholesky(Y)
-    _, S, Vt = np.linalg.svd(Ly.T @ Lx)
-    T = Lx @ Vt.T / np.sqrt(S)
+    T, S = _equalizing(X, Y, with_values=True)
     TiT = np.linalg.inv(T).T
     hats = (T.T @ Ah @ TiT, T.T @ Bh, Ch @ TiT, Dh)
     hat_norm = np.sqrt(sum(float(np.sum(h ** 2)) for h in hats))
@@ -715,7 +725,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
             try:
                 st, level, matrices = proj.reconstruct(X, Y, settings)
             except (DesignError, np.linalg.LinAlgError):
-                continue
+                continue  # X or Y not positive definite, or I - X Y singular: no controller from this point
             kind = f"reconstructed (kappa {kappa:g})" if proj.singular else "reconstructed"
             report(label, kind, st, level)
             if matrices is not None:
