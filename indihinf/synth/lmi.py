@@ -45,6 +45,7 @@ Why this form, on our plants (measured on configs/attitude.yaml)
 
 from __future__ import annotations
 
+import itertools
 import time
 import warnings
 from collections.abc import Callable
@@ -70,6 +71,7 @@ DEFAULT_H2_RHOS = (1e5, 1e6, 1e7, 1e8)
 DEFAULT_BACKOFFS = (1e-3, 3e-3)
 # growths of the singular directions of X and Y before a controller is reconstructed from a projection solution
 DEFAULT_KAPPAS = (1e3, 1e4, 1e5, 1e6, 1e7)
+DEFAULT_PROJECTION_BACKOFFS = (3e-4,)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
 # regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
@@ -412,8 +414,15 @@ class _ProjectionLmi:
         NE = sla.block_diag(W, Z)
         coupling = NE.T @ cp.bmat([[X, np.eye(n)], [np.eye(n), Y]]) @ NE
         lmis = [_sym(WR.T @ MR @ WR), _sym(WS.T @ MS @ WS)]
-        self._problem = cp.Problem(cp.Minimize(g), [M << -margin * np.eye(M.shape[0]) for M in lmis]
-                                   + [_sym(coupling) >> margin * np.eye(coupling.shape[0])])
+        # the blocks of X and Y the constraints do not see are pinned (free, they make the optimum non-unique)
+        pins = [Q @ V @ Q.T == 0 for Q, V in ((sla.orth(self.Cr.T).T, Y), (sla.orth(self.Br).T, X)) if Q.shape[0]]
+        strict = [M << -margin * np.eye(M.shape[0]) for M in lmis] + pins
+        k = coupling.shape[0]
+        self._problem = cp.Problem(cp.Minimize(g), strict + [_sym(coupling) >> margin * np.eye(k)])
+        # central point: at a fixed level gamma_b, the largest margin t of the coupling (bounded by 1)
+        self.t, self.gamma_b = cp.Variable(), cp.Parameter(nonneg=True)
+        self._central = cp.Problem(cp.Maximize(self.t), strict + [
+            g == self.gamma_b, _sym(coupling) >> self.t * np.eye(k), self.t <= 1])
         self.margin = margin
 
     @property
@@ -423,10 +432,14 @@ class _ProjectionLmi:
     def min_gamma(self, settings: dict) -> str:
         return _solve(self._problem, settings)
 
-    def full_coupling(self, kappa: float):
-        """(X, Y) of the last solve with the singular directions grown by kappa."""
-        return (_sym(self.X.value) + kappa * self.Br @ self.Br.T,
-                _sym(self.Y.value) + kappa * self.Cr.T @ self.Cr)
+    def central(self, gamma_b: float, settings: dict) -> str:
+        self.gamma_b.value = gamma_b
+        return _solve(self._central, settings)
+
+    def grown(self) -> Callable:
+        """kappa -> (X, Y) of the last solve with the singular directions grown by kappa (values held now)."""
+        X, Y, Br, Cr = _sym(self.X.value), _sym(self.Y.value), self.Br, self.Cr
+        return lambda kappa: (X + kappa * Br @ Br.T, Y + kappa * Cr.T @ Cr)
 
     def reconstruct(self, X, Y, settings: dict):
         """The controller for fixed (X, Y): the change-of-variables LMI, linear in the hat variables alone,
@@ -567,7 +580,8 @@ class _Attempt:
 
 def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DEFAULT_H2_RHOS,
                        backoffs=DEFAULT_BACKOFFS, projection=True, kappas=DEFAULT_KAPPAS,
-                       projection_rtol=1e-3, accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
+                       projection_backoffs=DEFAULT_PROJECTION_BACKOFFS, projection_rtol=1e-3,
+                       accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
                        rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0,
                        max_flops_per_solve=MAX_FLOPS_PER_SOLVE, max_memory_bytes=MAX_MEMORY_BYTES,
                        progress: Callable[[LmiProgress], None] | None = None) -> LmiSynthesis:
@@ -592,6 +606,9 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         balanced and the H2-balanced coordinates, and reconstruct controllers from (X, Y).
     kappas : sequence of float
         Growths of the singular directions of X and Y tried at each reconstruction (singular plants only).
+    projection_backoffs : sequence of float
+        Relative levels above the projection's minimum at which central points (largest coupling margin, a
+        better conditioned reconstruction with slower controller poles) are computed.
     projection_rtol : float
         Where a verified projection controller is within this of the projection's smallest level, the
         bounded-variable stages are skipped (they cannot go below that level).
@@ -719,14 +736,23 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         report(label, "min-gamma (X, Y)", status, proj.gamma.value if solved else None)
         if not solved:
             continue
-        proj_levels.append(float(proj.gamma.value))
-        for kappa in kappas if proj.singular else (0.0,):
-            X, Y = proj.full_coupling(kappa)
+        gamma_min = float(proj.gamma.value)
+        proj_levels.append(gamma_min)
+        points = [("", proj.grown())]
+        for backoff in projection_backoffs:
+            if (1 + backoff) * gamma_min > (1 + accept_rtol) * min(proj_levels):
+                continue
+            st = proj.central((1 + backoff) * gamma_min, settings)
+            report(label, f"central +{backoff:.2%} (X, Y)", st, (1 + backoff) * gamma_min if st in _SOLVED else None)
+            if st in _SOLVED and proj.t.value is not None and proj.t.value > 0:
+                # the central point's variables, held before the next solve overwrites them
+                points.append((f"central +{backoff:.2%}, ", proj.grown()))
+        for (prefix, xy), kappa in itertools.product(points, kappas if proj.singular else (0.0,)):
             try:
-                st, level, matrices = proj.reconstruct(X, Y, settings)
+                st, level, matrices = proj.reconstruct(*xy(kappa), settings)
             except (DesignError, np.linalg.LinAlgError):
                 continue  # X or Y not positive definite, or I - X Y singular: no controller from this point
-            kind = f"reconstructed (kappa {kappa:g})" if proj.singular else "reconstructed"
+            kind = f"{prefix}reconstructed" + (f" (kappa {kappa:g})" if proj.singular else "")
             report(label, kind, st, level)
             if matrices is not None:
                 _verify_into(found, lambda m=matrices: m, q, plant, label, kind, level, st)
