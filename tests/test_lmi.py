@@ -130,3 +130,39 @@ def test_progress_is_reported_after_every_solve():
     reported = {(c.stage, c.kind): c.gamma_lmi for c in calls}
     for cand in result.candidates:
         assert reported[(cand.stage, cand.kind)] == pytest.approx(cand.gamma_lmi, rel=1e-12)
+
+
+def test_the_relaxed_directions_do_not_change_the_projected_filter_lmi():
+    # the paper's attitude plant measures the rate without noise: Y + k C_r' C_r leaves the projected filter
+    # LMI unchanged (C_r x = 0 on the null space of [C2 D21]); checked at a random Y to rounding of the 1e6 terms
+    from indihinf.synth.lmi import _balance, _ProjectionLmi
+
+    A, B1, B2, C1, C2, D11, D12, D21, _ = load_plant_file(DATA / "paper_attitude_plant.npz").matrices()
+    p = _balance(A, B1, B2, C1, C2, D11, D12, D21)
+    proj = _ProjectionLmi(p, 1e-8)
+    assert proj.Cr.shape[0] == 1 and proj.Br.shape[1] == 0 and proj.singular
+    NS = np.linalg.svd(np.hstack([p.C2, p.D21]))[2][p.C2.shape[0]:].T  # null space of [C2 D21]
+
+    def projected(Y):
+        nw = p.B1.shape[1]
+        M = np.block([[p.A.T @ Y + Y @ p.A, Y @ p.B1], [p.B1.T @ Y, np.zeros((nw, nw))]])
+        return NS.T @ M @ NS
+
+    Y = np.random.default_rng(1).normal(size=(4, 4))
+    Y = Y + Y.T
+    grown = projected(Y + 1e6 * proj.Cr.T @ proj.Cr)
+    assert np.allclose(grown, projected(Y), rtol=0, atol=1e-6)
+    assert not np.allclose(projected(Y + 1e6 * np.eye(4)), projected(Y))  # a direction that is seen
+
+
+@pytest.mark.slow
+def test_paper_attitude_plant_by_the_projection_form():
+    # the noise-free rate (singular): old bounded-variable formulation 1.4201 (+0.33 % over hinfsyn's 1.4155 with a
+    # fictitious 1e-4 rate noise); the projection stage with the relaxed coupling reaches 1.4179 (best candidate
+    # 1.4174), so within 0.2 % of 1.4155 is asserted, and no less than the noise-free infimum (about 1.4154)
+    plant = load_plant_file(DATA / "paper_attitude_plant.npz")
+    result = lmi_hinf_synthesis(plant)
+    assert 1.4150 <= result.gamma <= ATTITUDE_REFERENCE_GAMMA * 1.002
+    assert result.candidates[0].stage.startswith("projection")
+    recomputed = hinf_norm(*closed_loop_of(plant, result.controller))
+    assert recomputed.stable and recomputed.value == pytest.approx(result.gamma, rel=1e-6)

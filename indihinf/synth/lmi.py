@@ -23,9 +23,14 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   flyable controller is; (3) never trust the solver status: every candidate controller is rebuilt
   into the closed loop, its stability checked from the eigenvalues and its norm recomputed by the
   project's cross-checked routine (AB13DD and Bruinsma-Steinbuch, ``indihinf.lti.norms``).
-* The projection (elimination) form with reconstruction from X_cl = [S N; N' I] was tried first: it
-  finds gamma, but X_cl has a condition number of about 4e13 at the optimum and the reconstruction LMI
-  fails in Clarabel.  The change of variables needs only the factorization M N' = I - X Y.
+* First stage, the projection (elimination) form (Gahinet and Apkarian 1994): LMIs in X and Y only, a fifth of
+  the variables.  On a singular plant the coupling is relaxed exactly in the directions where X or Y may grow
+  without bound (noise-free measurements, unpenalized controls; Finsler's lemma, see `_ProjectionLmi`), so
+  that part of the optimum no longer lies at infinity.  The controller is reconstructed for fixed (X, Y) from
+  the change-of-variables LMI, linear in (A^, B^, C^, D^) alone, in coordinates where X = Y is diagonal (an
+  earlier reconstruction from X_cl = [S N; N' I], condition number about 4e13, failed in Clarabel), at the
+  minimum and at a central point 0.03 % above it.  Where a verified controller is within 0.1 % of the
+  projection's level, the bounded-variable stages below are skipped (in exact arithmetic none goes lower).
 * Near the optimum I - X Y is close to singular (the controller order could drop) and M, N are
   ill-conditioned, giving huge or even unstable controller poles.  So besides the minimum-gamma point,
   "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
