@@ -115,11 +115,11 @@ def main() -> None:
         "gamma_ratio_lmi_over_riccati": g_lmi / g_ric, "time_ratio_lmi_over_riccati": t_lmi / t_ric}
     print(f"{'paper attitude plant':28s} LMI {t_lmi:6.2f} s gamma {g_lmi:.5g} ({100 * (g_lmi / g_ric - 1):+.2f} %) | "
           f"Riccati {t_ric:6.3f} s gamma {g_ric:.5g} (1e-4 rate noise)")
-    # what bounds the LMI's accuracy on this singular plant: gamma at each single bound on the variables
+    # the bounded-variable formulation alone (no projection stage): gamma at each single bound on the variables
     sweep = {}
     for rho in BOUND_SWEEP:
         try:
-            one = lmi_hinf_synthesis(plant, rhos=(rho,), backoffs=(), rebalance_steps=0)
+            one = lmi_hinf_synthesis(plant, rhos=(rho,), backoffs=(), rebalance_steps=0, projection=False)
         except DesignError as exc:
             sweep[f"{rho:g}"] = f"DesignError: {exc}"[:200]
         else:
