@@ -36,7 +36,7 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
   coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
   controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
-  recomputed gamma, the one with the slowest fastest pole is returned.
+  recomputed gamma, the one with the slowest fastest pole is returned (if twice as slow as the best one).
 * The position plants (a weight pole at 6e-5 rad/s next to 50 rad/s filters and a double integrator) make
   Clarabel stop with a numerical error at every bound in the TB01ID coordinates: the Lyapunov variables
   needed span about 14 decades there.  In coordinates where the plant's two H2 (LQG) Riccati solutions are
@@ -50,7 +50,6 @@ Why this form, on our plants (measured on configs/attitude.yaml)
 
 from __future__ import annotations
 
-import itertools
 import time
 import warnings
 from collections.abc import Callable
@@ -619,7 +618,8 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         bounded-variable stages are skipped (they cannot go below that level).
     accept_rtol : float
         Candidates whose recomputed gamma is within this of the best are considered equal; among them
-        the controller with the slowest fastest pole is returned.
+        the controller with the slowest fastest pole is returned if it is at least twice as slow as the best
+        one's, else the best.
     margin_rel : float
         Strictness margin of the LMIs, relative to the data scale.
     stab_tol : float
@@ -752,15 +752,22 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
             if st in _SOLVED and proj.t.value is not None and proj.t.value > 0:
                 # the central point's variables, held before the next solve overwrites them
                 points.append((f"central +{backoff:.2%}, ", proj.grown()))
-        for (prefix, xy), kappa in itertools.product(points, kappas if proj.singular else (0.0,)):
-            try:
-                st, level, matrices = proj.reconstruct(*xy(kappa), settings)
-            except (DesignError, np.linalg.LinAlgError):
-                continue  # X or Y not positive definite, or I - X Y singular: no controller from this point
-            kind = f"{prefix}reconstructed" + (f" (kappa {kappa:g})" if proj.singular else "")
-            report(label, kind, st, level)
-            if matrices is not None:
+        for prefix, xy in points:
+            point_best = np.inf
+            for kappa in kappas if proj.singular else (0.0,):
+                try:
+                    st, level, matrices = proj.reconstruct(*xy(kappa), settings)
+                except (DesignError, np.linalg.LinAlgError):
+                    continue  # X or Y not positive definite, or I - X Y singular: no controller from this point
+                kind = f"{prefix}reconstructed" + (f" (kappa {kappa:g})" if proj.singular else "")
+                report(label, kind, st, level)
+                if matrices is None:
+                    continue
                 _verify_into(found, lambda m=matrices: m, q, plant, label, kind, level, st)
+                last = found[-1].gamma if found and found[-1].kind == kind and found[-1].stage == label else np.inf
+                if np.isfinite(point_best) and not last <= (1 + accept_rtol) * point_best:
+                    break  # past the good growths: larger ones only make the reconstruction worse
+                point_best = min(point_best, last)
     good = [c.gamma for c in found if np.isfinite(c.gamma)]
     skip_bounded = bool(good and proj_levels and min(good) <= (1 + projection_rtol) * min(proj_levels))
     if skip_bounded:
@@ -809,7 +816,11 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
                           "the problem is numerically too singular for the variable bounds tried")
     best_gamma = min(c.gamma for c in good)
     near = [c for c in good if c.gamma <= (1 + accept_rtol) * best_gamma]
+    # a higher gamma is taken only for a controller at least twice as slow (better conditioned, easier to sample)
+    smallest = min((c for c in good if c.gamma <= (1 + 1e-6) * best_gamma), key=lambda c: c.fastest_pole_rad_s)
     chosen = min(near, key=lambda c: c.fastest_pole_rad_s)
+    if chosen.fastest_pole_rad_s > smallest.fastest_pole_rad_s / 2:
+        chosen = smallest
     gamma_min_lmi = min(c.gamma_lmi for c in found)
     notes.append(f"{len(found)} solver points verified ({len(good)} stabilizing); best recomputed gamma "
                  f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
