@@ -36,7 +36,7 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
   coupling [X I; I Y] >= t I: they trade a fraction of a percent of gamma for a well-conditioned
   controller with slower fast poles.  Among the verified candidates within ``accept_rtol`` of the best
-  recomputed gamma, the one with the slowest fastest pole is returned (if twice as slow as the best one).
+  recomputed gamma, the smallest gamma among the slowest (fastest pole within 2x of the slowest).
 * The position plants (a weight pole at 6e-5 rad/s next to 50 rad/s filters and a double integrator) make
   Clarabel stop with a numerical error at every bound in the TB01ID coordinates: the Lyapunov variables
   needed span about 14 decades there.  In coordinates where the plant's two H2 (LQG) Riccati solutions are
@@ -618,8 +618,7 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         bounded-variable stages are skipped (they cannot go below that level).
     accept_rtol : float
         Candidates whose recomputed gamma is within this of the best are considered equal; among them
-        the controller with the slowest fastest pole is returned if it is at least twice as slow as the best
-        one's, else the best.
+        the smallest gamma among those whose fastest pole is within a factor 2 of the slowest is returned.
     margin_rel : float
         Strictness margin of the LMIs, relative to the data scale.
     stab_tol : float
@@ -816,11 +815,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
                           "the problem is numerically too singular for the variable bounds tried")
     best_gamma = min(c.gamma for c in good)
     near = [c for c in good if c.gamma <= (1 + accept_rtol) * best_gamma]
-    # a higher gamma is taken only for a controller at least twice as slow (better conditioned, easier to sample)
-    smallest = min((c for c in good if c.gamma <= (1 + 1e-6) * best_gamma), key=lambda c: c.fastest_pole_rad_s)
-    chosen = min(near, key=lambda c: c.fastest_pole_rad_s)
-    if chosen.fastest_pole_rad_s > smallest.fastest_pole_rad_s / 2:
-        chosen = smallest
+    # the slowest controllers (fastest pole within a factor 2 of the slowest: better conditioned, easier to
+    # sample), and among them the smallest gamma
+    slowest = min(c.fastest_pole_rad_s for c in near)
+    chosen = min((c for c in near if c.fastest_pole_rad_s <= 2 * slowest), key=lambda c: c.gamma)
     gamma_min_lmi = min(c.gamma_lmi for c in found)
     notes.append(f"{len(found)} solver points verified ({len(good)} stabilizing); best recomputed gamma "
                  f"{best_gamma:.6g}; returned the {chosen.kind} point of stage '{chosen.stage}' "
