@@ -91,8 +91,10 @@ def test_reduced_has_a_destabilizing_point_inside_the_box():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name, box", [
-    ("full", None),                                                                   # robustly stable box
-    # pd's own stable box (without the delay of attitude.yaml's box, which destabilizes it with a slow motor)
+    # the box of k and the time constant, over which full is robustly stable (the command delay of attitude.yaml's
+    # box destabilizes its fast poles near 2.7 ms), and pd's own stable box (the delay destabilizes it with a slow
+    # motor): the samples must all be stable for their worst to bound the search from below
+    ("full", {"command_delay_s": None}),
     ("pd", {"effectiveness_scale": {"roll": [0.8, 1.2]}, "tau_m_ratio": [1.0, 1.8], "command_delay_s": None}),
 ])
 def test_worst_cases_are_never_below_300_random_samples(name, box):
