@@ -115,6 +115,15 @@ def _relative(y, ref) -> float:
     return float(np.max(np.abs(np.asarray(y, dtype=float) - ref)) / np.max(np.abs(ref)))
 
 
+def _float32_tolerance(cascade, n: int) -> float:
+    """1e-5 over the check sequences, plus what the firmware's rounded poles alone add over n samples,
+    n |float32(A) - A| / 2 (docs/export.md, "Float32 and long sequences"): an integral action whose pole lies
+    within float32's spacing of 1 (a0 of 1e-5 rad/s at 500 Hz is A = 1 - 2e-8, stored as 1.0) is the firmware's
+    pole, which no export can change. Where A falls close to its float, this is the plain 1e-5."""
+    rounding = max(abs(float(np.float32(b.A)) - b.A) for b in (cascade.outer, cascade.inner))
+    return 1e-5 + n * rounding / 2
+
+
 def _export(tmp_path, synth: Path, name: str, target: str = "paparazzi", **kw) -> str:
     result = export_controller(synth, name, target, **kw)
     out = tmp_path / f"{name}.{target}"
@@ -130,7 +139,7 @@ def _replay_attitude(synth: Path, tmp_path) -> None:
     K = read_synth_file(synth).controller("reduced", "discrete")
     for what, u in _sequences().items():
         ref = simulate(K, u)[:, 0]
-        assert _relative(fw.run(u[:, 0], u[:, 1], np.float32).nu, ref) <= 1e-5, what
+        assert _relative(fw.run(u[:, 0], u[:, 1], np.float32).nu, ref) <= _float32_tolerance(fw, len(u)), what
         assert _relative(fw.run(u[:, 0], u[:, 1], np.float64).nu, ref) <= 1e-9, what
 
 
@@ -188,8 +197,8 @@ def test_position_fragment_flies_x_as_written_and_y_z_as_meant(designs, tmp_path
     for what, u in _sequences().items():
         ref = simulate(K, u)[:, 0]
         x_axis = h.run(u[:, 0], u[:, 1], np.float32, outer_state_gain=values["Bd"]).nu
-        assert _relative(x_axis, ref) <= 1e-5, what
-        assert _relative(h.run(u[:, 0], u[:, 1], np.float32).nu, ref) <= 1e-5, what
+        assert _relative(x_axis, ref) <= _float32_tolerance(h, len(u)), what
+        assert _relative(h.run(u[:, 0], u[:, 1], np.float32).nu, ref) <= _float32_tolerance(h, len(u)), what
         assert _relative(v.run(u[:, 0], u[:, 1], np.float32).nu, simulate(Kz, u)[:, 0]) <= 1e-5, what
     assert "guidance_indi_hinf.c updates the x-axis position state with Bd" in text
     assert (tmp_path / "reduced-guidance-x.png").stat().st_size > 10_000
