@@ -141,7 +141,7 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
 
     out = tmp_path / "robust"
     result = CliRunner().invoke(app, ["robust", str(attitude_synth_dir / "synth.json"), "--out", str(out),
-                                      "-c", "reduced", "-c", "full", "--scenario",
+                                      "-c", "reduced", "-c", "full", "-c", "reduced_robust", "--scenario",
                                       str(CONFIGS / "scenarios" / "attitude-input-disturbance.yaml")])
     assert result.exit_code == 0, result.output
     doc = json.loads((out / "robust.json").read_text())
@@ -166,6 +166,13 @@ def test_cli_robust_on_a_synth_file_and_flights_agree(attitude_synth_dir, tmp_pa
     assert fm["destabilizing_point"]["crossing_frequency_rad_s"] > 200
     assert full["flights"] and all(f["saturation_s"] > 7.0 for f in full["flights"])
     assert all(f["lost_stability"] and f["agrees"] for f in full["flights"])
+    # where the bound says robustly stable (reduced_robust, designed over this box), the flights at points of the
+    # certified box do not lose stability (and the one 1.1 x beyond its destabilizing point does, as predicted)
+    robust = doc["controllers"]["reduced_robust"]
+    assert robust["stability_margin"]["robustly_stable_over_box"] and robust["stability_margin"]["lower"] > 1
+    certified = [f for f in robust["flights"] if f["predicted_stable"]]
+    assert certified and not any(f["lost_stability"] or f["diverged"] for f in certified)
+    assert all(f["agrees"] for f in robust["flights"])
     assert (out / "s_di_worst_case.png").stat().st_size > 0
     # the report's Robustness section reads the same file
     from indihinf.report.render import _robustness_section
