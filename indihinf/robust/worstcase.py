@@ -5,7 +5,7 @@
   each goal (vertices among them) are refined by bounded quasi-Newton ascent (L-BFGS-B in the box's unit
   coordinates). The goal is the peak over frequency of |T(j w, p)|; at a peak w* its derivative with respect to a
   parameter is that of sigma_max at w* (Danskin), d sigma = Re(u^H dT v) with the singular vectors u, v of the peak
-  (``indihinf.synth.structured.peaks``), and dT = P12 (I - Delta P22)^-1 dDelta (I - P22 Delta)^-1 P21 is the
+  (the subgradient the structured tuning uses), and dT = P12 (I - Delta P22)^-1 dDelta (I - P22 Delta)^-1 P21 is the
   derivative of the closed loop's LFT in the parameter (``goal_gradient``). Where several peaks are active the
   one found is a subgradient; every point evaluated is kept, so the result is never below a start. An unstable
   point makes the goal infinite: it is reported with that point.
@@ -26,7 +26,6 @@ from scipy.optimize import minimize
 from indihinf.config.uncertainty import UncertaintyBox
 from indihinf.lti.analysis import GOAL_CHANNELS
 from indihinf.robust.closedloop import EXOGENOUS, PERFORMANCE, UncertainClosedLoop
-from indihinf.synth.structured.peaks import _peak_at
 
 SPECTRAL = "spectral_abscissa"   # the pseudo-goal max Re(pole): the least stable point of the box
 UNSTABLE = 1e12                   # the ascent's value at an unstable point (the goal is infinite there)
@@ -139,8 +138,9 @@ def goal_gradient(loop: UncertainClosedLoop, box: UncertaintyBox, point: dict[st
     left = P12 @ np.linalg.inv(np.eye(nq) - Dl @ P22)
     right = np.linalg.solve(np.eye(nq) - P22 @ Dl, P21)
     T_value = P11 + P12 @ Dl @ right
-    peak = _peak_at(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), T_value, math.inf)
-    _, u, v = peak.directions[0]
+    # the peak's singular vectors: T_value is the goal's (single-channel) response at the peak frequency
+    U, _, Vh = np.linalg.svd(T_value)
+    u, v = U[:, 0], Vh[0].conj()
     by_name = {}
     for p, (rows, d) in zip(loop.parameters, ddelta):
         dT = d * (left[:, rows] @ right[rows])
