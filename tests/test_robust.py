@@ -218,19 +218,47 @@ def test_cli_bad_box_is_one_line_exit_2(write_config, tmp_path, section, key):
     assert not (tmp_path / "out").exists()
 
 
-def test_the_batched_pencil_test_is_the_certified_bound():
-    # the certificate's eigenvalue test between grid points (batched) proves exactly what MuUpperBound.certified
-    # proves for the same scalings, to rounding
-    from indihinf.robust.mu import Scalings
-    from indihinf.robust.stability import _pencil_bounds
+def test_the_batched_pencil_test_is_the_generalized_eigenvalue_bound():
+    # the certificate's eigenvalue test between grid points (batched, and MuUpperBound.certified through it)
+    # proves what the D-G pencil's largest generalized eigenvalue says, to rounding
+    import scipy.linalg as sla
+
+    from indihinf.robust.mu import proved_bounds
 
     rng = np.random.default_rng(3)
     Ms = rng.normal(size=(5, 4, 4)) + 1j * rng.normal(size=(5, 4, 4))
     A = rng.normal(size=(4, 4)) + 1j * rng.normal(size=(4, 4))
     D = A @ A.conj().T + np.eye(4)
     G = np.diag(np.r_[rng.normal(size=3), 0.0]).astype(complex)   # real blocks only carry G
-    got = _pencil_bounds(Ms, Scalings(0.0, D, G))
-    assert got == pytest.approx([MuUpperBound.certified(M, D, G) for M in Ms], rel=1e-9)
+    got = proved_bounds(Ms, D, G)
+    # the generalized Hermitian eigenproblem (M^H D M + j (G M - M^H G)) x = beta^2 D x, solved by LAPACK's
+    # ZHEGV rather than by the Cholesky transform the batched code uses
+    pencils = [M.conj().T @ D @ M + 1j * (G @ M - M.conj().T @ G) for M in Ms]
+    reference = [np.sqrt(sla.eigh((P + P.conj().T) / 2, D, eigvals_only=True)[-1]) for P in pencils]
+    assert got == pytest.approx(reference, rel=1e-9)
+    assert MuUpperBound.certified(Ms[2], D, G) == pytest.approx(reference[2], rel=1e-9)
+
+
+def test_the_pade_response_and_its_delay_derivative_in_closed_form():
+    # against control.pade's own polynomials, and the derivative against central differences of them
+    # (h = 1e-9 s: agreement to 1e-6 relative, the differences' rounding)
+    import control as ct
+
+    from indihinf.robust.worstcase import _pade_response
+
+    for order in (1, 3, 5):
+        for T in (1e-3, 4e-3):
+            for omega in (1.0, 300.0, 1e4):
+                s = 1j * omega
+                num, den = ct.pade(T, order)
+                value, derivative = _pade_response(T, order, s)
+                assert abs(value - np.polyval(num, s) / np.polyval(den, s)) < 1e-14
+                h = 1e-9
+                up, down = ct.pade(T + h, order), ct.pade(T - h, order)
+                numeric = (np.polyval(up[0], s) / np.polyval(up[1], s)
+                           - np.polyval(down[0], s) / np.polyval(down[1], s)) / (2 * h)
+                assert abs(derivative - numeric) < 1e-6 * abs(numeric), (order, T, omega)
+    assert _pade_response(0.0, 5, 2j) == (1.0, -2j)   # no delay: R = 1, dR/dT = -s
 
 
 @pytest.mark.slow

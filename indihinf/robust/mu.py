@@ -24,7 +24,6 @@ from dataclasses import dataclass
 
 import cvxpy as cp
 import numpy as np
-import scipy.linalg as sla
 
 from indihinf.errors import DesignError
 
@@ -74,6 +73,33 @@ class Scalings:
     value: float
     D: np.ndarray
     G: np.ndarray
+
+
+def proved_bounds(Ms: np.ndarray, D: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """The smallest beta the scalings (D, G) prove for each matrix of the stack ``Ms`` (shape (k, n, n)).
+
+    beta^2 is the largest eigenvalue of the pencil (M^H D M + j (G M - M^H G), D), taken as the largest
+    eigenvalue of L^-1 (M^H D M + j (G M - M^H G)) L^-H with D = L L^H, for the whole stack at once.
+
+    Parameters
+    ----------
+    Ms : numpy.ndarray
+        Complex matrices M(j omega), stacked along the first axis.
+    D, G : numpy.ndarray
+        The scalings (D Hermitian positive definite, G Hermitian).
+
+    Returns
+    -------
+    numpy.ndarray
+        One bound per matrix.
+    """
+    D = (D + D.conj().T) / 2
+    L_inv = np.linalg.inv(np.linalg.cholesky(D))
+    MH = np.conj(np.swapaxes(Ms, 1, 2))
+    lhs = MH @ D @ Ms + 1j * (G @ Ms - MH @ G)
+    lhs = L_inv @ lhs @ L_inv.conj().T
+    lhs = (lhs + np.conj(np.swapaxes(lhs, 1, 2))) / 2
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(lhs)[:, -1], 0.0))
 
 
 class MuUpperBound:
@@ -128,13 +154,8 @@ class MuUpperBound:
 
     @staticmethod
     def certified(M: np.ndarray, D: np.ndarray, G: np.ndarray) -> float:
-        """The smallest beta these scalings prove: sqrt of the largest eigenvalue of the pencil
-        (M^H D M + j (G M - M^H G), D)."""
-        D = (D + D.conj().T) / 2
-        lhs = M.conj().T @ D @ M + 1j * (G @ M - M.conj().T @ G)
-        lhs = (lhs + lhs.conj().T) / 2
-        top = sla.eigh(lhs, D, eigvals_only=True)[-1]
-        return float(np.sqrt(max(top, 0.0)))
+        """The smallest beta these scalings prove for M (``proved_bounds`` of one matrix)."""
+        return float(proved_bounds(np.asarray(M, complex)[None], D, G)[0])
 
     def bound(self, M: np.ndarray, rtol: float = 1e-3, max_steps: int = 30) -> float:
         """An upper bound on mu(M), within ``rtol`` of the best D-G bound.

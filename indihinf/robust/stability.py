@@ -28,7 +28,7 @@ from indihinf.lti.controller import Controller
 from indihinf.lti.loops import InnerLoop
 from indihinf.lti.mismatch import delay_bound
 from indihinf.robust.closedloop import UncertainClosedLoop
-from indihinf.robust.mu import MuUpperBound, Scalings, lower_bound
+from indihinf.robust.mu import MuUpperBound, Scalings, lower_bound, proved_bounds
 
 CHECK_RATIO = 1.01    # neighbouring frequencies at which scalings are checked (eigenvalue test) between LMI points
 MIN_RATIO = 1.0005    # an interval narrower than this that no scalings cover leaves the certificate incomplete
@@ -110,18 +110,6 @@ def mu_sweep(loop: UncertainClosedLoop, omega: np.ndarray) -> MuSweep:
 MODAL_CONDITION = 1e6   # below it, M(jw) in the modal basis of A is exact to ~1e-10: no linear solve per frequency
 
 
-def _pencil_bounds(Ms: np.ndarray, sc: Scalings) -> np.ndarray:
-    """What scalings ``sc`` prove for each matrix of the stack ``Ms`` (``MuUpperBound.certified``, batched):
-    sqrt of the largest eigenvalue of L^-1 (M^H D M + j (G M - M^H G)) L^-H, D = L L^H."""
-    D = (sc.D + sc.D.conj().T) / 2
-    L_inv = np.linalg.inv(np.linalg.cholesky(D))
-    MH = np.conj(np.swapaxes(Ms, 1, 2))
-    lhs = MH @ D @ Ms + 1j * (sc.G @ Ms - MH @ sc.G)
-    lhs = L_inv @ lhs @ L_inv.conj().T
-    lhs = (lhs + np.conj(np.swapaxes(lhs, 1, 2))) / 2
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(lhs)[:, -1], 0.0))
-
-
 class _Coverage:
     """The bookkeeping of ``certify``."""
 
@@ -166,7 +154,7 @@ class _Coverage:
         if ws.size == 0:
             return True
         Ms = np.array([self.M(float(w)) for w in ws]) if exact else self.Ms(ws)
-        best = np.min([_pencil_bounds(Ms, sc) for sc in scalings], axis=0)
+        best = np.min([proved_bounds(Ms, sc.D, sc.G) for sc in scalings], axis=0)
         self.checks += ws.size * len(scalings)
         if not np.all(best < 1):
             return False

@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 from scipy.optimize import minimize
 
@@ -61,11 +60,31 @@ def _evaluate(loop: UncertainClosedLoop, point: dict[str, float]) -> dict[str, t
     return values
 
 
-def _pade_response(T: float, order: int, s: complex) -> complex:
+def _pade_coefficients(order: int) -> np.ndarray:
+    """c_k of N(x) = sum c_k x^k, the Pade approximant of exp(-x) being N(-x) / N(x) (ascending powers)."""
+    k = np.arange(order + 1)
+    return np.array([math.factorial(2 * order - i) * math.factorial(order)
+                     / (math.factorial(2 * order) * math.factorial(i) * math.factorial(order - i)) for i in k])
+
+
+def _pade_response(T: float, order: int, s: complex) -> tuple[complex, complex]:
+    """The order-``order`` Pade approximant of exp(-s T) at ``s`` and its derivative in T, in closed form.
+
+    With x = s T, R(x) = N(-x) / N(x), so dR/dT = s (-N'(-x) N(x) - N(-x) N'(x)) / N(x)^2: the same rational
+    function ``control.pade`` builds, without building it twice more for a difference quotient.
+    """
     if T <= 0:
-        return 1.0 + 0j
-    num, den = ct.pade(T, order)
-    return complex(np.polyval(num, s) / np.polyval(den, s))
+        return 1.0 + 0j, complex(-s)   # the approximant matches exp(-s T) to first order at T = 0
+    c = _pade_coefficients(order)
+    x = s * T
+    powers = x ** np.arange(order + 1)
+    signs = (-1.0) ** np.arange(order + 1)
+    N_plus, N_minus = complex(c @ powers), complex((c * signs) @ powers)
+    dc = c[1:] * np.arange(1, order + 1)   # N'(x) coefficients
+    dN_plus = complex(dc @ powers[:-1])
+    dN_minus = complex((dc * signs[:-1]) @ powers[:-1])   # N'(-x)
+    value = N_minus / N_plus
+    return value, s * (-dN_minus * N_plus - N_minus * dN_plus) / N_plus ** 2
 
 
 def goal_gradient(loop: UncertainClosedLoop, box: UncertaintyBox, point: dict[str, float], goal: str,
@@ -129,10 +148,9 @@ def goal_gradient(loop: UncertainClosedLoop, box: UncertaintyBox, point: dict[st
                 delta[rows] = (-1) ** loop.pade_order - 1 if T > 0 else 0.0
                 ddelta.append((rows, 0.0))
             else:
-                h = max(1e-7, 1e-6 * T)
-                delta[rows] = _pade_response(T, loop.pade_order, s) - 1
-                ddelta.append((rows, (_pade_response(T + h, loop.pade_order, s)
-                                      - _pade_response(max(T - h, 0.0), loop.pade_order, s)) / (T + h - max(T - h, 0))))
+                value, derivative = _pade_response(T, loop.pade_order, s)
+                delta[rows] = value - 1
+                ddelta.append((rows, derivative))
         row += p.size
     Dl = np.diag(delta)
     left = P12 @ np.linalg.inv(np.eye(nq) - Dl @ P22)
