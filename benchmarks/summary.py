@@ -1,0 +1,190 @@
+"""The speed and exactness targets in one table, read from the other benchmarks' outputs.
+
+``python -m benchmarks.summary --out results/bench`` (the last step of ``make bench``) reads
+``results/bench/{sim,structured,synth,identify,tests}.json`` and writes ``summary.json`` and ``summary.md``:
+one row per target with what was measured, the peer measured in the same benchmark (or, where the peer cannot
+run here, its figure and where it comes from), the target and whether it is met. Nothing in the table is typed
+in: a row whose benchmark has not run says so, and a missed target is shown with its measured best.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPLEIB = ROOT / "tests" / "data" / "compleib"
+LARGE_PLANT_STATES = 10      # "large" COMPleib plants: at least this many states
+SOF_WORST_RATIO = 1.01       # no plant more than 1 % above HIFOO's gamma
+
+
+@dataclass(frozen=True)
+class TargetRow:
+    """One target: what was measured against what was asked."""
+    work: str
+    measured: str
+    peer: str
+    target: str
+    met: bool | None        # None: the benchmark behind the row has not run
+
+
+def _load(folder: Path, name: str) -> dict | None:
+    path = folder / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _missing(work: str, target: str, benchmark: str) -> TargetRow:
+    return TargetRow(work, f"not measured (run `python -m benchmarks.{benchmark}`)", "", target, None)
+
+
+def _simulation(sim: dict | None) -> TargetRow:
+    work, target = "batch simulation, 1000 vehicles, float64, RK4", ">= 5e6 vehicle-steps/s"
+    if sim is None:
+        return _missing(work, target, "sim")
+    size = sim["batch"]["sizes"]["1000"]
+    rate = size["vehicle_steps_per_s"]
+    load = sim["machine"].get("loadavg_start", [math.nan])[0]
+    return TargetRow(work, f"{rate:.3g} vehicle-steps/s (2 threads, load {load:.1f}; one thread "
+                           f"{size['one_thread']['vehicle_steps_per_s']:.3g})",
+                     "crazyflow (JAX, CPU, float32, 12 states, no motors or filters), published for this machine "
+                     "type: 2.4e6 Euler, 1.3e6 RK4 (JAX is not a dependency, so it is not run here)",
+                     target, rate >= 5e6)
+
+
+def _structured_attitude(structured: dict | None) -> TargetRow:
+    work, target = "attitude structured design `reduced`, 10 starts", "< 1 s"
+    if structured is None:
+        return _missing(work, target, "structured")
+    design = structured["attitude_reduced"]
+    wall = design["wall_s_median"]
+    return TargetRow(work, f"{wall:.2f} s median on {design['workers']} cores "
+                           f"({design['wall_s_one_core_median']:.2f} s on one), gamma {design['gamma']:.6f}",
+                     "MATLAB systune: seconds (not run here); restarted Nelder-Mead on the same goals: 460 s, "
+                     "gamma 1.1069 (docs/conventions.md)", target, wall < 1.0)
+
+
+def _position_lmi(synth: dict | None) -> TargetRow:
+    work, target = "position full-order LMI", "< 3 s, the LMI route solving the problem"
+    if synth is None:
+        return _missing(work, target, "run")
+    row = synth["configs"]["position.yaml"]
+    solved = row["lmi_failure"] is None
+    return TargetRow(work, f"{row['lmi_s']:.2f} s, gamma {row['gamma_lmi_recomputed']:.5f}"
+                           + ("" if solved else f", failed: {row['lmi_failure']}"),
+                     f"Riccati (SLICOT via python-control hinfsyn) {row['riccati_s']:.2f} s, gamma "
+                     f"{row['gamma_riccati']:.5f}", target, solved and row["lmi_s"] < 3.0)
+
+
+def _paper_attitude_lmi(synth: dict | None) -> TargetRow:
+    work, target = "attitude full-order LMI on the paper's plant", "within 0.1 % of the Riccati optimum"
+    if synth is None or "paper_attitude_plant" not in synth:
+        return _missing(work, target, "run")
+    row = synth["paper_attitude_plant"]
+    above = row["gamma_ratio_lmi_over_riccati"] - 1
+    return TargetRow(work, f"gamma {row['gamma_lmi_recomputed']:.5f}, {100 * above:+.3f} % "
+                           f"({row['lmi_s']:.2f} s)",
+                     f"hinfsyn with a 1e-4 fictitious rate noise: {row['gamma_riccati_1e-4_rate_noise']:.5f}",
+                     target, above <= 1e-3)
+
+
+def _plant_states(name: str) -> int | None:
+    path = COMPLEIB / f"{name}.npz"
+    return int(np.load(path)["A"].shape[0]) if path.exists() else None
+
+
+def _compleib(structured: dict | None) -> list[TargetRow]:
+    work = "structured static output feedback, COMPleib"
+    target = f"no plant above {SOF_WORST_RATIO:g} x HIFOO's gamma"
+    large_target = f"plants with >= {LARGE_PLANT_STATES} states no slower than HIFOO"
+    if structured is None:
+        return [_missing(work, target, "structured"), _missing(work + ", large plants", large_target, "structured")]
+    sof = structured["compleib_static"]
+    plants = {name: p for name, p in sof["plants"].items() if p.get("ratio") is not None}
+    above = sorted(((p["ratio"], name) for name, p in plants.items() if p["ratio"] > SOF_WORST_RATIO), reverse=True)
+    worst_ratio, worst = max((p["ratio"], name) for name, p in plants.items())
+    measured = (f"{len(plants)} plants, geometric mean {sof['geomean_ratio']:.3f}, worst {worst} "
+                f"{worst_ratio:.4f}" + ("; above the target: " + ", ".join(f"{n} {r:.4f}" for r, n in above)
+                                        if above else ""))
+    rows = [TargetRow(work, measured, f"HIFOO 3.5 (published gammas and times), {sof['hifoo_total_time_s']:.0f} s "
+                                      f"in total against our {sof['total_time_s']:.0f} s", target, not above)]
+    large = {name: p for name, p in plants.items() if (_plant_states(name) or 0) >= LARGE_PLANT_STATES
+             and p.get("time_ratio") is not None}
+    slower = sorted(((p["time_ratio"], name) for name, p in large.items() if p["time_ratio"] > 1), reverse=True)
+    listed = ", ".join(f"{n} ({_plant_states(n)} states) {large[n]['time_s']:.1f} s against "
+                       f"{large[n]['hifoo_time_s']:.1f} s" for _, n in slower)
+    rows.append(TargetRow(work + ", large plants",
+                          f"{len(large)} plants; " + (f"slower: {listed}" if slower else "none slower"),
+                          "HIFOO 3.5's published times (another machine: a ratio of machines as much as of codes)",
+                          large_target, not slower))
+    return rows
+
+
+def _identification(identify: dict | None) -> TargetRow:
+    work, target = "identification of a 60 s log at 500 Hz", "< 0.3 s"
+    if identify is None:
+        return _missing(work, target, "identify")
+    case = identify["generator_60s_500Hz_delay_6ms"]
+    ours, peer = case["ours"], case["generic_17_variables"]
+    return TargetRow(work, f"{ours['median_s']:.3f} s median ({ours['cpu_median_s']:.3f} s CPU, load "
+                           f"{identify['machine']['loadavg_start'][0]:.1f})",
+                     f"the paper's formulation in scipy least_squares: {peer['median_s']:.2f} s "
+                     f"({peer['time_ratio_to_ours']:.1f} x ours)", target, ours["median_s"] < 0.3)
+
+
+def _tests(tests: dict | None) -> list[TargetRow]:
+    if tests is None:
+        return [_missing("the test suite, fast tier", "< 60 s", "tests"),
+                _missing("the test suite, all tests", "< 360 s idle", "tests")]
+    rows = []
+    for tier, target_s in (("fast", 60.0), ("full", 360.0)):
+        run = tests[tier]
+        rows.append(TargetRow(f"the test suite, {'fast tier' if tier == 'fast' else 'all tests'}",
+                              f"{run['wall_s']:.0f} s, {run['passed']} passed (load {run['loadavg_start'][0]:.1f})",
+                              "", f"< {target_s:.0f} s" + (" idle" if tier == "full" else ""),
+                              run["wall_s"] < target_s and run["returncode"] == 0))
+    return rows
+
+
+def summarize(folder: Path) -> list[TargetRow]:
+    """Every target row from the benchmark outputs in ``folder``.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        Where ``make bench`` wrote its JSON files.
+
+    Returns
+    -------
+    list of TargetRow
+    """
+    structured, synth = _load(folder, "structured"), _load(folder, "synth")
+    return [_simulation(_load(folder, "sim")), _structured_attitude(structured), _position_lmi(synth),
+            _paper_attitude_lmi(synth), *_compleib(structured), _identification(_load(folder, "identify")),
+            *_tests(_load(folder, "tests"))]
+
+
+def _markdown(rows: list[TargetRow]) -> str:
+    verdict = {True: "met", False: "**not met**", None: "not run"}
+    lines = ["| work | measured | peer | target | |", "|---|---|---|---|---|"]
+    lines += [f"| {r.work} | {r.measured} | {r.peer} | {r.target} | {verdict[r.met]} |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
+    args = parser.parse_args()
+    rows = summarize(args.out)
+    (args.out / "summary.json").write_text(json.dumps([asdict(r) for r in rows], indent=1))
+    table = _markdown(rows)
+    (args.out / "summary.md").write_text(table)
+    print(table, end="")
+
+
+if __name__ == "__main__":
+    main()

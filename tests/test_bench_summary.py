@@ -1,0 +1,32 @@
+"""The targets table of ``make bench`` (benchmarks/summary.py): read from the benchmarks' own outputs."""
+
+import json
+
+from benchmarks.summary import summarize
+
+
+def test_rows_whose_benchmark_has_not_run_say_so(tmp_path):
+    rows = summarize(tmp_path)
+    assert len(rows) == 9
+    assert all(r.met is None and "not measured" in r.measured for r in rows)
+
+
+def _structured(ac12_ratio: float, nn11_time: float) -> dict:
+    plants = {"AC12": {"ratio": ac12_ratio, "time_s": 5.0, "hifoo_time_s": 13.1, "time_ratio": 5.0 / 13.1},
+              "NN11": {"ratio": 0.89, "time_s": nn11_time, "hifoo_time_s": 0.2, "time_ratio": nn11_time / 0.2}}
+    return {"attitude_reduced": {"wall_s_median": 0.9, "workers": 2, "wall_s_one_core_median": 1.7,
+                                 "gamma": 0.946105},
+            "compleib_static": {"plants": plants, "geomean_ratio": 0.95, "hifoo_total_time_s": 13.3,
+                                "total_time_s": 5.0 + nn11_time}}
+
+
+def test_a_row_is_met_exactly_when_its_measurement_meets_the_target(tmp_path):
+    # AC12 at 1.011 x HIFOO misses "no plant above 1.01"; at 1.009 it meets it. NN11 (16 states, so a large
+    # plant) at 0.19 s against HIFOO's 0.2 s meets "no slower"; at 0.21 s it misses.
+    for ratio, nn11_time, met in ((1.011, 0.21, False), (1.009, 0.19, True)):
+        (tmp_path / "structured.json").write_text(json.dumps(_structured(ratio, nn11_time)))
+        rows = {r.work: r for r in summarize(tmp_path)}
+        assert rows["attitude structured design `reduced`, 10 starts"].met is True   # 0.9 s < 1 s
+        assert rows["structured static output feedback, COMPleib"].met is met
+        assert rows["structured static output feedback, COMPleib, large plants"].met is met
+        assert ("AC12 1.0110" in rows["structured static output feedback, COMPleib"].measured) is not met
