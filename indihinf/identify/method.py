@@ -200,13 +200,29 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
 @njit(cache=True)
 def _first_order(du: np.ndarray, phi: float) -> np.ndarray:  # pragma: no cover - compiled
     """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample). Why numba: this
-    sequential recursion is most of the search's time, and compiled it runs 10-20x faster than lfilter."""
+    sequential recursion is a large part of the search's time; compiled, and four rows at a time (four
+    independent chains hide the latency of each multiply-add), it runs about 40x faster than lfilter. The
+    arithmetic per element is the same as one row at a time, so the result is too, to the bit."""
     w = np.empty_like(du)
-    for i in range(du.shape[0]):
+    rows, n = du.shape
+    i = 0
+    while i + 4 <= rows:
+        a0 = a1 = a2 = a3 = 0.0
+        for k in range(n):
+            a0 = phi * a0 + du[i, k]
+            a1 = phi * a1 + du[i + 1, k]
+            a2 = phi * a2 + du[i + 2, k]
+            a3 = phi * a3 + du[i + 3, k]
+            w[i, k] = a0
+            w[i + 1, k] = a1
+            w[i + 2, k] = a2
+            w[i + 3, k] = a3
+        i += 4
+    for r in range(i, rows):
         acc = 0.0
-        for k in range(du.shape[1]):
-            acc = phi * acc + du[i, k]
-            w[i, k] = acc
+        for k in range(n):
+            acc = phi * acc + du[r, k]
+            w[r, k] = acc
     return w
 
 
@@ -278,6 +294,15 @@ class _Problem:
         self._check_excited(log)
         self.evaluations = 0
         self._cache: tuple[float, list[np.ndarray]] | None = None
+        # the fit rows as contiguous runs (segment, first, stop, first row of Y): at a whole-sample delay the
+        # regressors of a run are a view of the recursion (see normal_equations)
+        self._runs, offset = [], 0
+        for j, (_, keep) in enumerate(self.segments):
+            rows = np.arange(keep.start, keep.stop) if isinstance(keep, slice) else keep
+            breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+            for first, last in zip(np.concatenate([[0], breaks]), np.concatenate([breaks, [rows.size]])):
+                self._runs.append((j, int(rows[first]), int(rows[last - 1]) + 1, offset + int(first)))
+            offset += rows.size
 
     def _check_finite(self, log: FlightLog, drive: np.ndarray) -> None:
         """An absurd value (1e200 in one row) overflows the regression: name its column, time and value."""
@@ -362,11 +387,30 @@ class _Problem:
         return G1, G2, rss
 
     def _coefficients(self, Zt: np.ndarray, g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # the Gram matrix by a symmetric rank-k update (half the flops of Zt @ Zt.T; Zt.T is Fortran-ordered,
-        # so BLAS reads it without a copy)
-        upper = linalg.blas.dsyrk(1.0, Zt.T, trans=1)
-        gram = np.triu(upper) + np.triu(upper, 1).T
-        return self.coefficients_from(gram, Zt @ self.Y, self.yy, g2)
+        # numpy computes Zt @ Zt.T by a symmetric rank-k update (syrk), half the flops of a general product
+        return self.coefficients_from(Zt @ Zt.T, Zt @ self.Y, self.yy, g2)
+
+    def normal_equations(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Gram matrix (2M, 2M) and cross products with Y (2M, 4) of the regressors at (tau_m, delay).
+
+        At a whole-sample delay (every point of the search's grid) the regressors are one shift of the
+        recursion (model: x = (1 - phi) w shifted; rpm: du shifted), so the products are taken on views of it
+        and scaled, with no regressor matrix built; elsewhere on ``regressors_t``."""
+        m, lam = _split(delay_s, self.T)
+        if lam > 1e-12 or len(self._runs) > 64:
+            Zt = self.regressors_t(tau_m_s, delay_s)
+            return Zt @ Zt.T, Zt @ self.Y
+        if self.actuator == "rpm":
+            sources, shift, scale = [du for du, _ in self.segments], m, 1.0
+        else:  # _actuator at lam = 0: rest = phi, so x_k = (1 - phi) w_{k-m-1}
+            sources, shift = self._recursions(tau_m_s), -m - 1
+            scale = 1 - math.exp(-self.T / tau_m_s)
+        gram, cross = 0.0, 0.0
+        for j, first, stop, row in self._runs:
+            W = sources[j][:, first + shift:stop + shift]
+            gram = gram + W @ W.T
+            cross = cross + W @ self.Y[row:row + stop - first]
+        return scale * scale * gram, scale * cross
 
     def solve(self, tau_m_s: float, delay_s: float, g2: bool | None = None) -> Fit:
         g2 = self.cfg.g2 == "yaw" if g2 is None else g2
@@ -382,7 +426,8 @@ class _Problem:
         """Concentrated Gaussian log-likelihood (up to constants): sum over the outputs of log RSS."""
         self.evaluations += 1
         try:
-            rss = self._coefficients(self.regressors_t(tau_m_s, delay_s), self.cfg.g2 == "yaw")[2]
+            gram, cross = self.normal_equations(tau_m_s, delay_s)
+            rss = self.coefficients_from(gram, cross, self.yy, self.cfg.g2 == "yaw")[2]
         except np.linalg.LinAlgError:
             return math.inf
         return self.likelihood(rss, self.yy)
