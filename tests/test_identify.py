@@ -392,6 +392,30 @@ def test_a_bom_quoted_names_extra_text_columns_and_blank_lines_are_read(tmp_path
         read_log(path)
 
 
+@pytest.mark.parametrize("fmt", ["%.10g", "%.6e", "%.3f", "%.15g", "%d"])
+def test_the_fast_csv_parse_equals_the_general_one_to_the_bit(fmt, tmp_path, monkeypatch):
+    """Plain decimals are parsed by a compiled reader (exact: at most 2^53 in the digits and a power of ten up
+    to 22 make one correctly rounded operation); reference: numpy's loadtxt, the general path's parser. A
+    spy checks the compiled reader did read the file (else this would compare loadtxt with itself)."""
+    from indihinf.identify.readers import csv as reader
+
+    rng = np.random.default_rng(11)
+    table = rng.choice([-1, 1], (400, 9)) * rng.uniform(1, 10, (400, 9)) * 10.0 ** rng.integers(-6, 7, (400, 9))
+    table[:, 0] = np.arange(400) * 0.002
+    table[:, 5:] = 4000 + 300 * rng.standard_normal((400, 4))
+    table[3, 1], table[4, 2] = -0.0, 0.0
+    path = tmp_path / "log.csv"
+    np.savetxt(path, table, fmt=fmt, delimiter=",", header="t,p,q,r,az,u1,u2,u3,u4", comments="")
+    parsed = []
+    fast = reader._parse_plain
+    monkeypatch.setattr(reader, "_parse_plain", lambda *a: (lambda r: parsed.append(r[1]) or r)(fast(*a)))
+    ch = reader.read_csv(path)
+    assert parsed == [True]
+    expected = np.loadtxt(path, delimiter=",", skiprows=1)
+    got = np.column_stack([ch.t, ch.rates, ch.az, ch.commands])
+    assert got.tobytes() == expected.tobytes() and ch.rows.tolist() == list(range(2, 402))
+
+
 def test_duplicated_and_partial_columns(tmp_path):
     header, rows = _table()
     assert "column(s) p appear more than once" in _bad(tmp_path, table=(header + ",p", np.column_stack([rows,
