@@ -294,6 +294,7 @@ class _Problem:
         self._check_excited(log)
         self.evaluations = 0
         self._cache: tuple[float, list[np.ndarray]] | None = None
+        self._gram_cache: tuple[float, int, np.ndarray] | None = None  # (tau_m, shift, unscaled Gram)
         # the fit rows as contiguous runs (segment, first, stop, first row of Y): at a whole-sample delay the
         # regressors of a run are a view of the recursion (see normal_equations)
         self._runs, offset = [], 0
@@ -406,10 +407,18 @@ class _Problem:
             sources, shift = self._recursions(tau_m_s), -m - 1
             scale = 1 - math.exp(-self.T / tau_m_s)
         gram, cross = 0.0, 0.0
+        slide = self._gram_cache is not None and self._gram_cache[:2] == (tau_m_s, shift + 1)
         for j, first, stop, row in self._runs:
             W = sources[j][:, first + shift:stop + shift]
-            gram = gram + W @ W.T
             cross = cross + W @ self.Y[row:row + stop - first]
+            if slide:  # the window one sample earlier than the cached one: one column in, one out
+                gained, lost = W[:, 0], sources[j][:, stop + shift]
+                gram = gram + np.outer(gained, gained) - np.outer(lost, lost)
+            else:
+                gram = gram + W @ W.T
+        if slide:
+            gram = self._gram_cache[2] + gram
+        self._gram_cache = (tau_m_s, shift, gram)
         return scale * scale * gram, scale * cross
 
     def solve(self, tau_m_s: float, delay_s: float, g2: bool | None = None) -> Fit:

@@ -137,12 +137,13 @@ def _parse_plain(buf: np.ndarray, columns: np.ndarray, n_used: int, pow10: np.nd
 def read_csv(path: Path) -> Channels:
     """Decode an indihinf CSV log (see the module docstring)."""
     raw = path.read_bytes()
-    text = raw.decode("utf-8-sig", errors="replace")  # utf-8-sig: a spreadsheet's BOM
-    first, newline, _ = text.partition("\n")
+    end = raw.find(b"\n")
+    # the header line, and whether the rows start after its '\n' (no other line break in it); the whole file
+    # is decoded only for the general path (utf-8-sig: a spreadsheet's BOM)
+    first = raw[:end].decode("utf-8-sig", errors="replace") if end >= 0 else ""
     first_lines = first.splitlines()
-    # the header line and whether the rest of the file starts after its '\n' (no other line break in it)
-    plain_header = bool(newline) and len(first_lines) == 1 and first.rstrip("\r") == first_lines[0]
-    lines = [first_lines[0]] if plain_header else text.splitlines()
+    plain_header = end >= 0 and len(first_lines) == 1 and first.rstrip("\r") == first_lines[0]
+    lines = [first_lines[0]] if plain_header else raw.decode("utf-8-sig", errors="replace").splitlines()
     header = [h.strip().strip('"').strip("'").strip() for h in lines[0].split(",")] if lines else []
     M = _motor_count(header)
     motors = tuple(f"u{j + 1}" for j in range(M))
@@ -169,14 +170,14 @@ def read_csv(path: Path) -> Channels:
     columns = [header.index(c) for c in used]
     rows, data = None, None
     if plain_header:  # the fast path: plain decimals in every row, row i is file line i + 2
-        body = np.frombuffer(raw, dtype=np.uint8)[raw.index(b"\n") + 1:]
+        body = np.frombuffer(raw, dtype=np.uint8)[end + 1:]
         fields = np.full(len(header), -1, dtype=np.int64)
         fields[columns] = np.arange(len(columns))
         parsed, ok = _parse_plain(body, fields, len(columns), _POW10, _ALLOWED)
         if ok and parsed.shape[0] > 0:
             data, rows = parsed, np.arange(2, parsed.shape[0] + 2)
         else:
-            lines = text.splitlines()
+            lines = raw.decode("utf-8-sig", errors="replace").splitlines()
     if data is None and len(lines) > 1 and all(line.strip() for line in lines[1:]):
         try:  # the fast path: no blank lines, so row i is file line i + 2
             data = np.loadtxt(lines[1:], delimiter=",", ndmin=2, usecols=columns)
