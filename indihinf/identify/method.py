@@ -236,6 +236,83 @@ def _blend(w: np.ndarray, a: float, b: float, start: int, stop: int) -> np.ndarr
     return out
 
 
+@njit(cache=True)
+def _solve_in_place(A: np.ndarray, B: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """A X = B by Gaussian elimination with partial pivoting (LAPACK's gesv without blocking), X into B; False
+    at an exactly zero pivot (np.linalg.solve's LinAlgError). For the search's 4x4 and 8x8 systems, where
+    numpy's call costs 50x the arithmetic."""
+    n = A.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if A[p, c] == 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+            for j in range(B.shape[1]):
+                B[c, j], B[p, j] = B[p, j], B[c, j]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for j in range(c + 1, n):
+                A[r, j] -= f * A[c, j]
+            for j in range(B.shape[1]):
+                B[r, j] -= f * B[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(B.shape[1]):
+            acc = B[c, j]
+            for k in range(c + 1, n):
+                acc -= A[c, k] * B[k, j]
+            B[c, j] = acc / A[c, c]
+    return True
+
+
+@njit(cache=True)
+def _residual_sums(gram: np.ndarray, cross: np.ndarray, yy: np.ndarray, M: int,
+                   g2_row: int) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    """The residual sums of squares of ``_Problem.coefficients_from`` (the same scaled normal equations), for
+    the search; row ``g2_row`` (-1: none) takes all 2M regressors, the others the first M. False: singular."""
+    R = gram.shape[0]
+    scale = np.empty(R)
+    for i in range(R):
+        scale[i] = 1 / math.sqrt(gram[i, i] + 1e-300)
+    A = np.empty((M, M))
+    for i in range(M):
+        for j in range(M):
+            A[i, j] = gram[i, j] * (scale[i] * scale[j])
+    C = np.empty((M, 4))
+    for i in range(M):
+        for o in range(4):
+            C[i, o] = cross[i, o] * scale[i]
+    beta = C.copy()
+    rss = np.empty(4)
+    if not _solve_in_place(A, beta):
+        return rss, False
+    for o in range(4):
+        acc = 0.0
+        for i in range(M):
+            acc += C[i, o] * beta[i, o]
+        rss[o] = yy[o] - acc
+    if g2_row >= 0:
+        A2 = np.empty((R, R))
+        for i in range(R):
+            for j in range(R):
+                A2[i, j] = gram[i, j] * (scale[i] * scale[j])
+        c2 = np.empty((R, 1))
+        for i in range(R):
+            c2[i, 0] = cross[i, g2_row] * scale[i]
+        b2 = c2.copy()
+        if not _solve_in_place(A2, b2):
+            return rss, False
+        acc = 0.0
+        for i in range(R):
+            acc += c2[i, 0] * b2[i, 0]
+        rss[g2_row] = yy[g2_row] - acc
+    return rss, True
+
+
 def _split(delay_s: float, T: float) -> tuple[int, float]:
     m = int(math.floor(delay_s / T + 1e-9))
     return m, min(max(delay_s / T - m, 0.0), 1.0)
@@ -434,10 +511,9 @@ class _Problem:
     def objective(self, tau_m_s: float, delay_s: float) -> float:
         """Concentrated Gaussian log-likelihood (up to constants): sum over the outputs of log RSS."""
         self.evaluations += 1
-        try:
-            gram, cross = self.normal_equations(tau_m_s, delay_s)
-            rss = self.coefficients_from(gram, cross, self.yy, self.cfg.g2 == "yaw")[2]
-        except np.linalg.LinAlgError:
+        gram, cross = self.normal_equations(tau_m_s, delay_s)
+        rss, regular = _residual_sums(gram, cross, self.yy, self.M, YAW if self.cfg.g2 == "yaw" else -1)
+        if not regular:  # an exactly singular regression (np.linalg.solve's LinAlgError)
             return math.inf
         return self.likelihood(rss, self.yy)
 
@@ -533,17 +609,16 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     """Sandwich covariance of (tau_m, [delay], the row coefficients), the score summed over blocks; also the
     number of nonlinear parameters in front and the number of coefficients per output row."""
     g2 = cfg.g2 == "yaw"
-    X, dX = problem.regressors(fit.tau_m_s, fit.delay_s)
-    Z = np.hstack([X, dX])
+    Z = problem.regressors_t(fit.tau_m_s, fit.delay_s).T  # (n, 2M): [dw, T dw'] (a view, no copy)
     n = Z.shape[0]
     residual = problem.Y - fit.predicted
     sigma2 = fit.rss / n
     coef = [np.concatenate([fit.G1[i], fit.G2[i]]) if (g2 and i == YAW) else fit.G1[i] for i in range(4)]
 
     def sensitivity(step_tau: float, step_delay: float) -> np.ndarray:
-        Xp, dXp = problem.regressors(fit.tau_m_s + step_tau, fit.delay_s + step_delay)
-        Xm, dXm = problem.regressors(fit.tau_m_s - step_tau, fit.delay_s - step_delay)
-        return (np.hstack([Xp, dXp]) - np.hstack([Xm, dXm])) / (2 * (step_tau + step_delay))
+        plus = problem.regressors_t(fit.tau_m_s + step_tau, fit.delay_s + step_delay)
+        minus = problem.regressors_t(fit.tau_m_s - step_tau, fit.delay_s - step_delay)
+        return ((plus - minus) / (2 * (step_tau + step_delay))).T
 
     nonlinear = []
     if problem.actuator == "model":
