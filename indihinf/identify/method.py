@@ -198,12 +198,12 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
 
 
 @njit(cache=True)
-def _first_order(du: np.ndarray, phi: float) -> np.ndarray:  # pragma: no cover - compiled
-    """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample). Why numba: this
-    sequential recursion is a large part of the search's time; compiled, and four rows at a time (four
-    independent chains hide the latency of each multiply-add), it runs about 40x faster than lfilter. The
-    arithmetic per element is the same as one row at a time, so the result is too, to the bit."""
-    w = np.empty_like(du)
+def _first_order(du: np.ndarray, phi: float, w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample), into ``w`` (reused
+    from one tau_m to the next: fresh memory costs a page fault per 4 kB). Why numba: this sequential recursion
+    is a large part of the search's time; compiled, and four rows at a time (four independent chains hide the
+    latency of each multiply-add), it runs about 40x faster than lfilter. The arithmetic per element is the
+    same as one row at a time, so the result is too, to the bit."""
     rows, n = du.shape
     i = 0
     while i + 4 <= rows:
@@ -410,7 +410,9 @@ class _Problem:
         """w = du / (1 - phi z^-1) per segment; every delay at this tau_m is a blend of two shifts of it."""
         if self._cache is None or self._cache[0] != tau_m_s:
             phi = math.exp(-self.T / tau_m_s)
-            self._cache = (tau_m_s, [_first_order(du, phi) for du, _ in self.segments])
+            # callers hold these only during one call, so the previous tau_m's arrays are overwritten
+            buffers = self._cache[1] if self._cache is not None else [np.empty_like(du) for du, _ in self.segments]
+            self._cache = (tau_m_s, [_first_order(du, phi, w) for (du, _), w in zip(self.segments, buffers)])
         return self._cache[1]
 
     @staticmethod
@@ -609,16 +611,16 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     """Sandwich covariance of (tau_m, [delay], the row coefficients), the score summed over blocks; also the
     number of nonlinear parameters in front and the number of coefficients per output row."""
     g2 = cfg.g2 == "yaw"
-    Z = problem.regressors_t(fit.tau_m_s, fit.delay_s).T  # (n, 2M): [dw, T dw'] (a view, no copy)
-    n = Z.shape[0]
-    residual = problem.Y - fit.predicted
+    Zt = problem.regressors_t(fit.tau_m_s, fit.delay_s)  # (2M, n): [dw, T dw'], rows contiguous along time
+    n = Zt.shape[1]
+    residual = (problem.Y - fit.predicted).T
     sigma2 = fit.rss / n
     coef = [np.concatenate([fit.G1[i], fit.G2[i]]) if (g2 and i == YAW) else fit.G1[i] for i in range(4)]
 
     def sensitivity(step_tau: float, step_delay: float) -> np.ndarray:
         plus = problem.regressors_t(fit.tau_m_s + step_tau, fit.delay_s + step_delay)
         minus = problem.regressors_t(fit.tau_m_s - step_tau, fit.delay_s - step_delay)
-        return ((plus - minus) / (2 * (step_tau + step_delay))).T
+        return (plus - minus) / (2 * (step_tau + step_delay))
 
     nonlinear = []
     if problem.actuator == "model":
@@ -634,16 +636,17 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     offset = n_nl
     for i in range(4):
         # d y_hat_i / d theta is zero outside the shared nonlinear columns and row i's own coefficients, so each
-        # row's Jacobian is built on those columns only (n x (n_nl + k), not n x p)
+        # row's Jacobian is built on those columns only ((n_nl + k) x n, not p x n; transposed, so that every
+        # product runs along contiguous rows)
         k = sizes[i]
         cols = list(range(n_nl)) + list(range(offset, offset + k))
-        jac = np.empty((n, n_nl + k))
-        for j, dZ in enumerate(nonlinear):
-            jac[:, j] = dZ[:, :k] @ coef[i]
-        jac[:, n_nl:] = Z[:, :k]
+        jac_t = np.empty((n_nl + k, n))
+        for j, dZt in enumerate(nonlinear):
+            jac_t[j] = coef[i] @ dZt[:k]
+        jac_t[n_nl:] = Zt[:k]
         w = 1 / sigma2[i]
-        bread[np.ix_(cols, cols)] += w * jac.T @ jac
-        sums[:, cols] += np.add.reduceat(jac * (w * residual[:, i])[:, None], starts, axis=0)
+        bread[np.ix_(cols, cols)] += w * (jac_t @ jac_t.T)
+        sums[:, cols] += np.add.reduceat(jac_t * (w * residual[i]), starts, axis=1).T
         offset += k
     # small-sample correction of the block-sum estimator (G blocks)
     G = len(starts)
