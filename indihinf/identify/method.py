@@ -227,12 +227,40 @@ def _first_order(du: np.ndarray, phi: float, w: np.ndarray) -> np.ndarray:  # pr
 
 
 @njit(cache=True)
-def _blend(w: np.ndarray, a: float, b: float, start: int, stop: int) -> np.ndarray:  # pragma: no cover
-    """a w[:, start:stop] + b w[:, start - 1:stop - 1] in one pass (numpy makes three temporaries)."""
-    out = np.empty((w.shape[0], stop - start))
-    for i in range(w.shape[0]):
-        for k in range(stop - start):
-            out[i, k] = a * w[i, start + k] + b * w[i, start + k - 1]
+def _first_order_blend(du: np.ndarray, phi: float, a: float, b: float, start: int,
+                       stop: int) -> np.ndarray:  # pragma: no cover - compiled
+    """a w[:, start:stop] + b w[:, start - 1:stop - 1] of w = ``_first_order(du, phi)`` in one pass, the
+    recursion held in registers (w is never stored: half the memory traffic; the same operations in the same
+    order, so the same numbers to the bit)."""
+    rows = du.shape[0]
+    out = np.empty((rows, stop - start))
+    i = 0
+    while i + 4 <= rows:
+        a0 = a1 = a2 = a3 = 0.0
+        for k in range(start):
+            a0 = phi * a0 + du[i, k]
+            a1 = phi * a1 + du[i + 1, k]
+            a2 = phi * a2 + du[i + 2, k]
+            a3 = phi * a3 + du[i + 3, k]
+        for k in range(start, stop):
+            p0, p1, p2, p3 = a0, a1, a2, a3
+            a0 = phi * a0 + du[i, k]
+            a1 = phi * a1 + du[i + 1, k]
+            a2 = phi * a2 + du[i + 2, k]
+            a3 = phi * a3 + du[i + 3, k]
+            out[i, k - start] = a * a0 + b * p0
+            out[i + 1, k - start] = a * a1 + b * p1
+            out[i + 2, k - start] = a * a2 + b * p2
+            out[i + 3, k - start] = a * a3 + b * p3
+        i += 4
+    for r in range(i, rows):
+        acc = 0.0
+        for k in range(start):
+            acc = phi * acc + du[r, k]
+        for k in range(start, stop):
+            prev = acc
+            acc = phi * acc + du[r, k]
+            out[r, k - start] = a * acc + b * prev
     return out
 
 
@@ -433,10 +461,12 @@ class _Problem:
         else:  # x_k = (1 - rest) w_{k-m-1} + (rest - phi) w_{k-m-2}, w = du / (1 - phi z^-1); see _actuator
             phi = math.exp(-self.T / tau_m_s)
             rest = math.exp(-(1 - lam) * self.T / tau_m_s)
-            for w, (_, keep) in zip(self._recursions(tau_m_s), self.segments):
+            for j, (du, keep) in enumerate(self.segments):
                 if isinstance(keep, slice):
-                    parts.append(_blend(w, 1 - rest, rest - phi, keep.start - m - 1, keep.stop - m - 1))
+                    parts.append(_first_order_blend(du, phi, 1 - rest, rest - phi, keep.start - m - 1,
+                                                    keep.stop - m - 1))
                 else:
+                    w = self._recursions(tau_m_s)[j]
                     parts.append((1 - rest) * w[:, keep - m - 1] + (rest - phi) * w[:, keep - m - 2])
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
