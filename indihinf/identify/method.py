@@ -395,7 +395,7 @@ class _Problem:
         self.t = np.concatenate(ts)
         self.source = log.source
         self._check_finite(log, drive)
-        self.yy = np.sum(self.Y ** 2, axis=0)
+        self.yy = np.einsum("ij,ij->j", self.Y, self.Y)  # (numpy's sum over axis 0 of n x 4 is 3x slower)
         self._check_excited(log)
         self.evaluations = 0
         self._cache: tuple[float, list[np.ndarray]] | None = None
@@ -535,10 +535,12 @@ class _Problem:
         X, dX = self.regressors(tau_m_s, delay_s)
         G1, G2, _ = self._coefficients(np.vstack([X.T, dX.T]), g2)
         predicted = X @ G1.T + dX @ G2.T
-        return Fit(tau_m_s, delay_s, G1, G2, predicted, np.sum((self.Y - predicted) ** 2, axis=0))
+        residual = self.Y - predicted
+        return Fit(tau_m_s, delay_s, G1, G2, predicted, np.einsum("ij,ij->j", residual, residual))
 
     def likelihood(self, rss: np.ndarray, yy: np.ndarray) -> float:
-        return float(np.sum(np.log(np.maximum(rss, 1e-300 + 1e-12 * yy))))
+        # four numbers: Python's math is 5x faster than numpy's calls on them (the same sum, in the same order)
+        return sum(math.log(max(float(r), 1e-300 + 1e-12 * float(y))) for r, y in zip(rss, yy))
 
     def objective(self, tau_m_s: float, delay_s: float) -> float:
         """Concentrated Gaussian log-likelihood (up to constants): sum over the outputs of log RSS."""
@@ -694,7 +696,8 @@ def _condition(Z: np.ndarray) -> float:
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
     """MATLAB's ``compare``: 100 (1 - ||y - y_hat|| / ||y - mean(y)||), per column."""
-    return 100 * (1 - np.linalg.norm(y - y_hat, axis=0) / np.linalg.norm(y - y.mean(axis=0), axis=0))
+    e, d = y - y_hat, y - y.mean(axis=0)
+    return 100 * (1 - np.sqrt(np.einsum("ij,ij->j", e, e)) / np.sqrt(np.einsum("ij,ij->j", d, d)))
 
 
 def _excitation_warnings(cond: float, fits: np.ndarray, cfg: IdentifyConfig, judged: str) -> list[str]:
@@ -752,15 +755,12 @@ def _standard_errors(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_dela
                    delay_s=float(se[n_nl - 1]) if free_delay else None, G12=G12_se, G2=G2_se)
 
 
-def _part_sums(problem: _Problem, labels: np.ndarray, K: int, tau: float, delay: float):
-    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), y'y (K, 4). The parts
-    are contiguous runs of the fit rows (labels never decrease), so each is a slice."""
+def _part_sums(problem: _Problem, parts: list[slice], yy: np.ndarray, tau: float, delay: float):
+    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), and the parts' y'y
+    (K, 4), which does not depend on (tau, delay), passed through."""
     Zt = problem.regressors_t(tau, delay)
-    edges = np.searchsorted(labels, np.arange(K + 1))
-    parts = [slice(edges[k], edges[k + 1]) for k in range(K)]
     grams = np.stack([Zt[:, p] @ Zt[:, p].T for p in parts])
     cross = np.stack([Zt[:, p] @ problem.Y[p] for p in parts])
-    yy = np.stack([np.sum(problem.Y[p] ** 2, axis=0) for p in parts])
     problem.evaluations += 1
     return grams, cross, yy
 
@@ -774,7 +774,11 @@ def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: st
     g2 = problem.cfg.g2 == "yaw"
     h = 0.05
     taus = [fit.tau_m_s * math.exp(s * h) for s in (-1, 0, 1)] if problem.actuator == "model" else [fit.tau_m_s]
-    sums = [_part_sums(problem, labels, K, t, fit.delay_s) for t in taus]
+    # the parts are contiguous runs of the fit rows (labels never decrease), so each is a slice
+    edges = np.searchsorted(labels, np.arange(K + 1))
+    parts = [slice(edges[k], edges[k + 1]) for k in range(K)]
+    yy = np.stack([np.einsum("ij,ij->j", problem.Y[p], problem.Y[p]) for p in parts])
+    sums = [_part_sums(problem, parts, yy, t, fit.delay_s) for t in taus]
     lo, hi = (math.log(b) for b in problem.cfg.tau_m_bounds_s)
     tau_k, G12_k = np.empty(K), np.empty((K, 4, problem.M))
     for k in range(K):
@@ -788,7 +792,7 @@ def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: st
                 step = -h * (f[2] - f[0]) / (2 * curvature) if curvature > 0 else 0.0
                 lt = min(max(math.log(fit.tau_m_s) + max(min(step, 3 * h), -3 * h), lo), hi)
                 tau_k[k] = math.exp(lt)
-                g, c, y = _part_sums(problem, labels, K, tau_k[k], fit.delay_s)
+                g, c, y = _part_sums(problem, parts, yy, tau_k[k], fit.delay_s)
             else:
                 tau_k[k] = fit.tau_m_s
                 g, c, y = sums[0]
