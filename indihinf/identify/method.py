@@ -198,40 +198,14 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
 
 
 @njit(cache=True)
-def _first_order(du: np.ndarray, phi: float, w: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample), into ``w`` (reused
-    from one tau_m to the next: fresh memory costs a page fault per 4 kB). Why numba: this sequential recursion
-    is a large part of the search's time; compiled, and four rows at a time (four independent chains hide the
-    latency of each multiply-add), it runs about 40x faster than lfilter. The arithmetic per element is the
-    same as one row at a time, so the result is too, to the bit."""
-    rows, n = du.shape
-    i = 0
-    while i + 4 <= rows:
-        a0 = a1 = a2 = a3 = 0.0
-        for k in range(n):
-            a0 = phi * a0 + du[i, k]
-            a1 = phi * a1 + du[i + 1, k]
-            a2 = phi * a2 + du[i + 2, k]
-            a3 = phi * a3 + du[i + 3, k]
-            w[i, k] = a0
-            w[i + 1, k] = a1
-            w[i + 2, k] = a2
-            w[i + 3, k] = a3
-        i += 4
-    for r in range(i, rows):
-        acc = 0.0
-        for k in range(n):
-            acc = phi * acc + du[r, k]
-            w[r, k] = acc
-    return w
-
-
-@njit(cache=True)
 def _first_order_blend(du: np.ndarray, phi: float, a: float, b: float, start: int,
                        stop: int) -> np.ndarray:  # pragma: no cover - compiled
-    """a w[:, start:stop] + b w[:, start - 1:stop - 1] of w = ``_first_order(du, phi)`` in one pass, the
-    recursion held in registers (w is never stored: half the memory traffic; the same operations in the same
-    order, so the same numbers to the bit)."""
+    """a w[:, start:stop] + b w[:, start - 1:stop - 1] of w_k = phi w_{k-1} + du_k along the rows of ``du``
+    (zero before the first sample), in one pass: w is held in registers, never stored. Why numba: this
+    sequential recursion is a large part of the search's time; compiled, and four rows at a time (four
+    independent chains hide the latency of each multiply-add), it runs 12x faster than lfilter and 4x faster
+    than one row at a time (8 x 30000: 0.12 ms). Per element the operations are those of one row at a time, in
+    the same order, so the numbers are too, to the bit."""
     rows = du.shape[0]
     out = np.empty((rows, stop - start))
     i = 0
@@ -306,17 +280,15 @@ def _residual_sums(gram: np.ndarray, cross: np.ndarray, yy: np.ndarray, M: int,
     scale = np.empty(R)
     for i in range(R):
         scale[i] = 1 / math.sqrt(gram[i, i] + 1e-300)
-    A = np.empty((M, M))
-    for i in range(M):
-        for j in range(M):
-            A[i, j] = gram[i, j] * (scale[i] * scale[j])
-    C = np.empty((M, 4))
-    for i in range(M):
+    S, C = np.empty((R, R)), np.empty((R, 4))  # columns scaled to unit norm
+    for i in range(R):
+        for j in range(R):
+            S[i, j] = gram[i, j] * (scale[i] * scale[j])
         for o in range(4):
             C[i, o] = cross[i, o] * scale[i]
-    beta = C.copy()
     rss = np.empty(4)
-    if not _solve_in_place(A, beta):
+    beta = C[:M].copy()
+    if not _solve_in_place(S[:M, :M].copy(), beta):
         return rss, False
     for o in range(4):
         acc = 0.0
@@ -324,19 +296,12 @@ def _residual_sums(gram: np.ndarray, cross: np.ndarray, yy: np.ndarray, M: int,
             acc += C[i, o] * beta[i, o]
         rss[o] = yy[o] - acc
     if g2_row >= 0:
-        A2 = np.empty((R, R))
-        for i in range(R):
-            for j in range(R):
-                A2[i, j] = gram[i, j] * (scale[i] * scale[j])
-        c2 = np.empty((R, 1))
-        for i in range(R):
-            c2[i, 0] = cross[i, g2_row] * scale[i]
-        b2 = c2.copy()
-        if not _solve_in_place(A2, b2):
+        b2 = C[:, g2_row:g2_row + 1].copy()
+        if not _solve_in_place(S.copy(), b2):
             return rss, False
         acc = 0.0
         for i in range(R):
-            acc += c2[i, 0] * b2[i, 0]
+            acc += C[i, g2_row] * b2[i, 0]
         rss[g2_row] = yy[g2_row] - acc
     return rss, True
 
@@ -438,9 +403,7 @@ class _Problem:
         """w = du / (1 - phi z^-1) per segment; every delay at this tau_m is a blend of two shifts of it."""
         if self._cache is None or self._cache[0] != tau_m_s:
             phi = math.exp(-self.T / tau_m_s)
-            # callers hold these only during one call, so the previous tau_m's arrays are overwritten
-            buffers = self._cache[1] if self._cache is not None else [np.empty_like(du) for du, _ in self.segments]
-            self._cache = (tau_m_s, [_first_order(du, phi, w) for (du, _), w in zip(self.segments, buffers)])
+            self._cache = (tau_m_s, [_first_order_blend(du, phi, 1.0, 0.0, 0, du.shape[1]) for du, _ in self.segments])
         return self._cache[1]
 
     @staticmethod
