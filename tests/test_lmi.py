@@ -158,11 +158,38 @@ def test_the_relaxed_directions_do_not_change_the_projected_filter_lmi():
 @pytest.mark.slow
 def test_paper_attitude_plant_by_the_projection_form():
     # the noise-free rate (singular): old bounded-variable formulation 1.4201 (+0.33 % over hinfsyn's 1.4155 with a
-    # fictitious 1e-4 rate noise); the projection stage with the relaxed coupling reaches 1.4179 (best candidate
-    # 1.4174), so within 0.2 % of 1.4155 is asserted, and no less than the noise-free infimum (about 1.4154)
+    # fictitious 1e-4 rate noise); the projection stage in the plant's own frequency units reaches 1.4179 (best
+    # candidate 1.4174); in units of its fastest pole (53.94 rad/s) 1.41632, so within 0.1 % of 1.4155 is asserted,
+    # and no less than the noise-free infimum (about 1.4154)
     plant = load_plant_file(DATA / "paper_attitude_plant.npz")
     result = lmi_hinf_synthesis(plant)
-    assert 1.4150 <= result.gamma <= ATTITUDE_REFERENCE_GAMMA * 1.002
+    assert 1.4150 <= result.gamma <= ATTITUDE_REFERENCE_GAMMA * 1.001
     assert result.candidates[0].stage.startswith("projection")
+    chosen = next(c for c in result.candidates if c.controller is result.controller)
+    assert chosen.stage == "projection H2-balanced, time x53.94"
     recomputed = hinf_norm(*closed_loop_of(plant, result.controller))
     assert recomputed.stable and recomputed.value == pytest.approx(result.gamma, rel=1e-6)
+    # without the time-scaled coordinates: the previous 1.41793 (+0.17 %)
+    plain = lmi_hinf_synthesis(plant, projection_time_scales=())
+    assert plain.gamma > ATTITUDE_REFERENCE_GAMMA * 1.001
+    assert plain.gamma == pytest.approx(1.41793, rel=1e-4)
+
+
+@pytest.mark.slow
+def test_position_skips_the_balanced_coordinates_where_the_solver_would_fail():
+    # configs/position.yaml: the H2 Riccati solutions have condition number 6.7e11 in the TB01ID coordinates (the
+    # solver failed there, a third of the time); predicted, those coordinates are not tried and gamma is unchanged
+    from pathlib import Path
+
+    from indihinf.config import load_design_config
+    from indihinf.lti.loops import full_order_plant
+    from indihinf.synth.inner import loop_model
+
+    path = Path(__file__).resolve().parents[1] / "configs" / "position.yaml"
+    cfg = load_design_config(path)
+    plant = full_order_plant(cfg, loop_model(cfg, path))
+    calls = []
+    result = lmi_hinf_synthesis(plant, progress=calls.append)
+    assert all(c.stage != "projection" for c in calls)  # no solve in the TB01ID coordinates
+    assert any("condition number" in n for n in result.notes)
+    assert result.gamma == pytest.approx(2.14687, rel=1e-4)  # as when the failing solve was made (measured)

@@ -31,6 +31,11 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   earlier reconstruction from X_cl = [S N; N' I], condition number about 4e13, failed in Clarabel), at the
   minimum and at a central point 0.03 % above it.  Where a verified controller is within 0.1 % of the
   projection's level, the bounded-variable stages below are skipped (in exact arithmetic none goes lower).
+* Where no reconstructed controller comes within 0.01 % of the projection's level, the projection is solved once
+  more on the plant in other frequency units, P(w0 s) with w0 the plant's fastest pole (A / w0, B and C scaled by
+  1 / sqrt(w0), balanced anew; the controller found is K~(s / w0)).  The closed loop's norm is the same, but the
+  solver's accuracy is not: on the paper's attitude plant (noise-free rate) 1.41632 instead of 1.41793 against
+  hinfsyn's 1.4155 with a fictitious rate noise.  Those levels do not decide the later stages.
 * Near the optimum I - X Y is close to singular (the controller order could drop) and M, N are
   ill-conditioned, giving huge or even unstable controller poles.  So besides the minimum-gamma point,
   "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
@@ -41,7 +46,9 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   Clarabel stop with a numerical error at every bound in the TB01ID coordinates: the Lyapunov variables
   needed span about 14 decades there.  In coordinates where the plant's two H2 (LQG) Riccati solutions are
   equal and diagonal (the same balancing as the re-solve on a solution, seeded without one) they span a
-  few, and the LMI solves (2.1461 against the Riccati optimum 2.1435 on configs/position.yaml).
+  few, and the LMI solves (2.1461 against the Riccati optimum 2.1435 on configs/position.yaml).  The failure
+  is predicted from the H2 solutions' condition number in the TB01ID coordinates (6.7e11 and 1.4e11 on the
+  position plants, at most 1.3e10 where the solver succeeds), and those coordinates are then not tried.
 * Speed: the plant data are constants, the bounds and the central level cvxpy parameters, so each problem
   is compiled once per coordinate system and re-solved; bounds grow only while they lower gamma, and a
   central point is computed only where it could be chosen.  The interior-point work grows like nx^6: the
@@ -76,10 +83,17 @@ DEFAULT_BACKOFFS = (1e-3, 3e-3)
 # growths of the singular directions of X and Y before a controller is reconstructed from a projection solution
 DEFAULT_KAPPAS = (1e3, 1e4, 1e5, 1e6, 1e7)
 DEFAULT_PROJECTION_BACKOFFS = (3e-4,)
+# frequency units tried for the projection form where its controllers stay above its level, relative to the
+# plant's fastest pole (the LMI's accuracy depends on them: K(s) is found as K~(s / w0) on P(w0 s))
+DEFAULT_PROJECTION_TIME_SCALES = (1.0,)
 # solver statuses whose point is taken (and verified on the closed loop like every other)
 _SOLVED = ("optimal", "optimal_inaccurate")
 # regularization of the two H2 Riccati equations that choose the coordinates (relative to the data)
 _LQG_REGULARiZATION = 1e-6
+# condition number of an H2 Riccati solution (in the TB01ID coordinates) above which Clarabel fails numerically
+# there, so those coordinates are not tried: measured 6.7e11 and 1.4e11 on the position plants (failed), at most
+# 1.3e10 (COMPleib PAS) on the configs' and COMPleib's plants that solve (AC9 fails at 5e7, quickly)
+_MAX_RICCATI_SPREAD = 4e10
 
 
 @dataclass(frozen=True)
@@ -266,6 +280,8 @@ class _Scaled:
     su: np.ndarray
     sy: np.ndarray
     state_scales: np.ndarray
+    # frequency unit w0 of a time-scaled plant (P(w0 s): A / w0, B and C / sqrt(w0)); 1 for the plant itself
+    time_scale: float = 1.0
 
 
 def _balance(A, B1, B2, C1, C2, D11, D12, D21) -> _Scaled:
@@ -483,6 +499,14 @@ def _transform(q: _Scaled, T) -> _Scaled:
     return replace(q, A=Ti @ q.A @ T, B1=Ti @ q.B1, B2=Ti @ q.B2, C1=q.C1 @ T, C2=q.C2 @ T)
 
 
+def _time_scaled_balance(A, B1, B2, C1, C2, D11, D12, D21, w0: float) -> _Scaled:
+    """The plant P(w0 s) (frequencies in units of w0: A / w0, B and C / sqrt(w0)), balanced by TB01ID anew (the
+    H-infinity norm of every closed loop is unchanged; the controller found is K(s / w0))."""
+    root = np.sqrt(w0)
+    q = _balance(A / w0, B1 / root, B2 / root, C1 / root, C2 / root, D11, D12, D21)
+    return replace(q, time_scale=w0)
+
+
 def _equalizing(X, Y, with_values=False):
     """T with inv(T) X inv(T)' = T' Y T = diag(S) (X, Y positive definite); with S if asked."""
     Lx, Ly = np.linalg.cholesky(X), np.linalg.cholesky(Y)
@@ -506,7 +530,17 @@ def _solution_balancing(solution):
     return T, float(S.max()), hat_norm
 
 
-def _lqg_balancing(p: _Scaled):
+@dataclass(frozen=True)
+class _LqgBalancing:
+    """Coordinates x_old = T x_new in which the H2 Riccati solutions are equal and diagonal, their size there,
+    and the larger of their condition numbers in the coordinates they were computed in."""
+
+    T: np.ndarray
+    size: float
+    spread: float
+
+
+def _lqg_balancing(p: _Scaled) -> _LqgBalancing:
     """Coordinates in which the H2 (LQG) Riccati solutions of the plant are equal and diagonal, and their size.
 
     The H-infinity LMI variables X (filter side) and Y (state-feedback side) grow like the H2 Riccati
@@ -526,7 +560,12 @@ def _lqg_balancing(p: _Scaled):
     zeros = (np.zeros((n, n)), np.zeros((n, p.C2.shape[0])), np.zeros((p.B2.shape[1], n)),
              np.zeros((p.B2.shape[1], p.C2.shape[0])))
     T, size, _ = _solution_balancing((_sym(Q), _sym(P), *zeros))
-    return T, size
+    spread = max(float(np.linalg.cond(_sym(P))), float(np.linalg.cond(_sym(Q))))
+    return _LqgBalancing(T, size, spread)
+
+
+def _h2_balanced(q: _Scaled) -> _Scaled:
+    return _transform(q, _lqg_balancing(q).T)
 
 
 def _solve(prob: cp.Problem, settings: dict) -> str:
@@ -585,6 +624,7 @@ class _Attempt:
 def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DEFAULT_H2_RHOS,
                        backoffs=DEFAULT_BACKOFFS, projection=True, kappas=DEFAULT_KAPPAS,
                        projection_backoffs=DEFAULT_PROJECTION_BACKOFFS, projection_rtol=1e-3,
+                       projection_time_scales=DEFAULT_PROJECTION_TIME_SCALES,
                        accept_rtol=2e-3, margin_rel=1e-8, stab_tol=1e-9, rebalance_steps=6,
                        rebalance_growths=(1e1, 1e2), max_iter=300, time_limit_s=60.0,
                        max_flops_per_solve=MAX_FLOPS_PER_SOLVE, max_memory_bytes=MAX_MEMORY_BYTES,
@@ -613,6 +653,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
     projection_backoffs : sequence of float
         Relative levels above the projection's minimum at which central points (largest coupling margin, a
         better conditioned reconstruction with slower controller poles) are computed.
+    projection_time_scales : sequence of float
+        Where no projection controller comes within ``projection_rtol / 10`` of the projection's level: frequency
+        units, as multiples of the plant's fastest pole, in which the projection is solved once more (the plant
+        P(w0 s), balanced anew; its candidates are added, its levels do not decide the later stages).
     projection_rtol : float
         Where a verified projection controller is within this of the projection's smallest level, the
         bounded-variable stages are skipped (they cannot go below that level).
@@ -725,10 +769,34 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
 
     # stage 0: the projection form in (X, Y), a controller reconstructed from each solution
     proj_levels: list[float] = []
-    for label, coordinates in (("projection", lambda: p),
-                               ("projection H2-balanced", lambda: _transform(p, _lqg_balancing(p)[0]))):
+    extra_levels: list[float] = []  # of the time-scaled coordinates: they do not decide the later stages
+    try:
+        h2 = _lqg_balancing(p)
+    except (np.linalg.LinAlgError, ValueError):
+        h2 = None
+    # where the H2 solutions are this ill-conditioned in the balanced coordinates, Clarabel fails numerically there
+    balanced_fails = h2 is not None and h2.spread > _MAX_RICCATI_SPREAD
+    if balanced_fails:
+        notes.append(f"the H2 Riccati solutions have condition number {h2.spread:.3g} in the balanced coordinates "
+                     f"(above {_MAX_RICCATI_SPREAD:g}, where the solver fails numerically): the LMIs are solved "
+                     "only in coordinates that balance them")
+    systems = [] if balanced_fails else [("projection", lambda: p, False)]
+    if h2 is not None:
+        systems.append(("projection H2-balanced", lambda: _transform(p, h2.T), False))
+    # the time-scaled plants' frequency units: multiples of the plant's fastest pole
+    radius = float(np.abs(np.linalg.eigvals(A)).max()) if A.size else 0.0
+    units = [f * radius for f in projection_time_scales if radius > 0]
+    systems += [(f"projection H2-balanced, time x{w0:g}", lambda w0=w0: _h2_balanced(_time_scaled_balance(
+        A, B1, B2, C1, C2, D11, D12, D21, w0)), True) for w0 in units]
+    extra_labels = {label for label, _, extra in systems if extra}
+    for label, coordinates, extra in systems:
         if not projection:
             break
+        if extra:
+            # the time-scaled coordinates only where the reconstruction stayed above the projection's level
+            good = [c.gamma for c in found if np.isfinite(c.gamma)]
+            if not (good and proj_levels) or min(good) <= (1 + projection_rtol / 10) * min(proj_levels):
+                break
         try:
             q = coordinates()
         except (np.linalg.LinAlgError, ValueError):
@@ -741,10 +809,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         if not solved:
             continue
         gamma_min = float(proj.gamma.value)
-        proj_levels.append(gamma_min)
+        (extra_levels if extra else proj_levels).append(gamma_min)
         points = [("", proj.grown())]
         for backoff in projection_backoffs:
-            if (1 + backoff) * gamma_min > (1 + accept_rtol) * min(proj_levels):
+            if (1 + backoff) * gamma_min > (1 + accept_rtol) * min(proj_levels + extra_levels):
                 continue
             st = proj.central((1 + backoff) * gamma_min, settings)
             report(label, f"central +{backoff:.2%} (X, Y)", st, (1 + backoff) * gamma_min if st in _SOLVED else None)
@@ -767,26 +835,30 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
                 if np.isfinite(point_best) and not last <= (1 + accept_rtol) * point_best:
                     break  # past the good growths: larger ones only make the reconstruction worse
                 point_best = min(point_best, last)
-    good = [c.gamma for c in found if np.isfinite(c.gamma)]
+    # decided on the first coordinates alone, as without the time-scaled ones
+    good = [c.gamma for c in found if np.isfinite(c.gamma) and c.stage not in extra_labels]
     skip_bounded = bool(good and proj_levels and min(good) <= (1 + projection_rtol) * min(proj_levels))
     if skip_bounded:
         notes.append(f"projection form: smallest level {min(proj_levels):.6g}, verified controller "
                      f"{min(good):.6g} within {projection_rtol:g}: the bounded-variable stages were skipped")
     # stage 1: bounds on the variables in the balanced coordinates
-    best, numerical_failure = (None, False) if skip_bounded else bound_search(lmi_in(p), rhos, 1.0, "")
+    if skip_bounded:
+        best, numerical_failure = None, False
+    elif balanced_fails:
+        best, numerical_failure = None, True  # predicted above, not solved
+    else:
+        best, numerical_failure = bound_search(lmi_in(p), rhos, 1.0, "")
     if numerical_failure:
         # Clarabel's numerical error where the plant's time scales are far apart: move to coordinates where
         # the H2 Riccati solutions are balanced, with bounds relative to their size
-        try:
-            T_h2, size = _lqg_balancing(p)
-        except (np.linalg.LinAlgError, ValueError):
+        if h2 is None:
             notes.append("the solver failed numerically in the balanced coordinates, and the H2 Riccati "
                          "equations that would choose better ones have no stabilizing solution")
         else:
             notes.append(f"the solver failed numerically in the balanced coordinates: the LMI variables are "
-                         f"taken in coordinates that balance the H2 Riccati solutions (size {size:.3g}), bounds "
+                         f"taken in coordinates that balance the H2 Riccati solutions (size {h2.size:.3g}), bounds "
                          f"{', '.join(f'{r:g}' for r in h2_rhos)} times that")
-            best, _ = bound_search(lmi_in(_transform(p, T_h2)), h2_rhos, size, "H2-balanced ")
+            best, _ = bound_search(lmi_in(_transform(p, h2.T)), h2_rhos, h2.size, "H2-balanced ")
     # stage 2: re-balance on the solution (X = Y = diagonal) and let the bounds grow from there
     last = best
     for k in range(rebalance_steps if best else 0):
@@ -832,7 +904,9 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
 
 
 def _unscale(p: _Scaled, D22, AK, BK, CK, DK):
-    """Controller of the original plant: undo the u/y scaling, then the D22 loop shift."""
+    """Controller of the original plant: undo the time scaling and the u/y scaling, then the D22 loop shift."""
+    root = np.sqrt(p.time_scale)
+    AK, BK, CK = p.time_scale * AK, root * BK, root * CK
     BK = BK * p.sy
     CK = p.su[:, None] * CK
     DK = p.su[:, None] * DK * p.sy
