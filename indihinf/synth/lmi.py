@@ -31,11 +31,12 @@ Why this form, on our plants (measured on configs/attitude.yaml)
   earlier reconstruction from X_cl = [S N; N' I], condition number about 4e13, failed in Clarabel), at the
   minimum and at a central point 0.03 % above it.  Where a verified controller is within 0.1 % of the
   projection's level, the bounded-variable stages below are skipped (in exact arithmetic none goes lower).
-* Where no reconstructed controller comes within 0.01 % of the projection's level, the projection is solved once
-  more on the plant in other frequency units, P(w0 s) with w0 the plant's fastest pole (A / w0, B and C scaled by
-  1 / sqrt(w0), balanced anew; the controller found is K~(s / w0)).  The closed loop's norm is the same, but the
-  solver's accuracy is not: on the paper's attitude plant (noise-free rate) 1.41632 instead of 1.41793 against
-  hinfsyn's 1.4155 with a fictitious rate noise.  Those levels do not decide the later stages.
+* Where the best reconstructed controller is within 0.1 % of the projection's level but not within 0.05 %, the
+  projection is solved once more on the plant in other frequency units, P(w0 s) with w0 the plant's fastest
+  pole (A / w0, B and C scaled by 1 / sqrt(w0), balanced anew; the controller found is K~(s / w0)).  The
+  closed loop's norm is the same, but the solver's accuracy is not: on the paper's attitude plant (noise-free
+  rate) 1.41632 instead of 1.41793 against hinfsyn's 1.4155 with a fictitious rate noise.  Those levels do not
+  decide the later stages.
 * Near the optimum I - X Y is close to singular (the controller order could drop) and M, N are
   ill-conditioned, giving huge or even unstable controller poles.  So besides the minimum-gamma point,
   "central" points are computed at gamma_b = (1 + backoff) gamma_min, maximizing the margin of the
@@ -654,9 +655,10 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         Relative levels above the projection's minimum at which central points (largest coupling margin, a
         better conditioned reconstruction with slower controller poles) are computed.
     projection_time_scales : sequence of float
-        Where no projection controller comes within ``projection_rtol / 10`` of the projection's level: frequency
-        units, as multiples of the plant's fastest pole, in which the projection is solved once more (the plant
-        P(w0 s), balanced anew; its candidates are added, its levels do not decide the later stages).
+        Where the best projection controller is within ``projection_rtol`` of the projection's level but not
+        within half of it: frequency units, as multiples of the plant's fastest pole, in which the projection is
+        solved once more (the plant P(w0 s), balanced anew; its candidates are added, its levels do not decide
+        the later stages).
     projection_rtol : float
         Where a verified projection controller is within this of the projection's smallest level, the
         bounded-variable stages are skipped (they cannot go below that level).
@@ -793,9 +795,11 @@ def lmi_hinf_synthesis(plant: GeneralizedPlant, *, rhos=DEFAULT_RHOS, h2_rhos=DE
         if not projection:
             break
         if extra:
-            # the time-scaled coordinates only where the reconstruction stayed above the projection's level
+            # only where the projection stage is trusted (a controller within projection_rtol of its level: the
+            # bounded-variable stages will be skipped) but its best controller stays above half of that
             good = [c.gamma for c in found if np.isfinite(c.gamma)]
-            if not (good and proj_levels) or min(good) <= (1 + projection_rtol / 10) * min(proj_levels):
+            gap = min(good) / min(proj_levels) - 1 if good and proj_levels else np.inf
+            if not projection_rtol / 2 < gap <= projection_rtol:
                 break
         try:
             q = coordinates()
