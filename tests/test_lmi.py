@@ -193,3 +193,32 @@ def test_position_skips_the_balanced_coordinates_where_the_solver_would_fail():
     assert all(c.stage != "projection" for c in calls)  # no solve in the TB01ID coordinates
     assert any("condition number" in n for n in result.notes)
     assert result.gamma == pytest.approx(2.14687, rel=1e-4)  # as when the failing solve was made (measured)
+
+
+def test_a_controller_of_the_time_scaled_plant_is_unscaled_to_the_same_closed_loop_norm():
+    # P(w0 s) with the states balanced anew and u, y scaled: a controller K~ of it is K~(s / w0) of the plant, and
+    # the closed loop's norm is the same (to the norm routines' 1e-6); checked with a controller of the plant
+    # mapped into the scaled units and back
+    from indihinf.lti.controller import Controller
+    from indihinf.synth.lmi import _time_scaled_balance, _unscale
+
+    plant = load_plant_file(DATA / "paper_attitude_plant.npz")
+    A, B1, B2, C1, C2, D11, D12, D21, D22 = plant.matrices()
+    # u = y1 - y2 (y1 = -attitude, y2 = rate: a PD, stable as 53.94 kd > kp) and a filtered path from y1
+    K = Controller(A=np.array([[-200.0]]), B=np.array([[200.0, 0.0]]), C=np.array([[0.1]]),
+                   D=np.array([[1.0, -1.0]]), inputs=plant.y, outputs=plant.u)
+    reference = hinf_norm(*closed_loop_of(plant, K))
+    assert reference.stable
+    w0 = 53.94
+    q = _time_scaled_balance(A, B1, B2, C1, C2, D11, D12, D21, w0)
+    assert q.time_scale == w0
+    # K~ in the scaled units: s -> w0 s, and the u / y scalings of q undone
+    root = np.sqrt(w0)
+    Kt = (K.A / w0, K.B / root / q.sy, (K.C / root) / q.su[:, None], K.D / q.sy / q.su[:, None])
+    scaled = GeneralizedPlant(q.A, q.B1, q.B2, q.C1, q.C2, q.D11, q.D12, q.D21, np.zeros_like(D22),
+                              w=plant.w, u=plant.u, z=plant.z, y=plant.y)
+    in_scaled_units = hinf_norm(*closed_loop_of(scaled, Controller(*Kt, inputs=plant.y, outputs=plant.u)))
+    assert in_scaled_units.stable and in_scaled_units.value == pytest.approx(reference.value, rel=1e-6)
+    back = _unscale(q, D22, *Kt)
+    for got, want in zip(back, (K.A, K.B, K.C, K.D)):
+        assert np.allclose(got, want, rtol=1e-12, atol=0)
