@@ -107,7 +107,10 @@ def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
         KKT[:m, :m] = Q[np.ix_(S, S)] + reg * np.eye(m)
         KKT[:m, m] = KKT[m, :m] = 1.0
         rhs = np.concatenate([c[S], [1.0]])
-        sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
+        try:  # regularized: as lstsq's solution, which only differs where singular values fall below 1e-16
+            sol = np.linalg.solve(KKT, rhs)
+        except np.linalg.LinAlgError:
+            sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
         target, nu = sol[:m], sol[m]
         if np.all(target >= -1e-14):
             lam = np.zeros(K)

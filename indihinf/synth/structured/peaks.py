@@ -28,6 +28,20 @@ NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located 
 SUBGRID_POINTS = 17  # samples per interval above that level
 EXACT_MODAL_CONDITION = 1e6  # below it, modal-form values (error ~ cond x rounding) need no linear solves
 SHOULDER_POINTS = 3  # fixed-frequency pieces per interval where sigma rises without a local maximum
+# log-spaced templates (0..1) of the grid and the subgrid: scaled per call instead of rebuilt
+_GRID_STEPS = np.linspace(0.0, 1.0, GRID_POINTS)
+_SUBGRID_STEPS = np.linspace(0.0, 1.0, SUBGRID_POINTS)
+
+
+def _log_space(start: float, stop: float, steps: np.ndarray) -> np.ndarray:
+    """``start * (stop / start) ** steps`` (np.geomspace without its checks)."""
+    return start * np.exp(np.log(stop / start) * steps)
+
+
+def _local_maxima(sig: np.ndarray) -> np.ndarray:
+    """Indices i with sig[i] >= both neighbours (a missing neighbour counts as -inf)."""
+    padded = np.concatenate([[-np.inf], sig, [-np.inf]])
+    return np.flatnonzero((sig >= padded[:-2]) & (sig >= padded[2:]))
 
 
 # singular values within this (relative) of sigma_max count as a multiple top singular value
@@ -87,6 +101,8 @@ class _Response:
             poles, V, Vinv, cond = modal
             self.modal = (poles, C @ V, Vinv @ B)
             self.exact = cond < EXACT_MODAL_CONDITION
+            if self.D.shape == (1, 1):
+                self._residues = self.modal[1][0] * self.modal[2][:, 0]   # SISO residues c_i b_i
 
     def sigma(self, omegas) -> np.ndarray:
         omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
@@ -94,6 +110,8 @@ class _Response:
             return _sigma(_responses(self.A, self.B, self.C, self.D, omegas))
         poles, CV, VB = self.modal
         inv = 1.0 / (1j * omegas[:, None] - poles[None, :])          # (N, n)
+        if self._residues is not None:  # SISO: sum_i w_i / (j omega - p_i) + D
+            return np.abs(inv @ self._residues + self.D[0, 0])
         G = np.einsum("in,kn,nj->kij", CV, inv, VB, optimize=False) + self.D
         return _sigma(G)
 
@@ -108,8 +126,7 @@ class _Response:
             return None
         poles, CV, VB = self.modal
         r = 1.0 / (1j * omega - poles)
-        w = self._residues if self._residues is not None else CV[0] * VB[:, 0]
-        self._residues = w
+        w = self._residues
         r2 = r * r
         G = complex(w @ r) + self.D[0, 0]
         G1 = -1j * complex(w @ r2)
@@ -282,11 +299,11 @@ def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known:
             continue
         start = lo if lo > 0 else (hi if np.isfinite(hi) else top_frequency) * 1e-4
         stop = hi if np.isfinite(hi) else max(10 * start, top_frequency)
-        sub = np.exp(np.linspace(np.log(start), np.log(stop), SUBGRID_POINTS))
+        sub = _log_space(start, stop, _SUBGRID_STEPS)
         sig = resp.sigma(sub)
         if sig.max() <= level:
             continue
-        maxima = [i for i in range(1, sub.size - 1) if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1]]
+        maxima = [int(i) for i in _local_maxima(sig) if 0 < i < sig.size - 1]
         for i in maxima:
             if sig[i] > level:
                 w, v = _maximize(resp, sub[i - 1], sub[i], sub[i + 1], sig[i])
@@ -335,8 +352,8 @@ class ChannelPeaks:
         mags = mags[mags > 0]
         lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
         self.top_frequency = 10 * hi
-        log_grid = np.exp(np.linspace(np.log(lo / 10), np.log(hi * 10), GRID_POINTS))
-        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(list(warm), dtype=float)])
+        log_grid = _log_space(lo / 10, hi * 10, _GRID_STEPS)
+        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(warm, dtype=float)])
         grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
         self.resp = resp = _Response(A, B, C, D, modal)
         sig = resp.sigma(grid)
@@ -346,10 +363,8 @@ class ChannelPeaks:
             return
         # local maxima of the grid response (ends included), refined
         peaks: list[tuple[float, float]] = []
-        for i in range(grid.size):
-            left = sig[i - 1] if i > 0 else -np.inf
-            right = sig[i + 1] if i + 1 < grid.size else -np.inf
-            if sig[i] >= left and sig[i] >= right and sig[i] >= (1 - active) * top:
+        for i in _local_maxima(sig):
+            if sig[i] >= (1 - active) * top:
                 if 0 < i < grid.size - 1:
                     peaks.append(_maximize(resp, grid[i - 1], grid[i], grid[i + 1], sig[i]))
                 else:
