@@ -44,13 +44,14 @@ class OptimizerOptions:
     stall_tol: float = 1e-6
     penalty: float = 10.0              # mu of the progress function
     active: float = 0.1                # hard pieces within this of their limit take part in the step's model
-    max_backtracks: int = 12           # step halvings before the metric is reset (then the run stops)
+    max_backtracks: int = 30           # step halvings before the metric is reset (then the run stops)
     certificate_window: float = 1e-3   # pieces within this (relative) of the maximum count as active
     gs_radius: float = 1e-4            # gradient sampling: first radius, relative to |x|
     gs_min_radius: float = 1e-9        # ... below which x counts as stationary
     gs_samples: int = 30               # ... at most this many sampled points per radius
     gs_tol: float = 1e-6               # ... a min-norm subgradient below this (relative) is stationary
     gs_max_steps: int = 10             # ... at most this many gradient-sampling steps per run
+    continue_iter: int = 1000          # the best start, if it ran out of iterations, continues for this many more
 
 
 @dataclass(frozen=True)

@@ -125,6 +125,21 @@ def start_points(structure: ControllerStructure, problem: TuningProblem, starts:
     return points, kinds
 
 
+def _continued(problem: TuningProblem, best: LocalResult, options: OptimizerOptions) -> LocalResult:
+    """The best start again from its end point with a fresh metric, for ``options.continue_iter`` more iterations,
+    if it stopped because its iteration budget ran out (still descending: on ill-conditioned problems such as
+    COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, and a metric rebuilt at the end
+    point descends faster than the old one). The continuation is kept only if it is no worse."""
+    if best.status != "max_iter" or not best.stable or options.continue_iter < 1:
+        return best
+    more = _guarded(problem, best.x, replace(options, max_iter=options.continue_iter))
+    if _rank(more, 0) > _rank(best, 0):
+        return best
+    return replace(more, iterations=best.iterations + more.iterations, evaluations=best.evaluations + more.evaluations,
+                   stabilize_iterations=best.stabilize_iterations, time_s=best.time_s + more.time_s,
+                   status=f"{more.status} (continued after {best.iterations})", history=best.history + more.history)
+
+
 def _rank(r: LocalResult, index: int):
     return (not r.stable, max(r.hard, 0.0) > 1e-6, max(r.hard, 0.0), r.soft, index)
 
@@ -184,10 +199,10 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
             results = list(pool.map(_run_start, points))
     else:
         results = [_guarded(problem, x, options) for x in points]
+    best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
+    best = results[best_index] = _continued(problem, results[best_index], options)
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
                                    r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
-    best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
-    best = results[best_index]
     if not best.stable:
         closest = min(results, key=lambda r: r.abscissa)
         raise DesignError(
