@@ -100,10 +100,11 @@ def _run_start(x0: np.ndarray) -> LocalResult:
     return _guarded(_WORKER["problem"], x0, _WORKER["options"])
 
 
-def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions,
+             metric: np.ndarray | None = None) -> LocalResult:
     """One start; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
     try:
-        return minimize(problem, x0, options)
+        return minimize(problem, x0, options, metric)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
         return LocalResult(x=np.asarray(x0), evaluation=None, stable=False, abscissa=np.inf, soft=np.inf, hard=np.inf,
                            iterations=0, stabilize_iterations=0, evaluations=0,
@@ -125,19 +126,31 @@ def start_points(structure: ControllerStructure, problem: TuningProblem, starts:
     return points, kinds
 
 
-def _continued(problem: TuningProblem, best: LocalResult, options: OptimizerOptions) -> LocalResult:
-    """The best start again from its end point with a fresh metric, for ``options.continue_iter`` more iterations,
-    if it stopped because its iteration budget ran out (still descending: on ill-conditioned problems such as
-    COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, and a metric rebuilt at the end
-    point descends faster than the old one). The continuation is kept only if it is no worse."""
+def _continued(best: LocalResult, options: OptimizerOptions, pool) -> LocalResult:
+    """The best start continued for ``options.continue_iter`` more iterations if it stopped because its iteration
+    budget ran out (still descending: on ill-conditioned problems such as COMPleib AC12 and HE3 the method
+    descends slowly for a thousand iterations). Twice, side by side: resumed with its quasi-Newton metric, and
+    restarted from its end point with a fresh one (either can be the better: the old metric carries the
+    curvature learnt so far, a fresh one forgets a metric gone bad). The better continuation is kept if it is
+    no worse than the start."""
     if best.status != "max_iter" or not best.stable or options.continue_iter < 1:
         return best
-    more = _guarded(problem, best.x, replace(options, max_iter=options.continue_iter))
+    more_options = replace(options, max_iter=options.continue_iter)
+    jobs = [(best.x, more_options, best.metric), (best.x, more_options, None)]
+    runs = list(pool.map(_run_continuation, jobs)) if pool is not None else [_run_continuation(j) for j in jobs]
+    k = min(range(len(runs)), key=lambda i: _rank(runs[i], i))
+    more = runs[k]
     if _rank(more, 0) > _rank(best, 0):
         return best
+    how = "resumed" if k == 0 else "restarted"
     return replace(more, iterations=best.iterations + more.iterations, evaluations=best.evaluations + more.evaluations,
                    stabilize_iterations=best.stabilize_iterations, time_s=best.time_s + more.time_s,
-                   status=f"{more.status} (continued after {best.iterations})", history=best.history + more.history)
+                   status=f"{more.status} ({how} after {best.iterations})", history=best.history + more.history)
+
+
+def _run_continuation(job) -> LocalResult:
+    x0, options, metric = job
+    return _guarded(_WORKER["problem"], x0, options, metric)
 
 
 def _rank(r: LocalResult, index: int):
@@ -197,10 +210,13 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
         with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(problem, options)) as pool:
             results = list(pool.map(_run_start, points))
+            best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
+            best = results[best_index] = _continued(results[best_index], options, pool)
     else:
+        _init_worker(problem, options)
         results = [_guarded(problem, x, options) for x in points]
-    best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
-    best = results[best_index] = _continued(problem, results[best_index], options)
+        best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
+        best = results[best_index] = _continued(results[best_index], options, None)
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
                                    r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
     if not best.stable:
