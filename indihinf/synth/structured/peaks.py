@@ -404,13 +404,15 @@ class ChannelPeaks:
         """Finite frequencies of the peaks found, for the next iterate's grid."""
         return [w for w, _ in self.candidates if np.isfinite(w)]
 
-    def model_peaks(self) -> list[Peak]:
-        """The global peak first, then every other peak within ``active`` of it (see ``_near_peaks``)."""
+    def model_peaks(self, near: bool = True) -> list[Peak]:
+        """The global peak first, then every other peak within ``active`` of it (see ``_near_peaks``; with
+        ``near`` False, only the peaks already located: for a goal far below the maximum of the goals, whose
+        pieces do not shape the step, the second level set is not worth its eigenvalue problem)."""
         if self._model is not None:
             return self._model
         A, B, C, D, gamma, active = self.A, self.B, self.C, self.D, self.value, self.active
         peaks = list(self.candidates)
-        if self.resp is not None:
+        if self.resp is not None and near:
             peaks += _near_peaks(A, B, C, D, self.resp, gamma * (1 - NEAR_RTOL), self.d_gain, peaks,
                                  self.top_frequency)
         peaks.sort(key=lambda p: -p[1])

@@ -28,6 +28,10 @@ from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
 
+# a goal below (1 - NEAR_GOAL) times the maximum of the soft goals (a hard goal: below 1 - NEAR_GOAL) gets no
+# search for all of its peaks near its norm: its pieces sit far below the max function
+NEAR_GOAL = 0.2
+
 
 @dataclass(frozen=True)
 class GoalChannel:
@@ -430,11 +434,15 @@ class TuningProblem:
         if modal is not None:  # gradient factors in modal coordinates: no linear solve per piece
             _, V, Vinv, _ = modal
             VinvBv, CyV = Vinv @ Bv, Cy @ V
+        soft = [c[4].value for goal, c in zip(self.goals, channels) if not goal.hard]
+        soft_max = max(soft) if soft else 0.0
         for k, (goal, (zi, wi, Bg, Cg, channel)) in enumerate(zip(self.goals, channels)):
             Dz, Dw = goal.scale * Dzv[zi], Dyw[:, wi]
             if modal is not None:
                 CgV, VinvBg = Cg @ V, Vinv @ Bg
-            for j, pk in enumerate(channel.model_peaks()):
+            # all peaks near the norm only where the goal is near the maximum (hard: near its limit)
+            near = channel.value >= (1 - NEAR_GOAL) * (1.0 if goal.hard else soft_max)
+            for j, pk in enumerate(channel.model_peaks(near)):
                 finite = np.isfinite(pk.omega)
                 M = 1j * pk.omega * eye - A if finite and modal is None else None
                 r = 1.0 / (1j * pk.omega - poles) if finite and modal is not None else None
