@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgeev as _geev
 
 GRID_POINTS = 24
 ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would be singular)
@@ -253,7 +254,12 @@ def _hamiltonian_crossings(A, B, C, D, gamma: float) -> np.ndarray:
     H[:n, n:] = -gamma * (B @ RinvBt)
     H[n:, :n] = gamma * (C.T @ SinvC)
     H[n:, n:] = -A.T + (C.T @ D) @ RinvBt
-    lam = np.linalg.eigvals(H)
+    if not np.isfinite(H).all():
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")   # as numpy's eigvals
+    wr, wi, _, _, info = _geev(H, compute_vl=0, compute_vr=0)   # numpy's eigvals, without its wrapper
+    if info != 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    lam = wr + 1j * wi
     # generous on purpose: two crossings of a narrow peak nearly coalesce and rounding moves them off the
     # axis by ~1e-6 |lam| (seen on COMPleib HE3); a spurious crossing only costs one more evaluation
     scale = max(1.0, float(np.abs(lam).max()) * 1e-9)
@@ -338,13 +344,16 @@ class ChannelPeaks:
     """
 
     def __init__(self, A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
-                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf):
+                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf, certify: bool = True):
         """``stop_above``: once a lower bound of the norm exceeds it, stop (``exceeded`` is set and
-        ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large."""
+        ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large.
+        With ``certify`` False, ``value`` is the located lower bound until ``certify()`` is called (a line search
+        first bounds every goal from below, and certifies only a trial that none of them rejects)."""
         self.A, self.B, self.C, self.D, self.active = A, B, C, D, active
         self.d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
         self._model = None
         self.exceeded = False
+        self._pending = None
         if A.shape[0] == 0:
             self.candidates, self.value, self.top_frequency, self.resp = [(np.inf, self.d_gain)], self.d_gain, 1.0, None
             return
@@ -354,7 +363,8 @@ class ChannelPeaks:
         self.top_frequency = 10 * hi
         log_grid = _log_space(lo / 10, hi * 10, _GRID_STEPS)
         grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(warm, dtype=float)])
-        grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
+        grid = np.sort(grid[np.isfinite(grid) & (grid >= 0)])
+        grid = grid[np.concatenate(([True], grid[1:] != grid[:-1]))]   # np.unique without its overhead
         self.resp = resp = _Response(A, B, C, D, modal)
         sig = resp.sigma(grid)
         top = sig.max()
@@ -381,6 +391,18 @@ class ChannelPeaks:
         if gamma > stop_above:  # a true lower bound (exact values) already too large: no certification needed
             self.candidates, self.value, self.exceeded = peaks, gamma, True
             return
+        self.candidates, self.value = peaks, gamma
+        self._pending = (grid, rtol, max_iter)
+        if certify:
+            self.certify()
+
+    def certify(self) -> float:
+        """Raise ``value`` to the norm, certified to ``rtol`` by the level-set test (once; returns it)."""
+        if self._pending is None:
+            return self.value
+        (grid, rtol, max_iter), self._pending = self._pending, None
+        A, B, C, D = self.A, self.B, self.C, self.D
+        peaks, gamma = self.candidates, self.value
         # level-set certification (Bruinsma & Steinbuch 1990); a channel that is identically zero (e.g.
         # K S of a zero controller) has no level set to test
         for _ in range(max_iter if gamma > ZERO_GAIN else 0):
@@ -398,6 +420,7 @@ class ChannelPeaks:
             peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
             gamma = max(gamma, peaks[-1][1])
         self.candidates, self.value = peaks, gamma
+        return gamma
 
     @property
     def warm(self) -> list[float]:

@@ -21,9 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.lapack import dgebal as _gebal
 
 from indihinf.errors import InputError
-from indihinf.lti.norms import stability_threshold
+from indihinf.lti.norms import STABILITY_RTOL, stability_threshold
 from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
@@ -287,6 +288,10 @@ class TuningProblem:
         self._affine_jac = [b.jacobian(b.initial).reshape(b.n_params, -1) if b.affine else None
                             for b in structure.blocks]
         self._flat_slots = [(rows[:, None] * self.omega_shape[1] + cols[None, :]).ravel() for rows, cols in self._slots]
+        # each goal's channel as index arrays (z rows, w columns, and the flat D entries), built once
+        self._goal_index = [(np.array(c.z, dtype=int), np.array(c.w, dtype=int),
+                             (np.array(c.z, dtype=int)[:, None] * nw + np.array(c.w, dtype=int)[None, :]))
+                            for c in self.channels]
 
     @property
     def n_free(self) -> int:
@@ -297,8 +302,9 @@ class TuningProblem:
 
     def omega(self, theta: np.ndarray) -> np.ndarray:
         Om = np.zeros(self.omega_shape)
-        for blk, th, (rows, cols) in zip(self.structure.blocks, self.structure.split(theta), self._slots):
-            Om[np.ix_(rows, cols)] = blk.omega(th)
+        flat = Om.reshape(-1)
+        for blk, th, idx in zip(self.structure.blocks, self.structure.split(theta), self._flat_slots):
+            flat[idx] = blk.omega(th).reshape(-1)
         return Om
 
     def closed_loop(self, Om: np.ndarray) -> LoopMatrices:
@@ -326,6 +332,18 @@ class TuningProblem:
             grads.append(Jb @ flat[idx])
         g = np.concatenate(grads) if grads else np.zeros(0)
         return g[self.reparam.free] * dtheta
+
+    def _chain_many(self, G_flat: np.ndarray, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """``_chain`` of many gradients at once: the rows of ``G_flat`` are flattened d/dOmega; rows of d/dx."""
+        if G_flat.shape[0] == 0:
+            return np.zeros((0, dtheta.size))
+        grads = []
+        for blk, th, idx, J in zip(self.structure.blocks, self.structure.split(theta), self._flat_slots,
+                                   self._affine_jac):
+            Jb = J if J is not None else blk.jacobian(th).reshape(blk.n_params, -1)
+            grads.append(G_flat[:, idx] @ Jb.T)
+        g = np.hstack(grads) if grads else np.zeros((G_flat.shape[0], 0))
+        return g[:, self.reparam.free] * dtheta
 
     def _fixed_mask(self, lam: np.ndarray) -> np.ndarray:
         """Which of the closed-loop eigenvalues ``lam`` are the plant's fixed modes (one match per mode)."""
@@ -397,7 +415,7 @@ class TuningProblem:
         b_vals, b_grads = self._block_pieces(theta, dtheta)
         goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
-        margin = stability_threshold(A) if poles.size and np.all(np.isfinite(A)) else 0.0
+        margin = _stability_margin(A) if poles.size and np.all(np.isfinite(A)) else 0.0
         if alpha >= -margin or (self.min_decay > 0 and self._decay_violated(poles, margin)):
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
                               goal_hard=goal_hard, block_values=np.array(b_vals),
@@ -405,16 +423,19 @@ class TuningProblem:
         channels = [None] * n_goals
         for k in (goal_order if goal_order is not None else range(n_goals)):
             goal = self.goals[k]
-            zi, wi = list(self.channels[k].z), list(self.channels[k].w)
-            Bg, Cg, Dg = cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D[np.ix_(zi, wi)]
+            zi, wi, zw = self._goal_index[k]
+            Bg, Cg, Dg = cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D.take(zw)
             peaks = ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal,
-                                 stop_above=np.inf if goal.hard else reject_above)
+                                 stop_above=np.inf if goal.hard else reject_above, certify=False)
             if peaks.exceeded:
-                values = np.full(n_goals, np.inf)
-                values[k] = peaks.value
-                return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=values,
-                                  goal_hard=goal_hard, block_values=np.array(b_vals), rejected=True)
+                return self._rejected(x, theta, alpha, goal_hard, b_vals, k, peaks.value)
             channels[k] = (zi, wi, Bg, Cg, peaks)
+        # every goal is bounded below by its located peaks; now certify them (a trial that one lower bound
+        # already rejects needs no level set)
+        for k in (goal_order if goal_order is not None else range(n_goals)):
+            value = channels[k][4].certify()
+            if value > reject_above and not self.goals[k].hard:
+                return self._rejected(x, theta, alpha, goal_hard, b_vals, k, value)
         goal_values = np.array([c[4].value for c in channels])
 
         def model():
@@ -424,10 +445,17 @@ class TuningProblem:
                           block_values=np.array(b_vals), goal_peaks=[c[4].warm for c in channels],
                           model_source=model)
 
+    def _rejected(self, x, theta, alpha, goal_hard, b_vals, k, value) -> Evaluation:
+        """A trial point whose goal ``k`` is known to exceed the line search's threshold (``value``)."""
+        values = np.full(len(self.goals), np.inf)
+        values[k] = value
+        return Evaluation(x=x, theta=theta, stable=True, abscissa=alpha, goal_values=values,
+                          goal_hard=goal_hard, block_values=np.array(b_vals), rejected=True)
+
     def _model(self, theta, dtheta, cl: LoopMatrices, poles, modal, channels, b_vals, b_grads, nxf) -> PieceModel:
         """Every piece of the max function with its subgradient (formula of the module docstring)."""
         A, Bv, Dzv, Cy, Dyw = cl.A, cl.Bv, cl.Dzv, cl.Cy, cl.Dyw
-        values, owner, hard, grads = [], [], [], []
+        values, owner, hard, outers, principal = [], [], [], [], []
         goal_grads = np.zeros((len(self.goals), nxf))
         n = A.shape[0]
         eye = np.eye(n)
@@ -455,19 +483,20 @@ class TuningProblem:
                         b = Cy @ np.linalg.solve(M, Bg @ v) + Dw @ v
                     else:
                         a, b = u.conj() @ Dz, Dw @ v
-                    g = self._chain(np.real(np.outer(a, b)), theta, dtheta)
                     if j == 0 and d == 0:
-                        goal_grads[k] = g
+                        principal.append(len(outers))
+                    outers.append(np.real(np.outer(a, b)))
                     values.append(value - (1.0 if goal.hard else 0.0))
                     owner.append(k)
                     hard.append(goal.hard)
-                    grads.append(g)
+        grads = self._chain_many(np.array(outers).reshape(len(outers), Bv.shape[1] * Cy.shape[0]), theta, dtheta)
+        goal_grads[[owner[i] for i in principal]] = grads[principal]
         values += b_vals
         owner += [-1] * len(b_vals)
         hard += [True] * len(b_vals)
-        grads += b_grads
+        grads = np.vstack([grads, np.array(b_grads).reshape(len(b_grads), nxf)])
         return PieceModel(values=np.array(values), goal=np.array(owner, dtype=int), hard=np.array(hard, dtype=bool),
-                          grads=np.array(grads).reshape(len(grads), nxf), goal_grads=goal_grads)
+                          grads=grads, goal_grads=goal_grads)
 
     def abscissa_pieces(self, x: np.ndarray, active: float = 0.1) -> tuple[np.ndarray, np.ndarray, float]:
         """Real parts of the rightmost closed-loop poles (within ``active`` x scale) and their gradients:
@@ -496,6 +525,13 @@ class TuningProblem:
         # the stabilization phase aims a little beyond the threshold that evaluate() applies
         needed = -self.min_decay - 10 * stability_threshold(A)
         return np.array(vals), np.array(grads).reshape(len(vals), x.size), needed
+
+
+def _stability_margin(A: np.ndarray) -> float:
+    """``lti.norms.stability_threshold(A)`` (STABILITY_RTOL times the 1-norm of the balanced A) by the same
+    LAPACK balancing (xGEBAL, scaling only), without scipy's wrapper around it: once per evaluation."""
+    balanced = _gebal(A, scale=1, permute=0)[0]
+    return STABILITY_RTOL * float(np.abs(balanced).sum(axis=0).max())
 
 
 def fixed_modes(plant: GeneralizedPlant) -> np.ndarray:
