@@ -52,7 +52,7 @@ class OptimizerOptions:
     gs_tol: float = 1e-6               # ... a min-norm subgradient below this (relative) is stationary
     gs_max_steps: int = 10             # ... at most this many gradient-sampling steps per run
     gs_backtracks: int = 12            # ... and this many halvings of each
-    continue_iter: int = 1000          # the best start, if it ran out of iterations, continues for this many more
+    continue_iter: int = 1000          # a start that ran out of iterations continues for this many more (tune.py)
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,6 @@ class LocalResult:
     certificate: Certificate | None
     time_s: float
     history: tuple[float, ...] = ()   # soft max (plus penalty) after each accepted step
-    metric: np.ndarray | None = None  # the quasi-Newton metric at the end (a continuation can resume with it)
 
 
 def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
@@ -337,8 +336,7 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
     return None, n_used, radius
 
 
-def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions(),
-             metric: np.ndarray | None = None) -> LocalResult:
+def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
     """One local run from ``x0``: stabilize if needed, then descend on the progress function.
 
     Parameters
@@ -349,9 +347,6 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
         The start, in the optimizer's coordinates.
     options : OptimizerOptions
         The method's settings.
-    metric : numpy.ndarray, optional
-        A quasi-Newton metric to start the H-infinity phase with (that of an earlier run ending at ``x0``,
-        to resume it); by default one scaled to a first step of 10 % of ``|x0|``.
 
     Returns
     -------
@@ -359,11 +354,10 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
         The end point, the evaluation there, the work done and why the run stopped.
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # wild trial points are rejected
-        return _minimize(problem, x0, options, metric)
+        return _minimize(problem, x0, options)
 
 
-def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions,
-              metric: np.ndarray | None = None) -> LocalResult:
+def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
     start = time.perf_counter()
     x = np.array(x0, dtype=float)
     ev = problem.evaluate(x)
@@ -379,9 +373,8 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions,
             return _unstabilized(x, ev.abscissa, stab_iters, evals, start)
     mu = options.penalty
     offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
-    resume = metric is not None and metric.shape == (x.size, x.size)
-    H = metric if resume else _initial_metric(x, ev.piece_grads)
-    first, failures, gs_steps = not resume, 0, 0
+    H = _initial_metric(x, ev.piece_grads)
+    first, failures, gs_steps = True, 0, 0
     radius = options.gs_radius * max(1.0, float(np.linalg.norm(x)))
     history = [ev.soft_max + mu * max(ev.hard_max, 0)]
     status, decrease, it = "max_iter", np.inf, 0
@@ -439,7 +432,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions,
     ev.materialize()
     return LocalResult(x=x, evaluation=ev, stable=True, abscissa=ev.abscissa, soft=ev.soft_max, hard=ev.hard_max,
                        iterations=it, stabilize_iterations=stab_iters, evaluations=evals, status=status,
-                       certificate=cert, time_s=time.perf_counter() - start, history=tuple(history), metric=H)
+                       certificate=cert, time_s=time.perf_counter() - start, history=tuple(history))
 
 
 def _unstabilized(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:

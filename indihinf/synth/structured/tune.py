@@ -97,14 +97,34 @@ def _init_worker(problem: TuningProblem, options: OptimizerOptions) -> None:
 
 
 def _run_start(x0: np.ndarray) -> LocalResult:
-    return _guarded(_WORKER["problem"], x0, _WORKER["options"])
+    return _one_start(_WORKER["problem"], x0, _WORKER["options"])
 
 
-def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions,
-             metric: np.ndarray | None = None) -> LocalResult:
-    """One start; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
+def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+    """One start, continued from its end point with a fresh quasi-Newton metric for ``options.continue_iter``
+    more iterations if its iteration budget ran out (it was still descending: on ill-conditioned problems such
+    as COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, as HIFOO gives each of its
+    starts; a metric rebuilt at the end point descends faster than the old one). The continuation is kept if
+    it ends no worse. Every start is treated alike, whatever the others do, so the answer does not depend on
+    the number of workers."""
+    first = _guarded(problem, x0, options)
+    if first.status != "max_iter" or not first.stable or options.continue_iter < 1:
+        return first
+    more = _guarded(problem, first.x, replace(options, max_iter=options.continue_iter))
+    if _rank(more, 0) > _rank(first, 0):
+        return replace(first, iterations=first.iterations + more.iterations,
+                       evaluations=first.evaluations + more.evaluations, time_s=first.time_s + more.time_s,
+                       status=f"max_iter (continued {more.iterations} without a lower point)")
+    return replace(more, iterations=first.iterations + more.iterations,
+                   evaluations=first.evaluations + more.evaluations, stabilize_iterations=first.stabilize_iterations,
+                   time_s=first.time_s + more.time_s, status=f"{more.status} (continued after {first.iterations})",
+                   history=first.history + more.history)
+
+
+def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+    """One local run; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
     try:
-        return minimize(problem, x0, options, metric)
+        return minimize(problem, x0, options)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
         return LocalResult(x=np.asarray(x0), evaluation=None, stable=False, abscissa=np.inf, soft=np.inf, hard=np.inf,
                            iterations=0, stabilize_iterations=0, evaluations=0,
@@ -124,33 +144,6 @@ def start_points(structure: ControllerStructure, problem: TuningProblem, starts:
         points.append(problem.x_from_theta(theta))
         kinds.append("random")
     return points, kinds
-
-
-def _continued(best: LocalResult, options: OptimizerOptions, pool) -> LocalResult:
-    """The best start continued for ``options.continue_iter`` more iterations if it stopped because its iteration
-    budget ran out (still descending: on ill-conditioned problems such as COMPleib AC12 and HE3 the method
-    descends slowly for a thousand iterations). Twice, side by side: resumed with its quasi-Newton metric, and
-    restarted from its end point with a fresh one (either can be the better: the old metric carries the
-    curvature learnt so far, a fresh one forgets a metric gone bad). The better continuation is kept if it is
-    no worse than the start."""
-    if best.status != "max_iter" or not best.stable or options.continue_iter < 1:
-        return best
-    more_options = replace(options, max_iter=options.continue_iter)
-    jobs = [(best.x, more_options, best.metric), (best.x, more_options, None)]
-    runs = list(pool.map(_run_continuation, jobs)) if pool is not None else [_run_continuation(j) for j in jobs]
-    k = min(range(len(runs)), key=lambda i: _rank(runs[i], i))
-    more = runs[k]
-    if _rank(more, 0) > _rank(best, 0):
-        return best
-    how = "resumed" if k == 0 else "restarted"
-    return replace(more, iterations=best.iterations + more.iterations, evaluations=best.evaluations + more.evaluations,
-                   stabilize_iterations=best.stabilize_iterations, time_s=best.time_s + more.time_s,
-                   status=f"{more.status} ({how} after {best.iterations})", history=best.history + more.history)
-
-
-def _run_continuation(job) -> LocalResult:
-    x0, options, metric = job
-    return _guarded(_WORKER["problem"], x0, options, metric)
 
 
 def _rank(r: LocalResult, index: int):
@@ -210,13 +203,10 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
         with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                                  initargs=(problem, options)) as pool:
             results = list(pool.map(_run_start, points))
-            best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
-            best = results[best_index] = _continued(results[best_index], options, pool)
     else:
-        _init_worker(problem, options)
-        results = [_guarded(problem, x, options) for x in points]
-        best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
-        best = results[best_index] = _continued(results[best_index], options, None)
+        results = [_one_start(problem, x, options) for x in points]
+    best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
+    best = results[best_index]
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
                                    r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
     if not best.stable:
