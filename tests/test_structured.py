@@ -22,6 +22,7 @@ from indihinf.lti.plant import closed_loop_of
 from indihinf.lti.plant import GeneralizedPlant, load_plant_file
 from indihinf.synth.lmi import lmi_hinf_synthesis
 from indihinf.synth.structured.blocks import PID, FirstOrder, StateSpaceBlock, StaticGain
+from indihinf.synth.structured.optimizer import OptimizerOptions
 from indihinf.synth.structured.problem import Goal, TuningProblem
 from indihinf.synth.structured.structure import ControllerStructure, output_feedback_structure
 from indihinf.synth.structured.tune import start_points, tune
@@ -290,6 +291,25 @@ def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new,
     assert result.exit_code == 2
     assert expected in result.output
     assert "controllers.structured.reduced" in result.output
+
+
+def test_a_start_that_runs_out_of_iterations_continues():
+    """Every start stopped by max_iter is continued with a fresh metric: it ends lower than without the
+    continuation, with the iterations of both counted, and on one worker as on two.
+    Reference: AC4 static output feedback, HIFOO 3.5's 0.935467 (index.json), reached to 1e-4."""
+    plant = load_plant_file(DATA / "compleib" / "AC4.npz")
+    structure, goal = output_feedback_structure(plant, 0), [Goal("T_wz", outputs=plant.z, inputs=plant.w)]
+    short = tune(plant, structure, goal, starts=2, seed=0, workers=1,
+                 options=OptimizerOptions(max_iter=3, continue_iter=0))
+    longer = tune(plant, structure, goal, starts=2, seed=0, workers=1,
+                  options=OptimizerOptions(max_iter=3, continue_iter=100))
+    assert all(s.status == "max_iter" for s in short.starts)
+    assert all("after 3" in s.status and s.iterations > 3 for s in longer.starts)
+    assert longer.gamma < short.gamma
+    assert longer.gamma == pytest.approx(INDEX["AC4"]["hifoo_static_gamma"], rel=1e-4)
+    two = tune(plant, structure, goal, starts=2, seed=0, workers=2,
+               options=OptimizerOptions(max_iter=3, continue_iter=100))
+    assert two.gamma == longer.gamma and two.best_start == longer.best_start
 
 
 @pytest.mark.slow
