@@ -59,7 +59,7 @@ def _config_design(name: str, workers: int | None):
     structure, goals = built.structure, built.goals
     t0 = time.perf_counter()
     result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
-                  options=OptimizerOptions(max_iter=spec.max_iterations))
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
     return time.perf_counter() - t0, result
 
 
@@ -190,7 +190,7 @@ def main() -> None:
         t0 = time.perf_counter()
         # full order has many parameters (26 for DIS5, 80 for AC8): BFGS needs more iterations to build its metric
         r = tune(plant, output_feedback_structure(plant, plant.nx), _goal(plant), starts=6, seed=0,
-                 options=OptimizerOptions(max_iter=FULL_ORDER_ITERATIONS))
+                 options=OptimizerOptions(max_iter=FULL_ORDER_ITERATIONS, continue_iter=0))
         full[name] = {"nx": plant.nx, "params": structure_params(plant), "max_iter": FULL_ORDER_ITERATIONS,
                       "gamma_structured": r.gamma, "time_s": time.perf_counter() - t0,
                       "gamma_lmi": g_lmi, "lmi_s": t_lmi, "ratio": r.gamma / g_lmi}

@@ -312,7 +312,7 @@ def synthesize_plant(plant: GeneralizedPlant, source: str, *, order: str | int =
     else:
         goal = Goal("T_wz", outputs=plant.z, inputs=plant.w, channel="w->z")
         result = tune(plant, output_feedback_structure(plant, int(order)), [goal], starts=starts, seed=seed,
-                      options=OptimizerOptions(max_iter=max_iterations))
+                      options=OptimizerOptions(max_iter=max_iterations, continue_iter=0))
         K = result.controller
         gamma = _stacked_gamma(plant, K)
         info = _structured_info(result, f"u = K(s) y, K of order {int(order)}")

@@ -43,7 +43,8 @@ def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
                                       models=model_plants(config, name, inner))
     try:
         return tune(spec.plant or plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
-                    min_decay=cfg.min_decay_rad_s, options=OptimizerOptions(max_iter=cfg.max_iterations),
+                    min_decay=cfg.min_decay_rad_s,
+                    options=OptimizerOptions(max_iter=cfg.max_iterations, continue_iter=0),  # the whole budget
                     models=spec.models)
     except DesignError as exc:
         raise DesignError(f"{where}: {exc}") from None

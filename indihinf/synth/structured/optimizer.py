@@ -52,7 +52,9 @@ class OptimizerOptions:
     gs_tol: float = 1e-6               # ... a min-norm subgradient below this (relative) is stationary
     gs_max_steps: int = 10             # ... at most this many gradient-sampling steps per run
     gs_backtracks: int = 12            # ... and this many halvings of each
-    continue_iter: int = 1000          # a start that ran out of iterations continues for this many more (tune.py)
+    # a start that ran out of iterations continues for this many more (tune.py); 0 where the caller's max_iter is
+    # each start's whole budget (a config's max_iterations, the CLI's --max-iterations)
+    continue_iter: int = 1000
 
 
 @dataclass(frozen=True)
