@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.sim --out results/bench
 	$(PY) -m benchmarks.identify --out results/bench
 	$(PY) -m benchmarks.sweep --out results/bench
+	$(PY) -m benchmarks.tests --out results/bench
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check indihinf cli tests benchmarks

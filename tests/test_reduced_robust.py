@@ -24,6 +24,7 @@ import json
 import control as ct
 import numpy as np
 import pytest
+import scipy.linalg
 
 from indihinf.lti.controller import Controller
 
@@ -69,11 +70,30 @@ def _stable(cl: ct.StateSpace) -> bool:
     return bool(np.linalg.eigvals(cl.A).real.max() < 0)
 
 
+def _step_output(sys: ct.StateSpace, t: np.ndarray) -> np.ndarray:
+    """``ct.step_response(sys, t).outputs`` of a single-input single-output system on the evenly spaced t from 0:
+    the same exact discretization (the matrix exponential of the step held over each interval; python-control
+    takes its input as interpolated linearly, which for a constant input is the same), x_i = Ad x_(i-1) + b, but
+    evaluated by doubling (x_(k+m) = Ad^m x_k + x_m) rather than one step at a time in Python; it agrees with
+    python-control to round-off (test_step_output_is_python_controls_step_response)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    n, dt = A.shape[0], t[1] - t[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A * dt, B * dt
+    E = scipy.linalg.expm(M)
+    Ad, b = E[:n, :n], E[:n, n]
+    X, P = np.zeros((n, 1)), Ad      # x_0 .. x_(m-1) and Ad^m
+    while X.shape[1] < len(t):
+        X = np.hstack([X, P @ X + (Ad @ X[:, -1] + b)[:, None]])
+        P = P @ P
+    return (C @ X[:, :len(t)] + D).ravel()
+
+
 def _peak_roll(cl: ct.StateSpace, horizon_s: float = 5.0) -> float:
     if not _stable(cl):
         return np.inf
     t = np.linspace(0, horizon_s, 20001)
-    return float(np.abs(ct.step_response(cl[0, 0], t).outputs).max())  # |e| = |phi|
+    return float(np.abs(_step_output(cl[0, 0], t)).max())  # |e| = |phi|
 
 
 def _disk_margin(G: ct.StateSpace, K: ct.StateSpace) -> float:
@@ -82,6 +102,26 @@ def _disk_margin(G: ct.StateSpace, K: ct.StateSpace) -> float:
     L = -(K * G)
     resp = L.frequency_response(w).complex.squeeze()
     return float(1 / np.abs(1 / (1 + resp) - 0.5).max())
+
+
+def test_step_output_is_python_controls_step_response():
+    """_step_output against ct.step_response on closed loops of the kind the tests below take (the PD of
+    configs/attitude.yaml on mismatched plants with and without delay), on both horizons: equal to 1e-12 of the
+    peak (round-off)."""
+    import yaml
+    from conftest import CONFIGS
+
+    attitude = yaml.safe_load((CONFIGS / "attitude.yaml").read_text())
+    plant, gains = attitude["plant"], attitude["controllers"]["pd"]
+    pd = ct.ss([], [], [], [[gains["K_angle"] * gains["K_rate"], -gains["K_rate"]]])
+    for (k, rho, T), horizon_s in zip([(1.0, 1.0, 0.0), (0.8, 1.5, 0.0), (1.3, 1.0, 0.002)], (5.0, 40.0, 5.0)):
+        cl = _closed(_attitude_plant(k, rho, plant, T), pd)
+        assert _stable(cl) and cl.nstates >= 3 + 2 * (T > 0)
+        t = np.linspace(0, horizon_s, 20001)
+        expected = ct.step_response(cl[0, 0], t).outputs
+        got = _step_output(cl[0, 0], t)
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
 
 
 @pytest.fixture(scope="module")
@@ -110,10 +150,12 @@ def test_attitude_reduced_robust_meets_its_requirements_on_the_box(attitude):
     alpha = _disk_margin(nominal, K)
     assert alpha == pytest.approx(doc["controllers"]["reduced_robust"]["margins"]["disk_margin"], rel=1e-3)
     assert alpha >= 0.76 * (1 - 1e-3)
+    plants = {}     # the coarse grid's points are points of the fine one: each plant built once
     for k, rho, T in _grid_with_delay(13, 11, 5):
-        assert _stable(_closed(_attitude_plant(k, rho, plant, T), K)), (k, rho, T)
+        plants[k, rho, T] = _attitude_plant(k, rho, plant, T)
+        assert _stable(_closed(plants[k, rho, T], K)), (k, rho, T)
     for k, rho, T in _grid_with_delay(7, 6, 3):
-        G = _attitude_plant(k, rho, plant, T)
+        G = plants[k, rho, T] if (k, rho, T) in plants else _attitude_plant(k, rho, plant, T)
         robust, reference = _peak_roll(_closed(G, K)), _peak_roll(_closed(G, pd))
         assert robust <= 0.5 * reference, (k, rho, T, robust, reference)
 
@@ -153,16 +195,17 @@ def test_position_reduced_robust_meets_its_requirements_wherever_its_attitude_lo
     alpha = _disk_margin(_position_plant(1.0, 1.0, plant, K_e, K_r), K)
     assert alpha == pytest.approx(doc["controllers"]["reduced_robust"]["margins"]["disk_margin"], rel=1e-3)
     assert alpha >= 0.76 * (1 - 1e-3)
-    corner = []
+    corner, plants = [], {}     # the coarse grid's points are points of the fine one: each plant built once
     for k, rho in _grid(13, 11):
         if not _stable(_closed(_attitude_plant(k, rho, plant), attitude_pd)):
             corner.append((k, rho))
             continue
-        assert _stable(_closed(_position_plant(k, rho, plant, K_e, K_r), K)), (k, rho)
+        plants[k, rho] = _position_plant(k, rho, plant, K_e, K_r)
+        assert _stable(_closed(plants[k, rho], K)), (k, rho)
     assert corner and all(k <= 0.75 and rho >= 1.9 for k, rho in corner)
     for k, rho in _grid(7, 6):
         if (k, rho) in corner or not _stable(_closed(_attitude_plant(k, rho, plant), attitude_pd)):
             continue
-        G = _position_plant(k, rho, plant, K_e, K_r)
+        G = plants[k, rho] if (k, rho) in plants else _position_plant(k, rho, plant, K_e, K_r)
         robust, reference = _peak_roll(_closed(G, K), 40.0), _peak_roll(_closed(G, pd), 40.0)
         assert robust <= 0.5 * reference, (k, rho, robust, reference)
