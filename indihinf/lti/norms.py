@@ -212,6 +212,14 @@ def _sigma_max(A, B, C, D, s: complex) -> float:
     return float(np.linalg.norm(G, 2)) if G.size else 0.0
 
 
+def _sigma_max_on_axis(A, B, C, D, w: np.ndarray) -> np.ndarray:
+    """``_sigma_max`` at s = j w for every frequency of ``w`` at once (one stacked solve and SVD: a grid of a
+    hundred frequencies costs about what a few single evaluations do)."""
+    I = np.eye(A.shape[0])
+    G = C @ np.linalg.solve(1j * w[:, None, None] * I - A, B.astype(complex)) + D
+    return np.linalg.svd(G, compute_uv=False)[:, 0] if G[0].size else np.zeros(len(w))
+
+
 # ---------------------------------------------------------------------------
 # primary routine: SLICOT AB13DD
 # ---------------------------------------------------------------------------
@@ -445,10 +453,10 @@ def hinf_norm_bisection(
     candidates = [0.0] + moduli + grid
     gamma_lb = float(np.linalg.norm(D, 2))
     w_peak = float("inf")
-    for w in candidates:
-        g = _sigma_max(A, B, C, D, 1j * w)
-        if g > gamma_lb:
-            gamma_lb, w_peak = g, w
+    gains = _sigma_max_on_axis(A, B, C, D, np.asarray(candidates))   # the first of the largest, if above
+    best = int(np.argmax(gains))
+    if gains[best] > gamma_lb:
+        gamma_lb, w_peak = float(gains[best]), candidates[best]
     if gamma_lb == 0.0:
         return HinfNorm(0.0, 0.0, True)
     for _ in range(max_iter):
