@@ -137,16 +137,18 @@ def _identification(identify: dict | None) -> TargetRow:
 
 
 def _tests(tests: dict | None) -> list[TargetRow]:
-    if tests is None:
-        return [_missing("the test suite, fast tier", "< 60 s", "tests"),
-                _missing("the test suite, all tests", "< 360 s idle", "tests")]
+    works = {"fast": "the test suite, fast tier", "full": "the test suite, all tests"}
+    targets = {"fast": "< 60 s", "full": "< 360 s idle"}
     rows = []
-    for tier, target_s in (("fast", 60.0), ("full", 360.0)):
-        run = tests[tier]
-        rows.append(TargetRow(f"the test suite, {'fast tier' if tier == 'fast' else 'all tests'}",
-                              f"{run['wall_s']:.0f} s, {run['passed']} passed (load {run['loadavg_start'][0]:.1f})",
-                              "", f"< {target_s:.0f} s" + (" idle" if tier == "full" else ""),
-                              run["wall_s"] < target_s and run["returncode"] == 0))
+    for tier in ("fast", "full"):
+        run = (tests or {}).get("tiers", {}).get(tier)
+        if run is None:
+            rows.append(_missing(works[tier], targets[tier], "tests"))
+            continue
+        rows.append(TargetRow(works[tier], f"{run['wall_s']:.0f} s wall, {run['cpu_s']:.0f} s CPU, "
+                                           f"{run['counts'].get('passed', 0)} passed, exit {run['exit_code']} "
+                                           f"(load {run['load_average_start'][0]:.1f})",
+                              "", targets[tier], bool(run["within_target"]) and run["exit_code"] == 0))
     return rows
 
 

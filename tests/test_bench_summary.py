@@ -30,3 +30,14 @@ def test_a_row_is_met_exactly_when_its_measurement_meets_the_target(tmp_path):
         assert rows["structured static output feedback, COMPleib"].met is met
         assert rows["structured static output feedback, COMPleib, large plants"].met is met
         assert ("AC12 1.0110" in rows["structured static output feedback, COMPleib"].measured) is not met
+
+
+def test_the_suite_rows_read_benchmarks_tests_output(tmp_path):
+    # a fast tier of 59 s that passed meets "< 60 s"; a full suite of 400 s misses "< 360 s"
+    tier = {"cpu_s": 50.0, "counts": {"passed": 307}, "exit_code": 0, "load_average_start": [0.5, 0.5, 0.5]}
+    report = {"tiers": {"fast": {**tier, "wall_s": 59.0, "within_target": True},
+                        "full": {**tier, "wall_s": 400.0, "within_target": False}}}
+    (tmp_path / "tests.json").write_text(json.dumps(report))
+    fast, full = summarize(tmp_path)[-2:]
+    assert (fast.met, full.met) == (True, False)
+    assert "307 passed" in fast.measured and "400 s wall" in full.measured
