@@ -24,8 +24,8 @@ import json
 import control as ct
 import numpy as np
 import pytest
-import scipy.linalg
 
+from indihinf.lti.analysis import step_samples
 from indihinf.lti.controller import Controller
 
 K_RANGE, RHO_RANGE, DELAY_RANGE_S = (0.7, 1.3), (1.0, 2.0), (0.0, 0.004)
@@ -72,21 +72,11 @@ def _stable(cl: ct.StateSpace) -> bool:
 
 def _step_output(sys: ct.StateSpace, t: np.ndarray) -> np.ndarray:
     """``ct.step_response(sys, t).outputs`` of a single-input single-output system on the evenly spaced t from 0:
-    the same exact discretization (the matrix exponential of the step held over each interval; python-control
-    takes its input as interpolated linearly, which for a constant input is the same), x_i = Ad x_(i-1) + b, but
-    evaluated by doubling (x_(k+m) = Ad^m x_k + x_m) rather than one step at a time in Python; it agrees with
+    the same exact discretization (python-control takes its input as interpolated linearly, which for a constant
+    input is the zero-order hold), by the library's doubling (``lti.analysis.step_samples``); it agrees with
     python-control to round-off (test_step_output_is_python_controls_step_response)."""
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    n, dt = A.shape[0], t[1] - t[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n:] = A * dt, B * dt
-    E = scipy.linalg.expm(M)
-    Ad, b = E[:n, :n], E[:n, n]
-    X, P = np.zeros((n, 1)), Ad      # x_0 .. x_(m-1) and Ad^m
-    while X.shape[1] < len(t):
-        X = np.hstack([X, P @ X + (Ad @ X[:, -1] + b)[:, None]])
-        P = P @ P
-    return (C @ X[:, :len(t)] + D).ravel()
+    return (step_samples(A, B[:, 0], C, t[1] - t[0], len(t)) + D).ravel()
 
 
 def _peak_roll(cl: ct.StateSpace, horizon_s: float = 5.0) -> float:

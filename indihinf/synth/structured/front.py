@@ -15,11 +15,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import expm
 
 from indihinf.config.models import DesignConfig, StructuredConfig
 from indihinf.config.uncertainty import design_loop_box
-from indihinf.lti.analysis import input_margins
+from indihinf.lti.analysis import input_margins, step_samples
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, close_loop
 from indihinf.lti.mismatch import Mismatch, mismatch_loop_model
@@ -52,17 +51,8 @@ def peak_after_input_step(model: LoopModel, K: Controller) -> float:
         return float("inf")
     b, c = B[:, list(cl.input_labels).index("d_i")], C[list(cl.output_labels).index("angle")]
     horizon = HORIZON_S[model.loop]
-    dt = horizon / 20000
-    n = A.shape[0]
-    M = np.zeros((n + 1, n + 1))
-    M[:n, :n], M[:n, n] = A * dt, b * dt
-    E = expm(M)
-    Ad, bd = E[:n, :n], E[:n, n]
-    x, peak = np.zeros(n), 0.0
-    for _ in range(20000):
-        x = Ad @ x + bd
-        peak = max(peak, abs(float(c @ x)))
-    return peak
+    # 20000 exact steps of horizon / 20000 (x_0 = 0 adds nothing to the peak)
+    return float(np.abs(step_samples(A, b, c, horizon / 20000, 20001)).max())
 
 
 def box_points(config: DesignConfig, per_axis: int = 5, config_path: Path | None = None) -> list[dict]:
