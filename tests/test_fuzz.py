@@ -13,6 +13,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
+import pytest
 import yaml
 from conftest import CONFIGS, DATA
 from hypothesis import HealthCheck, given, settings
@@ -149,10 +150,19 @@ def log_mutations(draw):
     return "\n".join(lines)
 
 
+@pytest.fixture(scope="module")
+def compiled_csv_reader(tmp_path_factory):
+    """The CSV reader's compiled parser, compiled (or loaded from numba's cache) before the first example: in a
+    fresh clone the compile alone exceeds the examples' 2 s deadline."""
+    path = tmp_path_factory.mktemp("warm") / "log.csv"
+    path.write_text("\n".join(LOG))
+    read_log(path)
+
+
 @FUZZ
 @given(text=log_mutations(), t_from=st.one_of(st.none(), st.floats(-1, 1)), drop_nan=st.booleans(),
        resample=st.booleans())
-def test_mutated_flight_logs(tmp_path, text, t_from, drop_nan, resample):
+def test_mutated_flight_logs(compiled_csv_reader, tmp_path, text, t_from, drop_nan, resample):
     path = tmp_path / "log.csv"
     path.write_text(text)
     _read(lambda p: read_log(p, t_from, None, drop_nan=drop_nan, resample=resample), path)
@@ -160,7 +170,7 @@ def test_mutated_flight_logs(tmp_path, text, t_from, drop_nan, resample):
 
 @FUZZ
 @given(data=st.binary(max_size=3000))
-def test_random_bytes_as_a_flight_log(tmp_path, data):
+def test_random_bytes_as_a_flight_log(compiled_csv_reader, tmp_path, data):
     path = tmp_path / "log.csv"
     path.write_bytes(data)
     _read(read_log, path)
