@@ -18,9 +18,10 @@ setup: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
-# the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow
+# the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow, on both
+# cores (the full suite stays in one process: its designs already use both cores, and share session fixtures)
 test-fast: $(STAMP)
-	$(PY) -m pytest -m "not slow"
+	$(PY) -m pytest -m "not slow" -n 2
 
 # The main job: every design and flight of the paper, the identification, and the report
 # (results/paper/report.html); a second run reuses every stage whose inputs did not change.

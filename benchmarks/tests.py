@@ -1,6 +1,6 @@
 """``make bench``, the test suite: wall and CPU time of both tiers, each run once in a subprocess.
 
-* the fast tier, ``pytest -m "not slow"`` (target under 60 s);
+* the fast tier, ``pytest -m "not slow" -n 2`` as ``make test-fast`` runs it (target under 60 s);
 * the full suite, ``pytest`` as ``make test`` runs it (target under 360 s on an idle machine).
 
 CPU time is that of the pytest process and every process it waited for (``resource.RUSAGE_CHILDREN``: the
@@ -23,7 +23,7 @@ from pathlib import Path
 from benchmarks.sim import _loadavg, _machine
 
 ROOT = Path(__file__).resolve().parents[1]
-TIERS = {"fast": {"args": ["-m", "not slow"], "target_s": 60.0},
+TIERS = {"fast": {"args": ["-m", "not slow", "-n", "2"], "target_s": 60.0},
          "full": {"args": [], "target_s": 360.0}}
 RAN = ("passed", "failed", "skipped", "error", "errors", "xfailed", "xpassed")   # words of tests that were run
 
