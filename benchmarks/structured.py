@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks.summary import LARGE_PLANT_STATES, SOF_WORST_RATIO
 from indihinf.config import load_design_config
 from indihinf.synth.inner import loop_model
 from indihinf.lti.norms import hinf_norm
@@ -45,6 +46,7 @@ ROOT = Path(__file__).resolve().parents[1]
 COMPLEIB = ROOT / "tests" / "data" / "compleib"
 REGULAR_FULL_ORDER = ("AC4", "AC8", "DIS5")
 FULL_ORDER_ITERATIONS = 1000
+# large plants (LARGE_PLANT_STATES states or more) are also run on one core, for their time to HIFOO's gamma
 # gammas below this are "zero" (exact disturbance decoupling, COMPleib AC1: HIFOO 1e-8, us 1e-19); their
 # ratio is taken at this floor, or one such plant would dominate the geometric mean
 GAMMA_FLOOR = 1e-6
@@ -107,6 +109,35 @@ def _goal(plant) -> list[Goal]:
     return [Goal("T_wz", outputs=plant.z, inputs=plant.w)]
 
 
+def time_to_reference(plant, reference_gamma: float, reference_time_s: float | None, starts: int) -> dict:
+    """The starts run one after another on one core (as HIFOO runs), and from their traces: when the run first
+    held a controller within 1 % of ``reference_gamma`` (``SOF_WORST_RATIO``) and at or below it, and the best
+    value it held at ``reference_time_s``. The time before the first start and after the last (problem set-up,
+    verification) is counted as set-up, before the first start: the figures are upper bounds of the time to each
+    value."""
+    r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, workers=1)
+    setup_s = max(r.time_s - sum(s.time_s for s in r.starts), 0.0)
+    offsets = np.concatenate([[setup_s], setup_s + np.cumsum([s.time_s for s in r.starts])])
+
+    def first_time(value: float) -> float | None:
+        # starts run in order, so the first start that reaches the value reaches it first
+        for offset, start in zip(offsets, r.starts):
+            t = start.time_to_reach(value)
+            if t is not None:
+                return float(offset + t)
+        return None
+
+    best_at = None
+    if reference_time_s:
+        held = [v for offset, start in zip(offsets, r.starts)
+                for v, t in zip(start.history, start.history_time_s) if offset + t <= reference_time_s]
+        best_at = min(held) if held else None
+    return {"one_core_s": r.time_s, "gamma": r.gamma, "setup_s": setup_s,
+            "to_within_1pct_s": first_time(reference_gamma * SOF_WORST_RATIO),
+            "to_reference_s": first_time(reference_gamma),
+            "value_at_reference_time": best_at}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
@@ -162,9 +193,16 @@ def main() -> None:
             ratios.append(entry["ratio"])
         if entry["hifoo_time_s"]:
             entry["time_ratio"] = entry["time_s"] / entry["hifoo_time_s"]
+        entry["states"] = plant.nx
         sof[name] = entry
         print(f"SOF {name:6s} gamma {entry['gamma']} HIFOO {entry['hifoo_gamma']} ratio {entry.get('ratio')} "
               f"time {entry['time_s']:.2f} s (HIFOO {entry['hifoo_time_s']} s)")
+        if plant.nx >= LARGE_PLANT_STATES and entry["gamma"] is not None and entry["hifoo_gamma"]:
+            reach = entry["one_core"] = time_to_reference(plant, entry["hifoo_gamma"], entry["hifoo_time_s"],
+                                                          args.starts)
+            print(f"    one core: {reach['one_core_s']:.2f} s in all; within 1 % of HIFOO's gamma after "
+                  f"{reach['to_within_1pct_s']} s, at or below it after {reach['to_reference_s']} s; "
+                  f"at HIFOO's time: {reach['value_at_reference_time']}")
     missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilizing"]]
     time_ratios = [e["time_ratio"] for e in sof.values() if "time_ratio" in e]
     report["compleib_static"] = {

@@ -102,7 +102,8 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
     target = f"no plant above {SOF_WORST_RATIO:g} x HIFOO's gamma"
     large_target = f"plants with >= {LARGE_PLANT_STATES} states no slower than HIFOO"
     if structured is None:
-        return [_missing(work, target, "structured"), _missing(work + ", large plants", large_target, "structured")]
+        return [_missing(work, target, "structured"), _missing(work + ", large plants", large_target, "structured"),
+                _time_to_hifoo(work + ", large plants, time to HIFOO's gamma", {})]
     sof = structured["compleib_static"]
     plants = {name: p for name, p in sof["plants"].items() if p.get("ratio") is not None}
     above = sorted(((p["ratio"], name) for name, p in plants.items() if p["ratio"] > SOF_WORST_RATIO), reverse=True)
@@ -121,7 +122,28 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
                           f"{len(large)} plants; " + (f"slower: {listed}" if slower else "none slower"),
                           "HIFOO 3.5's published times (another machine: a ratio of machines as much as of codes)",
                           large_target, not slower))
+    rows.append(_time_to_hifoo(work + ", large plants, time to HIFOO's gamma", large))
     return rows
+
+
+def _time_to_hifoo(work: str, large: dict) -> TargetRow:
+    """HIFOO's time is the time to its own answer; ours runs on to a lower gamma. This row asks when our starts,
+    run one after another on one core as HIFOO runs, first held a controller within 1 % of HIFOO's gamma."""
+    target = f"within {SOF_WORST_RATIO:g} x HIFOO's gamma no later than HIFOO's time"
+    runs = {name: p["one_core"] for name, p in large.items() if "one_core" in p}
+    if not runs:
+        return _missing(work, target, "structured")
+    late = [name for name, r in runs.items()
+            if r["to_within_1pct_s"] is None or r["to_within_1pct_s"] > large[name]["hifoo_time_s"]]
+
+    def reached(t: float | None) -> str:
+        return "never" if t is None else f"{t:.2f} s"
+
+    listed = "; ".join(f"{n} {reached(r['to_within_1pct_s'])} against {large[n]['hifoo_time_s']:.1f} s "
+                       f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x)"
+                       for n, r in sorted(runs.items()))
+    return TargetRow(work, f"one core: {listed}",
+                     "HIFOO 3.5's published times (another machine)", target, not late)
 
 
 def _identification(identify: dict | None) -> TargetRow:

@@ -7,7 +7,7 @@ from benchmarks.summary import summarize
 
 def test_rows_whose_benchmark_has_not_run_say_so(tmp_path):
     rows = summarize(tmp_path)
-    assert len(rows) == 9
+    assert len(rows) == 10
     assert all(r.met is None and "not measured" in r.measured for r in rows)
 
 
@@ -30,6 +30,21 @@ def test_a_row_is_met_exactly_when_its_measurement_meets_the_target(tmp_path):
         assert rows["structured static output feedback, COMPleib"].met is met
         assert rows["structured static output feedback, COMPleib, large plants"].met is met
         assert ("AC12 1.0110" in rows["structured static output feedback, COMPleib"].measured) is not met
+
+
+def test_time_to_hifoo_row_compares_the_one_core_trace_with_hifoos_time(tmp_path):
+    # NN11 (16 states): within 1 % of HIFOO's gamma after 0.15 s on one core meets "no later than HIFOO's
+    # 0.2 s"; after 0.25 s, or never, it misses
+    work = "structured static output feedback, COMPleib, large plants, time to HIFOO's gamma"
+    for reached, met in ((0.15, True), (0.25, False), (None, False)):
+        report = _structured(1.0, 11.0)
+        report["compleib_static"]["plants"]["NN11"].update(
+            hifoo_gamma=0.104, one_core={"to_within_1pct_s": reached, "one_core_s": 88.0, "gamma": 0.0923})
+        (tmp_path / "structured.json").write_text(json.dumps(report))
+        row = {r.work: r for r in summarize(tmp_path)}[work]
+        assert row.met is met
+        assert ("never" in row.measured) is (reached is None)
+        assert "0.8875 x" in row.measured   # our final gamma over HIFOO's
 
 
 def test_the_suite_rows_read_benchmarks_tests_output(tmp_path):

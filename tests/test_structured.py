@@ -312,6 +312,29 @@ def test_a_start_that_runs_out_of_iterations_continues():
     assert two.gamma == longer.gamma and two.best_start == longer.best_start
 
 
+def test_each_start_keeps_a_timed_trace_across_its_continuation():
+    """The trace behind the time-to-HIFOO's-gamma benchmark: one value per accepted step, the last the start's
+    end value, times from the start's beginning that never decrease and never pass its time, the continuation's
+    times after the first run's; time_to_reach finds the first entry at or below a value.
+    Reference: AC4 static output feedback, HIFOO 3.5's 0.935467 (index.json)."""
+    plant = load_plant_file(DATA / "compleib" / "AC4.npz")
+    structure, goal = output_feedback_structure(plant, 0), [Goal("T_wz", outputs=plant.z, inputs=plant.w)]
+    result = tune(plant, structure, goal, starts=2, seed=0, workers=1,
+                  options=OptimizerOptions(max_iter=3, continue_iter=100))
+    for start in result.starts:
+        assert len(start.history) == len(start.history_time_s) > 4   # 3 steps, then the continuation's
+        assert start.history[-1] == start.soft
+        times = np.array(start.history_time_s)
+        assert np.all(np.diff(times) >= 0) and times[-1] <= start.time_s
+        target = start.history[4]   # first reached by the continuation's first step (or earlier)
+        i = next(k for k, v in enumerate(start.history) if v <= target)
+        assert start.time_to_reach(target) == start.history_time_s[i]
+        assert start.time_to_reach(0.5 * start.soft) is None
+        assert "history" not in start.to_dict()
+    best = result.starts[result.best_start]
+    assert best.time_to_reach(INDEX["AC4"]["hifoo_static_gamma"] * 1.01) is not None
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["AC4", "HE1", "AC7", "NN2", "REA2"])
 def test_static_output_feedback_matches_hifoo(name):

@@ -91,6 +91,9 @@ class LocalResult:
     certificate: Certificate | None
     time_s: float
     history: tuple[float, ...] = ()   # soft max (plus penalty) after each accepted step
+    # seconds from the start of the run to each entry of ``history``: when the run first held a point at least
+    # as good as a given value (benchmarks compare time to a reference gamma, not only time to stationarity)
+    history_time_s: tuple[float, ...] = ()
 
 
 def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
@@ -379,6 +382,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
     first, failures, gs_steps = True, 0, 0
     radius = options.gs_radius * max(1.0, float(np.linalg.norm(x)))
     history = [ev.soft_max + mu * max(ev.hard_max, 0)]
+    history_time = [time.perf_counter() - start]
     status, decrease, it = "max_iter", np.inf, 0
     warm = ev.goal_peaks
     for it in range(1, options.max_iter + 1):
@@ -415,6 +419,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
             warm = ev.goal_peaks
             offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
             history.append(ev.soft_max + mu * max(ev.hard_max, 0))
+            history_time.append(time.perf_counter() - start)
             failures = 0
             continue
         failures = 0
@@ -426,6 +431,7 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
         warm = ev.goal_peaks
         offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
         history.append(ev.soft_max + mu * max(ev.hard_max, 0))
+        history_time.append(time.perf_counter() - start)
         if len(history) > options.stall_iter and \
                 history[-options.stall_iter - 1] - history[-1] < options.stall_tol * max(abs(history[-1]), 1e-300):
             status = "stalled"
@@ -434,7 +440,8 @@ def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions)
     ev.materialize()
     return LocalResult(x=x, evaluation=ev, stable=True, abscissa=ev.abscissa, soft=ev.soft_max, hard=ev.hard_max,
                        iterations=it, stabilize_iterations=stab_iters, evaluations=evals, status=status,
-                       certificate=cert, time_s=time.perf_counter() - start, history=tuple(history))
+                       certificate=cert, time_s=time.perf_counter() - start, history=tuple(history),
+                       history_time_s=tuple(history_time))
 
 
 def _unstabilized(x: np.ndarray, abscissa: float, stab_iters: int, evals: int, start: float) -> LocalResult:

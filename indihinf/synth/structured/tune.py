@@ -42,9 +42,21 @@ class StartSummary:
     evaluations: int
     status: str
     time_s: float
+    # the optimizer's value after each accepted step and the seconds from this start's beginning to it (kept in
+    # memory for time-to-value comparisons; not written to synth.json)
+    history: tuple[float, ...] = ()
+    history_time_s: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
-        return dict(self.__dict__)
+        return {k: v for k, v in self.__dict__.items() if k not in ("history", "history_time_s")}
+
+    def time_to_reach(self, value: float) -> float | None:
+        """Seconds from this start's beginning until it first held a point whose value is <= ``value``
+        (None if it never did)."""
+        for v, t in zip(self.history, self.history_time_s):
+            if v <= value:
+                return t
+        return None
 
 
 @dataclass(frozen=True)
@@ -118,7 +130,8 @@ def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions
     return replace(more, iterations=first.iterations + more.iterations,
                    evaluations=first.evaluations + more.evaluations, stabilize_iterations=first.stabilize_iterations,
                    time_s=first.time_s + more.time_s, status=f"{more.status} (continued after {first.iterations})",
-                   history=first.history + more.history)
+                   history=first.history + more.history,
+                   history_time_s=first.history_time_s + tuple(first.time_s + t for t in more.history_time_s))
 
 
 def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
@@ -208,7 +221,8 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
     best = results[best_index]
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
-                                   r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
+                                   r.evaluations, r.status, r.time_s, r.history, r.history_time_s)
+                      for i, (k, r) in enumerate(zip(kinds, results)))
     if not best.stable:
         closest = min(results, key=lambda r: r.abscissa)
         raise DesignError(
