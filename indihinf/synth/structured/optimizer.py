@@ -104,19 +104,27 @@ def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
     lam[int(np.argmax(c - 0.5 * np.diag(Q)))] = 1.0
     active = lam > 0
     reg = 1e-12 * max(1.0, float(np.trace(Q)))
+    optimal = -1e-12 * max(1.0, float(np.abs(c).max()))
     for _ in range(max_iter):
         S = np.flatnonzero(active)
         m = S.size
-        KKT = np.zeros((m + 1, m + 1))
-        KKT[:m, :m] = Q[np.ix_(S, S)] + reg * np.eye(m)
-        KKT[:m, m] = KKT[m, :m] = 1.0
-        rhs = np.concatenate([c[S], [1.0]])
+        # the KKT system of the equality-constrained QP on S, Q[S, S] + reg I bordered by ones, written in place
+        # (the same entries as np.ix_ and np.eye give, in fewer calls: this loop runs once per QP iteration)
+        KKT = np.empty((m + 1, m + 1))
+        KKT[:m, :m] = Q[S[:, None], S]
+        KKT.reshape(-1)[: m * (m + 2): m + 2] += reg
+        KKT[:m, m] = 1.0
+        KKT[m] = 1.0
+        KKT[m, m] = 0.0
+        rhs = np.empty(m + 1)
+        rhs[:m] = c[S]
+        rhs[m] = 1.0
         try:  # regularized: as lstsq's solution, which only differs where singular values fall below 1e-16
             sol = np.linalg.solve(KKT, rhs)
         except np.linalg.LinAlgError:
             sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
         target, nu = sol[:m], sol[m]
-        if np.all(target >= -1e-14):
+        if target.min() >= -1e-14:
             lam = np.zeros(K)
             lam[S] = np.maximum(target, 0.0)
             total = lam.sum()
@@ -124,11 +132,10 @@ def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
                 lam /= total
             else:  # degenerate KKT system (lstsq gave ~0): the centroid of S is feasible
                 lam[S] = 1.0 / m
-            grad = Q @ lam - c
-            mult = grad + nu
+            mult = Q @ lam - c + nu
             mult[active] = np.inf
             j = int(np.argmin(mult))
-            if mult[j] >= -1e-12 * max(1.0, float(np.abs(c).max())):
+            if mult[j] >= optimal:
                 return lam
             active[j] = True
             continue

@@ -135,8 +135,10 @@ class _Response:
         sig = abs(G)
         if sig == 0:
             return None
-        d1 = np.real(np.conj(G) * G1) / sig
-        d2 = (abs(G1) ** 2 + np.real(np.conj(G) * G2)) / sig - d1 * d1 / sig
+        # Python complex arithmetic (the same IEEE operations as numpy's scalars, without their overhead)
+        G_conj = G.conjugate()
+        d1 = (G_conj * G1).real / sig
+        d2 = (abs(G1) ** 2 + (G_conj * G2).real) / sig - d1 * d1 / sig
         if d2 >= 0:  # not concave here: no Newton step towards a maximum
             return None
         return sig, -d1 / d2
@@ -334,17 +336,35 @@ def modal_basis(A: np.ndarray, max_condition: float = 1e8):
     return poles, (poles, V, Vinv, cond)
 
 
+@dataclass(frozen=True)
+class PoleGrid:
+    """The frequencies every channel of one closed loop is first sampled at (from its poles: every resonance is
+    near |Im p| or |p|), unsorted; and the top of the range, 10 |p|max."""
+
+    frequencies: np.ndarray
+    top_frequency: float
+
+    @classmethod
+    def of(cls, poles: np.ndarray) -> PoleGrid:
+        mags = np.abs(poles)
+        mags = mags[mags > 0]
+        lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
+        grid = np.concatenate([[0.0], _log_space(lo / 10, hi * 10, _GRID_STEPS), mags, np.abs(poles.imag)])
+        return cls(grid[np.isfinite(grid) & (grid >= 0)], 10 * hi)
+
+
 class ChannelPeaks:
     """The H-infinity norm of one channel (certified on construction) and, on demand, the peaks the
     optimizer's model needs (``model_peaks``): a line search only needs the norm of its trial points.
 
     ``poles`` are the eigenvalues of A (already computed by the caller), ``modal`` optionally the
     eigenvector basis of ``modal_basis``; ``warm`` are frequencies worth trying (the previous iterate's
-    peaks). A must be stable.
+    peaks); ``pole_grid`` optionally ``PoleGrid.of(poles)``, shared by the channels of one loop. A must be stable.
     """
 
     def __init__(self, A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
-                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf, certify: bool = True):
+                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf, certify: bool = True,
+                 pole_grid: PoleGrid | None = None):
         """``stop_above``: once a lower bound of the norm exceeds it, stop (``exceeded`` is set and
         ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large.
         With ``certify`` False, ``value`` is the located lower bound until ``certify()`` is called (a line search
@@ -357,13 +377,10 @@ class ChannelPeaks:
         if A.shape[0] == 0:
             self.candidates, self.value, self.top_frequency, self.resp = [(np.inf, self.d_gain)], self.d_gain, 1.0, None
             return
-        mags = np.abs(poles)
-        mags = mags[mags > 0]
-        lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
-        self.top_frequency = 10 * hi
-        log_grid = _log_space(lo / 10, hi * 10, _GRID_STEPS)
-        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(warm, dtype=float)])
-        grid = np.sort(grid[np.isfinite(grid) & (grid >= 0)])
+        pole_grid = pole_grid if pole_grid is not None else PoleGrid.of(poles)
+        self.top_frequency = pole_grid.top_frequency
+        warm = np.asarray(warm, dtype=float)
+        grid = np.sort(np.concatenate([pole_grid.frequencies, warm[np.isfinite(warm) & (warm >= 0)]]))
         grid = grid[np.concatenate(([True], grid[1:] != grid[:-1]))]   # np.unique without its overhead
         self.resp = resp = _Response(A, B, C, D, modal)
         sig = resp.sigma(grid)

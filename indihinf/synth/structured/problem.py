@@ -25,7 +25,7 @@ from scipy.linalg.lapack import dgebal as _gebal
 
 from indihinf.errors import InputError
 from indihinf.lti.norms import STABILITY_RTOL, stability_threshold
-from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
+from indihinf.synth.structured.peaks import ChannelPeaks, PoleGrid, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
 
@@ -118,18 +118,34 @@ class PieceModel:
 
 
 @dataclass(frozen=True)
-class LoopMatrices:
-    """The closed loop at one Omega, and the factors of the gradient formula (module docstring):
-    ``Bv``, ``Dzv`` from a signal added to v~; ``Cy``, ``Dyw`` to y~."""
+class GradientFactors:
+    """The factors of the gradient formula (module docstring) at one Omega: ``Bv``, ``Dzv`` from a signal added
+    to v~; ``Cy``, ``Dyw`` to y~."""
 
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
     Bv: np.ndarray
     Dzv: np.ndarray
     Cy: np.ndarray
     Dyw: np.ndarray
+
+
+class LoopMatrices:
+    """The closed loop at one Omega (``A``, ``B``, ``C``, ``D``), and its ``factors`` (``GradientFactors``),
+    computed on first use: a line-search trial only needs the loop, and about half of the evaluations build no
+    model."""
+
+    def __init__(self, problem: TuningProblem, Om: np.ndarray, E: np.ndarray, A: np.ndarray, B: np.ndarray,
+                 C: np.ndarray, D: np.ndarray):
+        self._problem, self._Om, self._E = problem, Om, E
+        self.A, self.B, self.C, self.D = A, B, C, D
+        self._factors: GradientFactors | None = None
+
+    @property
+    def factors(self) -> GradientFactors:
+        if self._factors is None:
+            p, Om, E = self._problem, self._Om, self._E
+            F = np.linalg.inv(np.eye(Om.shape[0]) - Om @ p.D0) if p.has_D0 else np.eye(Om.shape[0])
+            self._factors = GradientFactors(Bv=p.B0 @ F, Dzv=p.D12t @ F, Cy=E @ p.C0, Dyw=E @ p.D21t)
+        return self._factors
 
 
 @dataclass
@@ -213,6 +229,8 @@ class _Reparam:
     def __init__(self, lower: np.ndarray, upper: np.ndarray, free: np.ndarray, theta0: np.ndarray):
         self.lower, self.upper, self.free = lower, upper, free
         self.fixed_values = theta0.copy()
+        lo, hi = lower[free], upper[free]
+        self._upper_constraints = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi))
 
     def to_theta(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         theta = self.fixed_values.copy()
@@ -241,8 +259,7 @@ class _Reparam:
 
     def upper_constraints(self) -> np.ndarray:
         """Indices (in x) of the upper bounds handled as constraint pieces."""
-        lo, hi = self.lower[self.free], self.upper[self.free]
-        return np.flatnonzero(np.isfinite(lo) & np.isfinite(hi))
+        return self._upper_constraints
 
 
 class TuningProblem:
@@ -308,19 +325,14 @@ class TuningProblem:
         return Om
 
     def closed_loop(self, Om: np.ndarray) -> LoopMatrices:
-        """The closed loop at ``Om`` and the factors of the gradient formula (module docstring)."""
-        if self.has_D0:
-            E = np.linalg.inv(np.eye(self.D0.shape[0]) - self.D0 @ Om)
-            F = np.linalg.inv(np.eye(Om.shape[0]) - Om @ self.D0)
-        else:
-            E, F = np.eye(self.D0.shape[0]), np.eye(Om.shape[0])
+        """The closed loop at ``Om``; the factors of the gradient formula follow on first use (``LoopMatrices``)."""
+        E = np.linalg.inv(np.eye(self.D0.shape[0]) - self.D0 @ Om) if self.has_D0 else np.eye(self.D0.shape[0])
         OmE = Om @ E
         A = self.A0 + self.B0 @ OmE @ self.C0
         B = self.B1t + self.B0 @ OmE @ self.D21t
         C = self.C1t + self.D12t @ OmE @ self.C0
         D = self.plant.D11 + self.D12t @ OmE @ self.D21t
-        return LoopMatrices(A=A, B=B, C=C, D=D, Bv=self.B0 @ F, Dzv=self.D12t @ F, Cy=E @ self.C0,
-                            Dyw=E @ self.D21t)
+        return LoopMatrices(self, Om, E, A=A, B=B, C=C, D=D)
 
     def _chain(self, G_omega: np.ndarray, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """d/dx of a function whose gradient with respect to Omega is ``G_omega``."""
@@ -421,12 +433,13 @@ class TuningProblem:
                               goal_hard=goal_hard, block_values=np.array(b_vals),
                               _model_data=PieceModel.empty(n_goals, nxf))
         channels = [None] * n_goals
+        pole_grid = PoleGrid.of(poles)
         for k in (goal_order if goal_order is not None else range(n_goals)):
             goal = self.goals[k]
             zi, wi, zw = self._goal_index[k]
             Bg, Cg, Dg = cl.B[:, wi], goal.scale * cl.C[zi], goal.scale * cl.D.take(zw)
             peaks = ChannelPeaks(A, Bg, Cg, Dg, poles, warm[k] if warm else (), modal=modal,
-                                 stop_above=np.inf if goal.hard else reject_above, certify=False)
+                                 stop_above=np.inf if goal.hard else reject_above, certify=False, pole_grid=pole_grid)
             if peaks.exceeded:
                 return self._rejected(x, theta, alpha, goal_hard, b_vals, k, peaks.value)
             channels[k] = (zi, wi, Bg, Cg, peaks)
@@ -454,7 +467,8 @@ class TuningProblem:
 
     def _model(self, theta, dtheta, cl: LoopMatrices, poles, modal, channels, b_vals, b_grads, nxf) -> PieceModel:
         """Every piece of the max function with its subgradient (formula of the module docstring)."""
-        A, Bv, Dzv, Cy, Dyw = cl.A, cl.Bv, cl.Dzv, cl.Cy, cl.Dyw
+        factors = cl.factors
+        A, Bv, Dzv, Cy, Dyw = cl.A, factors.Bv, factors.Dzv, factors.Cy, factors.Dyw
         values, owner, hard, outers, principal = [], [], [], [], []
         goal_grads = np.zeros((len(self.goals), nxf))
         n = A.shape[0]
@@ -503,7 +517,7 @@ class TuningProblem:
         the pieces of the stabilization phase; and the abscissa ``evaluate`` needs for stability."""
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         cl = self.closed_loop(self.omega(theta))
-        A, Bv, Cy = cl.A, cl.Bv, cl.Cy
+        A, Bv, Cy = cl.A, cl.factors.Bv, cl.factors.Cy
         if not np.all(np.isfinite(A)):
             return np.array([np.inf]), np.zeros((1, x.size)), -self.min_decay
         lam, L, R = _eig_left_right(A)

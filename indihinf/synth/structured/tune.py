@@ -11,7 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
@@ -96,8 +96,12 @@ def _init_worker(problem: TuningProblem, options: OptimizerOptions) -> None:
     _WORKER["problem"], _WORKER["options"] = problem, options
 
 
-def _run_start(x0: np.ndarray) -> LocalResult:
-    return _one_start(_WORKER["problem"], x0, _WORKER["options"])
+def _run_first(x0: np.ndarray) -> LocalResult:
+    return _guarded(_WORKER["problem"], x0, _WORKER["options"])
+
+
+def _run_continuation(x: np.ndarray) -> LocalResult:
+    return _guarded(_WORKER["problem"], x, _continuation_options(_WORKER["options"]))
 
 
 def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
@@ -106,11 +110,23 @@ def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions
     as COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, as HIFOO gives each of its
     starts; a metric rebuilt at the end point descends faster than the old one). The continuation is kept if
     it ends no worse. Every start is treated alike, whatever the others do, so the answer does not depend on
-    the number of workers."""
+    the number of workers. (On several workers the two runs are separate tasks: ``_run_parallel``.)"""
     first = _guarded(problem, x0, options)
-    if first.status != "max_iter" or not first.stable or options.continue_iter < 1:
+    if not _needs_continuation(first, options):
         return first
-    more = _guarded(problem, first.x, replace(options, max_iter=options.continue_iter))
+    return _continued(first, _guarded(problem, first.x, _continuation_options(options)))
+
+
+def _needs_continuation(first: LocalResult, options: OptimizerOptions) -> bool:
+    return first.status == "max_iter" and first.stable and options.continue_iter >= 1
+
+
+def _continuation_options(options: OptimizerOptions) -> OptimizerOptions:
+    return replace(options, max_iter=options.continue_iter)
+
+
+def _continued(first: LocalResult, more: LocalResult) -> LocalResult:
+    """A start's result from its first run and its continuation (kept if it ends no worse)."""
     if _rank(more, 0) > _rank(first, 0):
         return replace(first, iterations=first.iterations + more.iterations,
                        evaluations=first.evaluations + more.evaluations, time_s=first.time_s + more.time_s,
@@ -129,6 +145,60 @@ def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) 
         return LocalResult(x=np.asarray(x0), evaluation=None, stable=False, abscissa=np.inf, soft=np.inf, hard=np.inf,
                            iterations=0, stabilize_iterations=0, evaluations=0,
                            status=f"error: {type(exc).__name__}: {exc}", certificate=None, time_s=0.0)
+
+
+def _run_parallel(problem: TuningProblem, points: list[np.ndarray], options: OptimizerOptions,
+                  n_workers: int) -> list[LocalResult]:
+    """Every start on ``n_workers`` processes, each start's result as ``_one_start`` gives it (the same runs on
+    the same points; only their scheduling differs). For the balance of the workers, a continuation (up to
+    ``continue_iter`` iterations, the longest kind of task) is a task of its own queued before the first runs
+    still waiting, and the first runs are queued by ``_dispatch_order``. Only a worker's worth of tasks is queued
+    ahead, so that a continuation does not wait behind every start."""
+    # fork where the platform has it (no re-import of the package per worker)
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
+    results: list[LocalResult | None] = [None] * len(points)
+    waiting = _dispatch_order(problem, points)
+    continuations: list[tuple[int, LocalResult]] = []
+    with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
+                             initargs=(problem, options)) as pool:
+        running: dict[Future, tuple[int, LocalResult | None]] = {}
+        while waiting or continuations or running:
+            while len(running) <= n_workers and (continuations or waiting):
+                if continuations:
+                    index, first = continuations.pop(0)
+                    running[pool.submit(_run_continuation, first.x)] = (index, first)
+                else:
+                    index = waiting.pop(0)
+                    running[pool.submit(_run_first, points[index])] = (index, None)
+            done, _ = wait(running, return_when=FIRST_COMPLETED)
+            for future in sorted(done, key=lambda f: running[f][0]):
+                index, first = running.pop(future)
+                result = future.result()
+                if first is not None:
+                    results[index] = _continued(first, result)
+                elif _needs_continuation(result, options):
+                    continuations.append((index, result))
+                else:
+                    results[index] = result
+    return results
+
+
+def _dispatch_order(problem: TuningProblem, points: list[np.ndarray]) -> list[int]:
+    """Start indices in the order their first runs are queued: unstable starts (a stabilization phase, then the
+    whole descent) first, then by ascending value of the soft goals at the start. On the attitude ``reduced``
+    design the starts that begin lowest end in the good minima, with the most iterations (many peaks
+    equalized), and those that begin thousands of times higher fall quickly into a poor local minimum: the
+    long tasks go first, and the last task a worker takes is a short one. One evaluation per start, in the
+    parent; the order affects the time only, never a result."""
+    def key(index: int):
+        try:
+            evaluation = problem.evaluate(points[index])
+        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
+            return (False, 0.0, index)
+        return (evaluation.stable, evaluation.soft_max if evaluation.stable else 0.0, index)
+
+    return sorted(range(len(points)), key=key)
 
 
 def start_points(structure: ControllerStructure, problem: TuningProblem, starts: int, seed: int,
@@ -197,12 +267,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     points, kinds = start_points(structure, problem, starts, seed, initial)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), len(points)))
     if n_workers > 1:
-        # fork where the platform has it (no re-import of the package per worker)
-        methods = multiprocessing.get_all_start_methods()
-        ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
-        with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
-                                 initargs=(problem, options)) as pool:
-            results = list(pool.map(_run_start, points))
+        results = _run_parallel(problem, points, options, n_workers)
     else:
         results = [_one_start(problem, x, options) for x in points]
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
