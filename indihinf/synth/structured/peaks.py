@@ -330,7 +330,8 @@ def modal_basis(A: np.ndarray, max_condition: float = 1e8):
         Vinv = np.linalg.inv(V)
     except np.linalg.LinAlgError:
         return poles, None
-    cond = np.linalg.norm(V, 1) * np.linalg.norm(Vinv, 1)  # 1-norm condition number, no SVD needed
+    # 1-norm condition number, no SVD needed (the largest column sum of |V|, as np.linalg.norm(V, 1) computes it)
+    cond = np.abs(V).sum(axis=0).max(initial=0) * np.abs(Vinv).sum(axis=0).max(initial=0)
     if not cond <= max_condition:
         return poles, None
     return poles, (poles, V, Vinv, cond)

@@ -272,6 +272,7 @@ class TuningProblem:
         nz, nw = plant.C1.shape[0], plant.B1.shape[1]
         self.plant, self.structure, self.goals = plant, structure, list(goals)
         self.channels = [g.resolve(plant) for g in self.goals]
+        self._goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
         self.min_decay = float(min_decay)
         # plant modes no block sees or moves stay closed-loop poles: exempt from the decay requirement
         self.fixed_modes = fixed_modes(plant)
@@ -416,7 +417,8 @@ class TuningProblem:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         cl = self.closed_loop(self.omega(theta))
         A = cl.A
-        if not np.all(np.isfinite(A)):
+        finite = bool(np.isfinite(A).all())
+        if not finite:
             poles, modal = np.array([np.inf + 0j]), None
         elif A.size:
             poles, modal = modal_basis(A)
@@ -425,9 +427,9 @@ class TuningProblem:
         alpha = float(poles.real.max()) if poles.size else -np.inf
         n_goals, nxf = len(self.goals), x.size
         b_vals, b_grads = self._block_pieces(theta, dtheta)
-        goal_hard = np.array([g.hard for g in self.goals], dtype=bool)
+        goal_hard = self._goal_hard.copy()
         # a pole on the axis up to rounding counts as unstable (the norm would be infinite or meaningless)
-        margin = _stability_margin(A) if poles.size and np.all(np.isfinite(A)) else 0.0
+        margin = _stability_margin(A) if poles.size and finite else 0.0
         if alpha >= -margin or (self.min_decay > 0 and self._decay_violated(poles, margin)):
             return Evaluation(x=x, theta=theta, stable=False, abscissa=alpha, goal_values=np.full(n_goals, np.inf),
                               goal_hard=goal_hard, block_values=np.array(b_vals),
