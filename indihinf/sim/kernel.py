@@ -1,8 +1,10 @@
 """The compiled hot loop: a batch of quadrotors, each with its own sensors and INDI/linear controllers.
 
-One code path for one vehicle and for N: the outer loop runs over vehicles (in parallel), the inner loop
-over 500 Hz control steps. Everything a vehicle needs is in its row of the arrays below, so vehicles never
-interact and the result does not depend on the number of threads.
+One code path for one vehicle and for N: the outer loop runs over groups of up to LANES vehicles (in
+parallel), the inner loop over 500 Hz control steps, each step first over the group's vehicles (sensors and
+controllers, one vehicle at a time), then the truth of all of them at once (RK4 vectorized across vehicles).
+Everything a vehicle needs is in its row of the arrays below or its lane of the group's, so vehicles never
+interact and the result depends neither on the number of threads nor on the grouping.
 
 Conventions: world frame NED, body frame FRD, ZYX Euler angles, quaternion scalar first (w, x, y, z),
 rotating body to world. Motors (paper eq. 9, Fig. 3): 1 front right, 2 front left, 3 back left, 4 back
@@ -318,80 +320,141 @@ def _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body):
     return _acceleration(s[3], s[4], s[5], thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _rk4(s, t, h, w_cmd, body, sch, work):
-    """One RK4 step of length h; ``work`` (5 x 17) holds the stage derivatives and the stage state. Force and
-    torque disturbances are taken at the middle of the step (they are steps: exact unless an edge falls inside
-    it); the wind at every stage."""
-    fd0, fd1, fd2 = _disturbance(t + h / 2, D_FORCE, sch)
-    td0, td1, td2 = _disturbance(t + h / 2, D_TORQUE, sch)
-    wi0 = wi1 = wi2 = 0.0
-    windy = sch.w_t0.size > 0
-    for stage in range(4):
-        # stage state without temporaries (an allocation per stage would cost more than the derivative)
-        if stage == 0:
-            ts = t
-            for i in range(17):
-                work[4, i] = s[i]
-        elif stage == 1:
-            ts = t + h / 2
-            for i in range(17):
-                work[4, i] = s[i] + (h / 2) * work[0, i]
-        elif stage == 2:
-            ts = t + h / 2
-            for i in range(17):
-                work[4, i] = s[i] + (h / 2) * work[1, i]
-        else:
-            ts = t + h
-            for i in range(17):
-                work[4, i] = s[i] + h * work[2, i]
-        if windy:
-            wi0, wi1, wi2 = _wind(ts, work[4, 0], work[4, 1], work[4, 2], sch)
-        _derivative(work, stage, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
-    for i in range(17):
-        s[i] += h / 6 * (work[0, i] + 2 * work[1, i] + 2 * work[2, i] + work[3, i])
-    n = math.sqrt(s[6] ** 2 + s[7] ** 2 + s[8] ** 2 + s[9] ** 2)
-    for i in range(6, 10):
-        s[i] /= n
+# ---- the truth of a group of vehicles: structure of arrays ------------------------------------------------
+# Vehicles fly in groups of up to LANES, in lock step; their truth lives in one array per group, ``G``, a row
+# of LANES values per quantity: the 17 states (G_S), the commanded rotor speeds (G_W, 4) and the body's
+# constants of ``_body`` (G_B, 13). The RK4 loop runs over the lanes with every index a constant offset from
+# the lane, so LLVM vectorizes it (4 lanes per AVX2 instruction): the stages stay in registers (tuples), no
+# call is left in the loop, and each lane computes exactly what one vehicle computed alone (no reassociation,
+# no fused multiply-add), so the result is the same bit for bit.
+LANES = 8
+PARALLEL_CHUNK = 1      # groups handed to a thread at a time (scenario.fly)
+G_S, G_W, G_B = 0, 17 * LANES, 21 * LANES
+N_G = 34 * LANES
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _derivative(work, row, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body):
-    """The derivative f(s) of the 17-state, s the stage state ``work[4]``, into ``work[row]``.
+def _rotor(w, w_cmd, inv_tau, kT, kQ, ir, sign_x, sign_y, sign_yaw, thrust, tx, ty, tz, h_rotor):
+    """Rotor speed derivative of one motor and its thrust and torques added to the sums."""
+    w_dot = (w_cmd - w) * inv_tau
+    T = kT * w * w
+    thrust += T
+    tx -= sign_y * T              # a thrust at +y rolls the body negatively
+    ty += sign_x * T
+    # drag reaction and spin-up reaction (the G2 term of eqs. 8-9) of the rotor
+    tz += sign_yaw * (kQ * w * w + ir * w_dot)
+    h_rotor -= sign_yaw * ir * w
+    return w_dot, thrust, tx, ty, tz, h_rotor
 
-    Written out by hand (tuples for the motor signs, only the third column of the rotation, reciprocals):
-    this function is evaluated four times per step and is most of the simulator's time."""
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _derivative(s, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body):
+    """The derivative f(s) of the 17-state ``s`` (a tuple), as a tuple.
+
+    Written out by hand (the motor signs as constants, only the third column of the rotation, reciprocals):
+    RK4 evaluates it four times per step and it is most of the truth's time."""
     ixx, iyy, izz, kT, kQ, ir, inv_tau, _, _, _, _, lx, ly = body
-    qw, qx, qy, qz = work[4, 6], work[4, 7], work[4, 8], work[4, 9]
+    qw, qx, qy, qz = s[6], s[7], s[8], s[9]
     r02, r12, r22 = 2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)
     thrust = tx = ty = tz = 0.0
     h_rotor = 0.0  # rotor angular momentum along body z
-    for i in range(4):
-        w = work[4, 13 + i]
-        w_dot = (w_cmd[i] - w) * inv_tau
-        work[row, 13 + i] = w_dot
-        T = kT * w * w
-        thrust += T
-        tx -= SIGN_Y[i] * T              # a thrust at +y rolls the body negatively
-        ty += SIGN_X[i] * T
-        # drag reaction and spin-up reaction (the G2 term of eqs. 8-9) of rotor i
-        tz += SIGN_YAW[i] * (kQ * w * w + ir * w_dot)
-        h_rotor -= SIGN_YAW[i] * ir * w
+    d13, thrust, tx, ty, tz, h_rotor = _rotor(s[13], w_cmd[0], inv_tau, kT, kQ, ir, SIGN_X[0], SIGN_Y[0],
+                                              SIGN_YAW[0], thrust, tx, ty, tz, h_rotor)
+    d14, thrust, tx, ty, tz, h_rotor = _rotor(s[14], w_cmd[1], inv_tau, kT, kQ, ir, SIGN_X[1], SIGN_Y[1],
+                                              SIGN_YAW[1], thrust, tx, ty, tz, h_rotor)
+    d15, thrust, tx, ty, tz, h_rotor = _rotor(s[15], w_cmd[2], inv_tau, kT, kQ, ir, SIGN_X[2], SIGN_Y[2],
+                                              SIGN_YAW[2], thrust, tx, ty, tz, h_rotor)
+    d16, thrust, tx, ty, tz, h_rotor = _rotor(s[16], w_cmd[3], inv_tau, kT, kQ, ir, SIGN_X[3], SIGN_Y[3],
+                                              SIGN_YAW[3], thrust, tx, ty, tz, h_rotor)
     tx *= ly
     ty *= lx
-    work[row, 0], work[row, 1], work[row, 2] = work[4, 3], work[4, 4], work[4, 5]
-    work[row, 3], work[row, 4], work[row, 5] = _acceleration(work[4, 3], work[4, 4], work[4, 5], thrust, r02, r12,
-                                                             r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
-    wx, wy, wz = work[4, 10], work[4, 11], work[4, 12]
-    work[row, 6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
-    work[row, 7] = 0.5 * (qw * wx + qy * wz - qz * wy)
-    work[row, 8] = 0.5 * (qw * wy - qx * wz + qz * wx)
-    work[row, 9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    a0, a1, a2 = _acceleration(s[3], s[4], s[5], thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
+    wx, wy, wz = s[10], s[11], s[12]
     # eq. (7) with the rotors' angular momentum: I w_dot = tau - w x (I w + h) + tau_d
     Lx, Ly, Lz = ixx * wx, iyy * wy, izz * wz + h_rotor
-    work[row, 10] = (tx - (wy * Lz - wz * Ly) + td0) / ixx
-    work[row, 11] = (ty - (wz * Lx - wx * Lz) + td1) / iyy
-    work[row, 12] = (tz - (wx * Ly - wy * Lx) + td2) / izz
+    return (s[3], s[4], s[5], a0, a1, a2,
+            0.5 * (-qx * wx - qy * wy - qz * wz), 0.5 * (qw * wx + qy * wz - qz * wy),
+            0.5 * (qw * wy - qx * wz + qz * wx), 0.5 * (qw * wz + qx * wy - qy * wx),
+            (tx - (wy * Lz - wz * Ly) + td0) / ixx, (ty - (wz * Lx - wx * Lz) + td1) / iyy,
+            (tz - (wx * Ly - wy * Lx) + td2) / izz, d13, d14, d15, d16)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _stage(s, a, k):
+    """The stage state s + a k (17-tuples)."""
+    return (s[0] + a * k[0], s[1] + a * k[1], s[2] + a * k[2], s[3] + a * k[3], s[4] + a * k[4], s[5] + a * k[5],
+            s[6] + a * k[6], s[7] + a * k[7], s[8] + a * k[8], s[9] + a * k[9], s[10] + a * k[10],
+            s[11] + a * k[11], s[12] + a * k[12], s[13] + a * k[13], s[14] + a * k[14], s[15] + a * k[15],
+            s[16] + a * k[16])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, windy, sch):
+    """One RK4 step of length h of lane l of the group array ``G``, in place. Force and torque disturbances are
+    taken at the middle of the step (they are steps: exact unless an edge falls inside it); the wind, if
+    ``windy``, at every stage."""
+    L = LANES
+    s = (G[G_S + l], G[G_S + L + l], G[G_S + 2 * L + l], G[G_S + 3 * L + l], G[G_S + 4 * L + l],
+         G[G_S + 5 * L + l], G[G_S + 6 * L + l], G[G_S + 7 * L + l], G[G_S + 8 * L + l], G[G_S + 9 * L + l],
+         G[G_S + 10 * L + l], G[G_S + 11 * L + l], G[G_S + 12 * L + l], G[G_S + 13 * L + l],
+         G[G_S + 14 * L + l], G[G_S + 15 * L + l], G[G_S + 16 * L + l])
+    w_cmd = (G[G_W + l], G[G_W + L + l], G[G_W + 2 * L + l], G[G_W + 3 * L + l])
+    body = (G[G_B + l], G[G_B + L + l], G[G_B + 2 * L + l], G[G_B + 3 * L + l], G[G_B + 4 * L + l],
+            G[G_B + 5 * L + l], G[G_B + 6 * L + l], G[G_B + 7 * L + l], G[G_B + 8 * L + l], G[G_B + 9 * L + l],
+            G[G_B + 10 * L + l], G[G_B + 11 * L + l], G[G_B + 12 * L + l])
+    wi0 = wi1 = wi2 = 0.0
+    if windy:
+        wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
+    k1 = _derivative(s, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+    s2 = _stage(s, h / 2, k1)
+    if windy:
+        wi0, wi1, wi2 = _wind(t + h / 2, s2[0], s2[1], s2[2], sch)
+    k2 = _derivative(s2, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+    s3 = _stage(s, h / 2, k2)
+    if windy:
+        wi0, wi1, wi2 = _wind(t + h / 2, s3[0], s3[1], s3[2], sch)
+    k3 = _derivative(s3, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+    s4 = _stage(s, h, k3)
+    if windy:
+        wi0, wi1, wi2 = _wind(t + h, s4[0], s4[1], s4[2], sch)
+    k4 = _derivative(s4, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+    c = h / 6
+    G[G_S + l] = s[0] + c * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+    G[G_S + L + l] = s[1] + c * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    G[G_S + 2 * L + l] = s[2] + c * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+    G[G_S + 3 * L + l] = s[3] + c * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
+    G[G_S + 4 * L + l] = s[4] + c * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
+    G[G_S + 5 * L + l] = s[5] + c * (k1[5] + 2 * k2[5] + 2 * k3[5] + k4[5])
+    q0 = s[6] + c * (k1[6] + 2 * k2[6] + 2 * k3[6] + k4[6])
+    q1 = s[7] + c * (k1[7] + 2 * k2[7] + 2 * k3[7] + k4[7])
+    q2 = s[8] + c * (k1[8] + 2 * k2[8] + 2 * k3[8] + k4[8])
+    q3 = s[9] + c * (k1[9] + 2 * k2[9] + 2 * k3[9] + k4[9])
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)   # x * x, not x ** 2: that is a call LLVM keeps scalar
+    G[G_S + 6 * L + l] = q0 / n
+    G[G_S + 7 * L + l] = q1 / n
+    G[G_S + 8 * L + l] = q2 / n
+    G[G_S + 9 * L + l] = q3 / n
+    G[G_S + 10 * L + l] = s[10] + c * (k1[10] + 2 * k2[10] + 2 * k3[10] + k4[10])
+    G[G_S + 11 * L + l] = s[11] + c * (k1[11] + 2 * k2[11] + 2 * k3[11] + k4[11])
+    G[G_S + 12 * L + l] = s[12] + c * (k1[12] + 2 * k2[12] + 2 * k3[12] + k4[12])
+    G[G_S + 13 * L + l] = s[13] + c * (k1[13] + 2 * k2[13] + 2 * k3[13] + k4[13])
+    G[G_S + 14 * L + l] = s[14] + c * (k1[14] + 2 * k2[14] + 2 * k3[14] + k4[14])
+    G[G_S + 15 * L + l] = s[15] + c * (k1[15] + 2 * k2[15] + 2 * k3[15] + k4[15])
+    G[G_S + 16 * L + l] = s[16] + c * (k1[16] + 2 * k2[16] + 2 * k3[16] + k4[16])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rk4_group(G, n_lanes, t, h, sch):
+    """One RK4 step of every lane of the group. Without wind the lane loop holds no call and is vectorized; the
+    wind (a loop over its components, a cosine) keeps it scalar, so it has a loop of its own."""
+    fd0, fd1, fd2 = _disturbance(t + h / 2, D_FORCE, sch)
+    td0, td1, td2 = _disturbance(t + h / 2, D_TORQUE, sch)
+    if sch.w_t0.size > 0:
+        for l in range(n_lanes):
+            _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, True, sch)
+    else:
+        for l in range(n_lanes):
+            _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, False, sch)
 
 
 # ---- discrete controller pieces ------------------------------------------------------------------------
@@ -401,327 +464,375 @@ N_FILT = 14                                          # body-z specific force, ac
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _filter_step(p, fx, i, u):
-    """One ZOH step of H(s) of row i: the filtered value and its derivative stay in fx[i]."""
-    y, yd = fx[i, 0], fx[i, 1]
-    fx[i, 0] = p[P_FILT] * y + p[P_FILT + 1] * yd + p[P_FILT + 4] * u
-    fx[i, 1] = p[P_FILT + 2] * y + p[P_FILT + 3] * yd + p[P_FILT + 5] * u
+def _filter_step(par, v, fx, l, i, u):
+    """One ZOH step of H(s) of row i of lane l: the filtered value and its derivative stay in fx[l, i]."""
+    y, yd = fx[l, i, 0], fx[l, i, 1]
+    fx[l, i, 0] = par[v, P_FILT] * y + par[v, P_FILT + 1] * yd + par[v, P_FILT + 4] * u
+    fx[l, i, 1] = par[v, P_FILT + 2] * y + par[v, P_FILT + 3] * yd + par[v, P_FILT + 5] * u
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _linear_controller(K_A, K_B, K_C, K_D, K_n, loop, xK, xn, e, rate):
-    """Loop ``loop``: nu = C x + D [e, rate]; x <- A x + B [e, rate] (output first, as Paparazzi's hinf
-    modules)."""
-    n = K_n[loop]
-    nu = K_D[loop, 0] * e + K_D[loop, 1] * rate
+def _linear_controller(K_A, K_B, K_C, K_D, K_n, v, loop, xK, l, xn, e, rate):
+    """Loop ``loop`` of vehicle v (lane l): nu = C x + D [e, rate]; x <- A x + B [e, rate] (output first, as
+    Paparazzi's hinf modules)."""
+    n = K_n[v, loop]
+    nu = K_D[v, loop, 0] * e + K_D[v, loop, 1] * rate
     for i in range(n):
-        nu += K_C[loop, i] * xK[loop, i]
+        nu += K_C[v, loop, i] * xK[l, loop, i]
     for i in range(n):
-        acc = K_B[loop, i, 0] * e + K_B[loop, i, 1] * rate
+        acc = K_B[v, loop, i, 0] * e + K_B[v, loop, i, 1] * rate
         for j in range(n):
-            acc += K_A[loop, i, j] * xK[loop, j]
+            acc += K_A[v, loop, i, j] * xK[l, loop, j]
         xn[i] = acc
     for i in range(n):
-        xK[loop, i] = xn[i]
+        xK[l, loop, i] = xn[i]
     return nu
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _delayed_commands(k, lag, u_cmd, hist, u_applied):
+def _delayed_commands(k, lag, u_cmd, hist, n_hist, l, u_applied):
     """The commands the motors receive over [t_k, t_k+1) under the transport delay d = lag dt = (n + f) dt:
     the delayed zero-order hold switches from u_(k-n-1) to u_(k-n) at t_k + f dt, and its mean over the
     period, (1 - f) u_(k-n) + f u_(k-n-1), is held (the command's integral over each period is exact; d = 0
-    gives u_k itself). ``hist`` keeps the last commands, the trim before the first step."""
-    n_hist = hist.shape[0]
+    gives u_k itself). ``hist[l]`` keeps lane l's last ``n_hist`` commands, the trim before the first step."""
     for i in range(4):
-        hist[k % n_hist, i] = u_cmd[i]
+        hist[l, k % n_hist, i] = u_cmd[l, i]
     n = int(lag)
     f = lag - n
     now, before = (k - n) % n_hist, (k - n - 1) % n_hist
     for i in range(4):
-        u_applied[i] = hist[now, i] if f == 0.0 else (1.0 - f) * hist[now, i] + f * hist[before, i]
+        u_applied[i] = hist[l, now, i] if f == 0.0 else (1.0 - f) * hist[l, now, i] + f * hist[l, before, i]
 
 
-# ---- one vehicle's flight -----------------------------------------------------------------------------------
+# ---- a group of vehicles' flights ---------------------------------------------------------------------------
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _fly(v, fleet, sch, opt, normals, met, rec):
-    """One vehicle's flight: sense, filter, guide, stabilize, measure, then integrate the truth to the next
-    step with the commands held. It starts at the hover trim: level, at the first reference position, rotors
-    at the speed that carries the weight, the filters at the trim (no start-up transient)."""
-    p, ref, window = fleet.par[v], sch.ref, sch.window
-    K_A, K_B, K_C, K_D, K_n = fleet.K_A[v], fleet.K_B[v], fleet.K_C[v], fleet.K_D[v], fleet.K_n[v]
-    G12inv, G2 = fleet.G12inv[v], fleet.G2[v]
+def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
+    """The flights of vehicles v0 .. v0 + n_lanes - 1 (n_lanes <= LANES), in lock step: per step, each lane
+    senses, filters, guides, stabilizes and measures as it would alone, then the truth of all lanes is
+    integrated to the next step with the commands held (``_rk4_group``). A vehicle starts at the hover trim:
+    level, at the first reference position, rotors at the speed that carries the weight, the filters at the
+    trim (no start-up transient). A diverged lane stops; the group stops when all have."""
+    par, ref, window = fleet.par, sch.ref, sch.window
+    K_A, K_B, K_C, K_D, K_n = fleet.K_A, fleet.K_B, fleet.K_C, fleet.K_D, fleet.K_n
+    G12inv, G2 = fleet.G12inv, fleet.G2
     mode, noise, axis, rec_every, rpm_feedback = opt.mode, opt.noise, opt.axis, opt.rec_every, opt.rpm_feedback
-    g, mc, umax, wmin, wmax = p[P_G], p[P_CTRL_MASS], p[P_UMAX], p[P_WMIN], p[P_WMAX]
-    tan_max_tilt = math.tan(p[P_MAX_TILT])
-    body = _body(p)
-    rng, spare = fleet.seeds[v], np.nan       # the stream and the second value of a Box-Muller pair
-    s = np.zeros(17)
-    work = np.zeros((5, 17))
-    w_hover = math.sqrt(p[P_MASS] * g / (4 * p[P_KT]))
-    u_hover = (w_hover - wmin) / (wmax - wmin) * umax
-    s[0], s[1], s[2] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
-    psi0 = ref[0, R_YAW]
-    s[6], s[7], s[8], s[9] = _quat_from_euler_cs(ref[0, R_ROLL] * (mode == MODE_ATTITUDE),
-                                                 ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
-                                                 math.cos(psi0 / 2), math.sin(psi0 / 2))
-    for i in range(4):
-        s[13 + i] = w_hover
-    fx = np.zeros((N_FILT, 2))
-    for a in range(3):
-        fx[F_ATT + a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
-    fx[F_FZ, 0] = -g
-    for i in range(4):
-        fx[F_ACT + i, 0] = u_hover
-    u_act, u_cmd, du_prev, incr = np.full(4, u_hover), np.full(4, u_hover), np.zeros(4), np.zeros(4)
-    lag = p[P_DELAY] / opt.dt
-    u_hist, u_applied, w_cmd = np.full((int(lag) + 2, 4), u_hover), np.full(4, u_hover), np.zeros(4)
-    xK, xn = np.zeros((6, K_A.shape[1])), np.zeros(K_A.shape[1])
-    pos_m, vel_m = np.zeros(3), np.zeros(3)
-    for a in range(3):
-        pos_m[a], vel_m[a] = s[a], s[3 + a]
+    L = LANES
+    G = np.zeros(N_G)
+    s = np.zeros(17)                     # the lane's state, copied from G for its controller
+    rng_l = np.zeros(LANES, np.uint64)   # the streams and the second values of Box-Muller pairs
+    spare_l = np.full(LANES, np.nan)
+    fx = np.zeros((LANES, N_FILT, 2))
+    u_act, u_cmd, du_prev = np.zeros((LANES, 4)), np.zeros((LANES, 4)), np.zeros((LANES, 4))
+    incr, u_applied = np.zeros(4), np.zeros(4)
+    lag_l, tan_max_tilt_l = np.zeros(LANES), np.zeros(LANES)
+    n_hist_l = np.zeros(LANES, np.int64)
+    n_hist_max = 2
+    for l in range(n_lanes):
+        lag_l[l] = par[v0 + l, P_DELAY] / opt.dt
+        n_hist_l[l] = int(lag_l[l]) + 2
+        n_hist_max = max(n_hist_max, n_hist_l[l])
+    u_hist = np.zeros((LANES, n_hist_max, 4))
+    xK, xn = np.zeros((LANES, 6, K_A.shape[2])), np.zeros(K_A.shape[2])
+    pos_m, vel_m = np.zeros((LANES, 3)), np.zeros((LANES, 3))
     gyro, acc_b, nu_att, nu_pos = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
-    # caches: the heading's trig, the commanded quaternion and the attitude mode's thrust tilt factor
+    # caches: the heading's trig and the attitude mode's thrust tilt factor (functions of the shared reference);
+    # per lane the commanded quaternion (qc_l: phi_c, theta_c, psi_c it is of, then the quaternion)
     h_psi = h_cos = h_sin = h_cos_half = h_sin_half = np.nan
-    qc_of0 = qc_of1 = qc_of2 = np.nan
-    qc0 = qc1 = qc2 = qc3 = 0.0
+    qc_l = np.zeros((LANES, 7))
     tilt_of0 = tilt_of1 = np.nan
     tilt_cos = 1.0
-    tan_demand = 0.0      # tan of the largest tilt demand so far
-    met[M_MIN_ROTOR] = np.inf
-    met[M_MAX_TILT] = -1.0
-    met[M_MAX_ROTOR] = 0.0
-    met[M_DIVERGED_STEP] = -1.0
+    tan_demand_l = np.zeros(LANES)      # tan of the largest tilt demand so far
+    done = np.zeros(LANES, np.bool_)
+    n_done = 0
+    for l in range(n_lanes):
+        v = v0 + l
+        g, umax, wmin, wmax = par[v, P_G], par[v, P_UMAX], par[v, P_WMIN], par[v, P_WMAX]
+        tan_max_tilt_l[l] = math.tan(par[v, P_MAX_TILT])
+        body = _body(par[v])
+        for c in range(13):
+            G[G_B + c * L + l] = body[c]
+        rng_l[l] = fleet.seeds[v]
+        w_hover = math.sqrt(par[v, P_MASS] * g / (4 * par[v, P_KT]))
+        u_hover = (w_hover - wmin) / (wmax - wmin) * umax
+        G[G_S + l], G[G_S + L + l], G[G_S + 2 * L + l] = ref[0, R_X], ref[0, R_Y], ref[0, R_Z]
+        psi0 = ref[0, R_YAW]
+        q0, q1, q2, q3 = _quat_from_euler_cs(ref[0, R_ROLL] * (mode == MODE_ATTITUDE),
+                                             ref[0, R_PITCH] * (mode == MODE_ATTITUDE),
+                                             math.cos(psi0 / 2), math.sin(psi0 / 2))
+        G[G_S + 6 * L + l], G[G_S + 7 * L + l], G[G_S + 8 * L + l], G[G_S + 9 * L + l] = q0, q1, q2, q3
+        for i in range(4):
+            G[G_S + (13 + i) * L + l] = w_hover
+        for a in range(3):
+            fx[l, F_ATT + a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
+        fx[l, F_FZ, 0] = -g
+        for i in range(4):
+            fx[l, F_ACT + i, 0] = u_hover
+            u_act[l, i] = u_cmd[l, i] = u_hover
+            for j in range(n_hist_max):
+                u_hist[l, j, i] = u_hover
+        for a in range(3):
+            pos_m[l, a], vel_m[l, a] = G[G_S + a * L + l], G[G_S + (3 + a) * L + l]
+        for c in range(3):
+            qc_l[l, c] = np.nan
+        met[v, M_MIN_ROTOR] = np.inf
+        met[v, M_MAX_TILT] = -1.0
+        met[v, M_MAX_ROTOR] = 0.0
+        met[v, M_DIVERGED_STEP] = -1.0
     h = opt.dt / opt.substeps
     for k in range(opt.n_steps):
         t = k * opt.dt
-        # ---- sensors at t_k: gyro and accelerometer (bias, noise), position and velocity every pos_every
-        # steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)
         fd0, fd1, fd2 = _disturbance(t, D_FORCE, sch)
         td0, td1, td2 = _disturbance(t, D_TORQUE, sch)
-        wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
-        aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body)
-        Rt = _rotation(s[6], s[7], s[8], s[9])
-        for a in range(3):
-            rng, spare, z = _draw(noise, rng, spare, normals)
-            gyro[a] = s[10 + a] + p[P_BIAS_GYRO + a] + p[P_SIG_GYRO] * z
-            sf = (aw0 * Rt[a] + aw1 * Rt[3 + a] + (aw2 - g) * Rt[6 + a])  # R^T (a - g e_z)
-            rng, spare, z = _draw(noise, rng, spare, normals)
-            acc_b[a] = sf + p[P_BIAS_ACC + a] + p[P_SIG_ACC] * z
-        if k % opt.pos_every == 0:
-            for a in range(3):
-                rng, spare, z = _draw(noise, rng, spare, normals)
-                pos_m[a] = s[a] + p[P_SIG_POS] * z
-                rng, spare, z = _draw(noise, rng, spare, normals)
-                vel_m[a] = s[3 + a] + p[P_SIG_VEL] * z
-        sig = p[P_SIG_ATT]
-        rng, spare, z0 = _draw(noise, rng, spare, normals)
-        rng, spare, z1 = _draw(noise, rng, spare, normals)
-        rng, spare, z2 = _draw(noise, rng, spare, normals)
-        qe0, qe1, qe2, qe3 = _perturb(s[6], s[7], s[8], s[9], sig * z0, sig * z1, sig * z2)
-        eul_est = _euler(qe0, qe1, qe2, qe3)
-        Re = _rotation(qe0, qe1, qe2, qe3)
-        # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment
-        for a in range(3):
-            _filter_step(p, fx, F_GYRO + a, gyro[a])
-            aw = Re[3 * a] * acc_b[0] + Re[3 * a + 1] * acc_b[1] + Re[3 * a + 2] * acc_b[2] + (g if a == 2 else 0.0)
-            _filter_step(p, fx, F_ACC + a, aw)
-            # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
-            # filtered heading (and b_zf of eq. 17) through zero
-            ang = eul_est[a]
-            if a == 2:
-                turn = ang - fx[F_ATT + 2, 0]
-                ang = fx[F_ATT + 2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
-            _filter_step(p, fx, F_ATT + a, ang)
-        _filter_step(p, fx, F_FZ, acc_b[2])
-        for i in range(4):
-            if rpm_feedback == 1:
-                rng, spare, z = _draw(noise, rng, spare, normals)
-                w_meas = s[13 + i] + p[P_SIG_RPM] * z
-                u_act[i] = (w_meas - wmin) / (wmax - wmin) * umax
-            _filter_step(p, fx, F_ACT + i, u_act[i])
-        # ---- position (or vertical) controllers: the virtual accelerations
-        if mode == MODE_POSITION:
-            for a in range(3):
-                nu_pos[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, LOOP_X + a, xK, xn,
-                                               ref[k, R_X + a] - pos_m[a], vel_m[a])
-        else:
-            nu_pos[0] = nu_pos[1] = 0.0
-            nu_pos[2] = _linear_controller(K_A, K_B, K_C, K_D, K_n, LOOP_Z, xK, xn, ref[k, R_Z] - pos_m[2], vel_m[2])
         dp0, dp1, dp2 = _disturbance(t, D_POS_INPUT, sch)
-        nu_pos[0] += dp0
-        nu_pos[1] += dp1
-        nu_pos[2] += dp2
-        # ---- guidance INDI, eqs. (16)-(20): the commanded attitude and thrust
-        # filtered thrust vector T_f = -f_Bf b_zf
-        if opt.thrust_estimate == THRUST_ROTOR_SPEEDS:
-            # eq. (8): f_B = K_T sum w_i^2, the speeds from the filtered actuator state (the model or the RPM sensor)
-            f_Bf = 0.0
-            for i in range(4):
-                w_f = wmin + fx[F_ACT + i, 0] / umax * (wmax - wmin)
-                f_Bf += p[P_CTRL_KT] * w_f * w_f
-        else:
-            # the filtered body-z specific force (Smeur's guidance INDI): no thrust model, in sync with a_f
-            f_Bf = -mc * fx[F_FZ, 0]
-        bzf0, bzf1, bzf2 = _body_z(fx[F_ATT, 0], fx[F_ATT + 1, 0], fx[F_ATT + 2, 0])
-        T_c0 = mc * (nu_pos[0] - fx[F_ACC, 0]) - f_Bf * bzf0                                  # eq. (18)
-        T_c1 = mc * (nu_pos[1] - fx[F_ACC + 1, 0]) - f_Bf * bzf1
-        T_c2 = mc * (nu_pos[2] - fx[F_ACC + 2, 0]) - f_Bf * bzf2
+        da = _disturbance(t, D_ATT_INPUT, sch)
         psi_c = ref[k, R_YAW]
         if psi_c != h_psi:
             h_psi, h_cos, h_sin = psi_c, math.cos(psi_c), math.sin(psi_c)
             h_cos_half, h_sin_half = math.cos(psi_c / 2), math.sin(psi_c / 2)
-        if mode == MODE_POSITION:
-            # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
-            up = max(-T_c2, 1e-3 * mc * g)
-            horiz = math.sqrt(T_c0 ** 2 + T_c1 ** 2)
-            # the tilt demand's maximum: atan2 only when horiz / up may pass tan(max so far), with a margin of
-            # 1e-9 (below a tan of 1e5 that is at least 1e-14 rad, far beyond atan2's and tan's rounding: a
-            # skipped step could not have raised the maximum)
-            if tan_demand > 1e5 or horiz >= up * tan_demand * (1.0 - 1e-9):
-                demand = math.atan2(horiz, up)
-                if demand > met[M_MAX_TILT_DEMAND]:
-                    met[M_MAX_TILT_DEMAND] = demand
-                    tan_demand = math.tan(demand)
-            lim = up * tan_max_tilt
-            if horiz > lim:
-                T_c0 *= lim / horiz
-                T_c1 *= lim / horiz
-                met[M_TILT_LIMIT_STEPS] += 1
-            T_c2 = -up
-            thrust_c = math.sqrt(T_c0 ** 2 + T_c1 ** 2 + T_c2 ** 2)
-            bx, by, bz = -T_c0 / thrust_c, -T_c1 / thrust_c, -T_c2 / thrust_c
-            phi_c = math.asin(max(-1.0, min(1.0, h_sin * bx - h_cos * by)))                   # eq. (20)
-            theta_c = math.atan2(h_cos * bx + h_sin * by, bz)
-        else:
-            phi_c, theta_c = ref[k, R_ROLL], ref[k, R_PITCH]
-            if phi_c != tilt_of0 or theta_c != tilt_of1:
-                tilt_of0, tilt_of1, tilt_cos = phi_c, theta_c, math.cos(phi_c) * math.cos(theta_c)
-            thrust_c = max(-T_c2, 1e-3 * mc * g) / tilt_cos
-            met[M_MAX_TILT_DEMAND] = max(met[M_MAX_TILT_DEMAND], 0.0)
-        # ---- attitude loop: linear controllers on the attitude error and the gyro
-        if phi_c != qc_of0 or theta_c != qc_of1 or psi_c != qc_of2:
-            qc0, qc1, qc2, qc3 = _quat_from_euler_cs(phi_c, theta_c, h_cos_half, h_sin_half)
-            qc_of0, qc_of1, qc_of2 = phi_c, theta_c, psi_c
-        e_att = _attitude_error(qe0, qe1, qe2, qe3, qc0, qc1, qc2, qc3)
-        da = _disturbance(t, D_ATT_INPUT, sch)
-        for a in range(3):
-            nu_att[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, LOOP_ROLL + a, xK, xn, e_att[a], gyro[a]) + da[a]
-        # ---- stabilization INDI, eq. (14): the motor commands
-        for a in range(3):
-            incr[a] = nu_att[a] - fx[F_GYRO + a, 1]
-        if opt.thrust_increment == INCREMENT_NORM:
-            # eq. (19) as written: the norm of the thrust-vector increment, which can never ask for less thrust
-            bzc0, bzc1, bzc2 = _body_z(phi_c, theta_c, psi_c)
-            incr[3] = -math.sqrt((thrust_c * bzc0 - f_Bf * bzf0) ** 2 + (thrust_c * bzc1 - f_Bf * bzf1) ** 2
-                                 + (thrust_c * bzc2 - f_Bf * bzf2) ** 2) / mc
-        else:
-            # body-z specific-force increment of the thrust change, signed
-            incr[3] = -(thrust_c - f_Bf) / mc
-        if opt.use_g2 == 1:
-            for row in range(4):
-                acc2 = 0.0
-                for i in range(4):
-                    acc2 += G2[row, i] * du_prev[i]
-                incr[row] += acc2
-        saturated = False
-        for i in range(4):
-            du = 0.0
-            for row in range(4):
-                du += G12inv[i, row] * incr[row]
-            u = fx[F_ACT + i, 0] + du
-            if u <= 0.0 or u >= umax:
-                saturated = True
-            u_cmd[i] = min(umax, max(0.0, u))
-            du_prev[i] = u_cmd[i] - fx[F_ACT + i, 0]
-            if rpm_feedback == 0:
-                u_act[i] += p[P_ALPHA_ACT] * (u_cmd[i] - u_act[i])      # actuator model, eq. (23)
-        # ---- metrics at t_k: the metric axis minus its reference
-        phi = theta = psi = 0.0
-        if axis <= AXIS_YAW or rec_every > 0:
-            phi, theta, psi = _euler(s[6], s[7], s[8], s[9])
-        if axis == AXIS_CROSS_TRACK:
-            ax, ay = ref[k, R_PREV], ref[k, R_PREV + 1]
-            lx, ly = ref[k, R_X] - ax, ref[k, R_Y] - ay
-            ln = math.sqrt(lx * lx + ly * ly)
-            dev = abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
-        elif axis == AXIS_ROLL:
-            dev = phi - ref[k, R_ROLL]
-        elif axis == AXIS_PITCH:
-            dev = theta - ref[k, R_PITCH]
-        elif axis == AXIS_YAW:
-            dev = psi - ref[k, R_YAW]
-        else:
-            dev = s[axis - AXIS_X] - ref[k, R_X + axis - AXIS_X]
-        if window[k]:
-            met[M_PEAK] = max(met[M_PEAK], abs(dev))
-            met[M_SUMSQ] += dev * dev
-            met[M_N] += 1
-        cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
-        met[M_MAX_TILT] = max(met[M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle at the end
-        met[M_MAX_PITCH_CMD] = max(met[M_MAX_PITCH_CMD], abs(theta_c))
-        met[M_MAX_ROLL_CMD] = max(met[M_MAX_ROLL_CMD], abs(phi_c))
-        if saturated:
-            met[M_SAT_STEPS] += 1
-        for i in range(4):
-            met[M_MIN_ROTOR] = min(met[M_MIN_ROTOR], s[13 + i])
-            met[M_MAX_ROTOR] = max(met[M_MAX_ROTOR], s[13 + i])
-        if rec_every > 0 and k % rec_every == 0:
-            _record(rec, k // rec_every, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, phi_c, theta_c, psi_c,
-                    nu_att, nu_pos, wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b)
-        # ---- divergence: stop this vehicle and say when and which state
-        code = 0
-        for i in range(16, -1, -1):
-            if not math.isfinite(s[i]):
-                code = DIVERGED_NONFINITE
-                met[M_DIVERGED_STATE] = i
-        if code == 0:
-            if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
-                code = DIVERGED_RATE
-            elif cos_tilt < 0.0:
-                code = DIVERGED_FLIPPED
+        for l in range(n_lanes):
+            if done[l]:
+                continue
+            v = v0 + l
+            g, mc, umax, wmin, wmax = par[v, P_G], par[v, P_CTRL_MASS], par[v, P_UMAX], par[v, P_WMIN], par[v, P_WMAX]
+            for i in range(17):
+                s[i] = G[G_S + i * L + l]
+            rng, spare = rng_l[l], spare_l[l]
+            # ---- sensors at t_k: gyro and accelerometer (bias, noise), position and velocity every pos_every
+            # steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)
+            wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
+            body = (G[G_B + l], G[G_B + L + l], G[G_B + 2 * L + l], G[G_B + 3 * L + l], G[G_B + 4 * L + l],
+                    G[G_B + 5 * L + l], G[G_B + 6 * L + l], G[G_B + 7 * L + l], G[G_B + 8 * L + l],
+                    G[G_B + 9 * L + l], G[G_B + 10 * L + l], G[G_B + 11 * L + l], G[G_B + 12 * L + l])
+            aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body)
+            Rt = _rotation(s[6], s[7], s[8], s[9])
+            for a in range(3):
+                rng, spare, z = _draw(noise, rng, spare, normals)
+                gyro[a] = s[10 + a] + par[v, P_BIAS_GYRO + a] + par[v, P_SIG_GYRO] * z
+                sf = (aw0 * Rt[a] + aw1 * Rt[3 + a] + (aw2 - g) * Rt[6 + a])  # R^T (a - g e_z)
+                rng, spare, z = _draw(noise, rng, spare, normals)
+                acc_b[a] = sf + par[v, P_BIAS_ACC + a] + par[v, P_SIG_ACC] * z
+            if k % opt.pos_every == 0:
+                for a in range(3):
+                    rng, spare, z = _draw(noise, rng, spare, normals)
+                    pos_m[l, a] = s[a] + par[v, P_SIG_POS] * z
+                    rng, spare, z = _draw(noise, rng, spare, normals)
+                    vel_m[l, a] = s[3 + a] + par[v, P_SIG_VEL] * z
+            sig = par[v, P_SIG_ATT]
+            rng, spare, z0 = _draw(noise, rng, spare, normals)
+            rng, spare, z1 = _draw(noise, rng, spare, normals)
+            rng, spare, z2 = _draw(noise, rng, spare, normals)
+            qe0, qe1, qe2, qe3 = _perturb(s[6], s[7], s[8], s[9], sig * z0, sig * z1, sig * z2)
+            eul_est = _euler(qe0, qe1, qe2, qe3)
+            Re = _rotation(qe0, qe1, qe2, qe3)
+            # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment
+            for a in range(3):
+                _filter_step(par, v, fx, l, F_GYRO + a, gyro[a])
+                aw = Re[3 * a] * acc_b[0] + Re[3 * a + 1] * acc_b[1] + Re[3 * a + 2] * acc_b[2] + (g if a == 2 else 0.0)
+                _filter_step(par, v, fx, l, F_ACC + a, aw)
+                # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
+                # filtered heading (and b_zf of eq. 17) through zero
+                ang = eul_est[a]
+                if a == 2:
+                    turn = ang - fx[l, F_ATT + 2, 0]
+                    ang = fx[l, F_ATT + 2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
+                _filter_step(par, v, fx, l, F_ATT + a, ang)
+            _filter_step(par, v, fx, l, F_FZ, acc_b[2])
+            for i in range(4):
+                if rpm_feedback == 1:
+                    rng, spare, z = _draw(noise, rng, spare, normals)
+                    w_meas = s[13 + i] + par[v, P_SIG_RPM] * z
+                    u_act[l, i] = (w_meas - wmin) / (wmax - wmin) * umax
+                _filter_step(par, v, fx, l, F_ACT + i, u_act[l, i])
+            rng_l[l], spare_l[l] = rng, spare
+            # ---- position (or vertical) controllers: the virtual accelerations
+            if mode == MODE_POSITION:
+                for a in range(3):
+                    nu_pos[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_X + a, xK, l, xn,
+                                                   ref[k, R_X + a] - pos_m[l, a], vel_m[l, a])
             else:
-                err2 = (s[0] - ref[k, R_X]) ** 2 + (s[1] - ref[k, R_Y]) ** 2 + (s[2] - ref[k, R_Z]) ** 2
-                if err2 > MAX_POSITION_ERROR_M ** 2:
-                    code = DIVERGED_POSITION
-        if code != 0:
-            met[M_DIVERGED_STEP] = k
-            met[M_DIVERGED_CODE] = code
+                nu_pos[0] = nu_pos[1] = 0.0
+                nu_pos[2] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_Z, xK, l, xn,
+                                               ref[k, R_Z] - pos_m[l, 2], vel_m[l, 2])
+            nu_pos[0] += dp0
+            nu_pos[1] += dp1
+            nu_pos[2] += dp2
+            # ---- guidance INDI, eqs. (16)-(20): the commanded attitude and thrust
+            # filtered thrust vector T_f = -f_Bf b_zf
+            if opt.thrust_estimate == THRUST_ROTOR_SPEEDS:
+                # eq. (8): f_B = K_T sum w_i^2, the speeds from the filtered actuator state (the model or the RPM
+                # sensor)
+                f_Bf = 0.0
+                for i in range(4):
+                    w_f = wmin + fx[l, F_ACT + i, 0] / umax * (wmax - wmin)
+                    f_Bf += par[v, P_CTRL_KT] * w_f * w_f
+            else:
+                # the filtered body-z specific force (Smeur's guidance INDI): no thrust model, in sync with a_f
+                f_Bf = -mc * fx[l, F_FZ, 0]
+            bzf0, bzf1, bzf2 = _body_z(fx[l, F_ATT, 0], fx[l, F_ATT + 1, 0], fx[l, F_ATT + 2, 0])
+            T_c0 = mc * (nu_pos[0] - fx[l, F_ACC, 0]) - f_Bf * bzf0                              # eq. (18)
+            T_c1 = mc * (nu_pos[1] - fx[l, F_ACC + 1, 0]) - f_Bf * bzf1
+            T_c2 = mc * (nu_pos[2] - fx[l, F_ACC + 2, 0]) - f_Bf * bzf2
+            if mode == MODE_POSITION:
+                # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
+                up = max(-T_c2, 1e-3 * mc * g)
+                horiz = math.sqrt(T_c0 ** 2 + T_c1 ** 2)
+                # the tilt demand's maximum: atan2 only when horiz / up may pass tan(max so far), with a margin
+                # of 1e-9 (below a tan of 1e5 that is at least 1e-14 rad, far beyond atan2's and tan's rounding:
+                # a skipped step could not have raised the maximum)
+                tan_demand = tan_demand_l[l]
+                if tan_demand > 1e5 or horiz >= up * tan_demand * (1.0 - 1e-9):
+                    demand = math.atan2(horiz, up)
+                    if demand > met[v, M_MAX_TILT_DEMAND]:
+                        met[v, M_MAX_TILT_DEMAND] = demand
+                        tan_demand_l[l] = math.tan(demand)
+                lim = up * tan_max_tilt_l[l]
+                if horiz > lim:
+                    T_c0 *= lim / horiz
+                    T_c1 *= lim / horiz
+                    met[v, M_TILT_LIMIT_STEPS] += 1
+                T_c2 = -up
+                thrust_c = math.sqrt(T_c0 ** 2 + T_c1 ** 2 + T_c2 ** 2)
+                bx, by, bz = -T_c0 / thrust_c, -T_c1 / thrust_c, -T_c2 / thrust_c
+                phi_c = math.asin(max(-1.0, min(1.0, h_sin * bx - h_cos * by)))               # eq. (20)
+                theta_c = math.atan2(h_cos * bx + h_sin * by, bz)
+            else:
+                phi_c, theta_c = ref[k, R_ROLL], ref[k, R_PITCH]
+                if phi_c != tilt_of0 or theta_c != tilt_of1:
+                    tilt_of0, tilt_of1, tilt_cos = phi_c, theta_c, math.cos(phi_c) * math.cos(theta_c)
+                thrust_c = max(-T_c2, 1e-3 * mc * g) / tilt_cos
+                met[v, M_MAX_TILT_DEMAND] = max(met[v, M_MAX_TILT_DEMAND], 0.0)
+            # ---- attitude loop: linear controllers on the attitude error and the gyro
+            if phi_c != qc_l[l, 0] or theta_c != qc_l[l, 1] or psi_c != qc_l[l, 2]:
+                qc_l[l, 3], qc_l[l, 4], qc_l[l, 5], qc_l[l, 6] = _quat_from_euler_cs(phi_c, theta_c, h_cos_half,
+                                                                                     h_sin_half)
+                qc_l[l, 0], qc_l[l, 1], qc_l[l, 2] = phi_c, theta_c, psi_c
+            e_att = _attitude_error(qe0, qe1, qe2, qe3, qc_l[l, 3], qc_l[l, 4], qc_l[l, 5], qc_l[l, 6])
+            for a in range(3):
+                nu_att[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_ROLL + a, xK, l, xn, e_att[a],
+                                               gyro[a]) + da[a]
+            # ---- stabilization INDI, eq. (14): the motor commands
+            for a in range(3):
+                incr[a] = nu_att[a] - fx[l, F_GYRO + a, 1]
+            if opt.thrust_increment == INCREMENT_NORM:
+                # eq. (19) as written: the norm of the thrust-vector increment, which can never ask for less thrust
+                bzc0, bzc1, bzc2 = _body_z(phi_c, theta_c, psi_c)
+                incr[3] = -math.sqrt((thrust_c * bzc0 - f_Bf * bzf0) ** 2 + (thrust_c * bzc1 - f_Bf * bzf1) ** 2
+                                     + (thrust_c * bzc2 - f_Bf * bzf2) ** 2) / mc
+            else:
+                # body-z specific-force increment of the thrust change, signed
+                incr[3] = -(thrust_c - f_Bf) / mc
+            if opt.use_g2 == 1:
+                for row in range(4):
+                    acc2 = 0.0
+                    for i in range(4):
+                        acc2 += G2[v, row, i] * du_prev[l, i]
+                    incr[row] += acc2
+            saturated = False
+            for i in range(4):
+                du = 0.0
+                for row in range(4):
+                    du += G12inv[v, i, row] * incr[row]
+                u = fx[l, F_ACT + i, 0] + du
+                if u <= 0.0 or u >= umax:
+                    saturated = True
+                u_cmd[l, i] = min(umax, max(0.0, u))
+                du_prev[l, i] = u_cmd[l, i] - fx[l, F_ACT + i, 0]
+                if rpm_feedback == 0:
+                    u_act[l, i] += par[v, P_ALPHA_ACT] * (u_cmd[l, i] - u_act[l, i])      # actuator model, eq. (23)
+            # ---- metrics at t_k: the metric axis minus its reference
+            phi = theta = psi = 0.0
+            if axis <= AXIS_YAW or rec_every > 0:
+                phi, theta, psi = _euler(s[6], s[7], s[8], s[9])
+            if axis == AXIS_CROSS_TRACK:
+                ax, ay = ref[k, R_PREV], ref[k, R_PREV + 1]
+                lx, ly = ref[k, R_X] - ax, ref[k, R_Y] - ay
+                ln = math.sqrt(lx * lx + ly * ly)
+                dev = abs((s[0] - ax) * ly - (s[1] - ay) * lx) / ln if ln > 0 else math.hypot(s[0] - ax, s[1] - ay)
+            elif axis == AXIS_ROLL:
+                dev = phi - ref[k, R_ROLL]
+            elif axis == AXIS_PITCH:
+                dev = theta - ref[k, R_PITCH]
+            elif axis == AXIS_YAW:
+                dev = psi - ref[k, R_YAW]
+            else:
+                dev = s[axis - AXIS_X] - ref[k, R_X + axis - AXIS_X]
+            if window[k]:
+                met[v, M_PEAK] = max(met[v, M_PEAK], abs(dev))
+                met[v, M_SUMSQ] += dev * dev
+                met[v, M_N] += 1
+            cos_tilt = 1 - 2 * (s[7] ** 2 + s[8] ** 2)
+            met[v, M_MAX_TILT] = max(met[v, M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle at the end
+            met[v, M_MAX_PITCH_CMD] = max(met[v, M_MAX_PITCH_CMD], abs(theta_c))
+            met[v, M_MAX_ROLL_CMD] = max(met[v, M_MAX_ROLL_CMD], abs(phi_c))
+            if saturated:
+                met[v, M_SAT_STEPS] += 1
+            for i in range(4):
+                met[v, M_MIN_ROTOR] = min(met[v, M_MIN_ROTOR], s[13 + i])
+                met[v, M_MAX_ROTOR] = max(met[v, M_MAX_ROTOR], s[13 + i])
+            if rec_every > 0 and k % rec_every == 0:
+                _record(rec, v, k // rec_every, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, l, phi_c,
+                        theta_c, psi_c, nu_att, nu_pos, wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b)
+            # ---- divergence: stop this vehicle and say when and which state
+            code = 0
+            for i in range(16, -1, -1):
+                if not math.isfinite(s[i]):
+                    code = DIVERGED_NONFINITE
+                    met[v, M_DIVERGED_STATE] = i
+            if code == 0:
+                if max(abs(s[10]), abs(s[11]), abs(s[12])) > MAX_RATE_RAD_S:
+                    code = DIVERGED_RATE
+                elif cos_tilt < 0.0:
+                    code = DIVERGED_FLIPPED
+                else:
+                    err2 = (s[0] - ref[k, R_X]) ** 2 + (s[1] - ref[k, R_Y]) ** 2 + (s[2] - ref[k, R_Z]) ** 2
+                    if err2 > MAX_POSITION_ERROR_M ** 2:
+                        code = DIVERGED_POSITION
+            if code != 0:
+                met[v, M_DIVERGED_STEP] = k
+                met[v, M_DIVERGED_CODE] = code
+                done[l] = True
+                n_done += 1
+                continue
+            # ---- the (delayed) commands held from t_k to t_k+1: commanded rotor speeds (linear map)
+            _delayed_commands(k, lag_l[l], u_cmd, u_hist, n_hist_l[l], l, u_applied)
+            for i in range(4):
+                G[G_W + i * L + l] = wmin + (wmax - wmin) * u_applied[i] / umax
+        if n_done == n_lanes:
             break
-        # ---- the truth from t_k to t_k+1, the (delayed) commands held
-        _delayed_commands(k, lag, u_cmd, u_hist, u_applied)
-        for i in range(4):
-            w_cmd[i] = wmin + (wmax - wmin) * u_applied[i] / umax        # commanded rotor speeds (linear map)
+        # ---- the truth of every lane from t_k to t_k+1
         for sub in range(opt.substeps):
-            _rk4(s, t + sub * h, h, w_cmd, body, sch, work)
-    met[M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[M_MAX_TILT])))
+            _rk4_group(G, n_lanes, t + sub * h, h, sch)
+    for l in range(n_lanes):
+        v = v0 + l
+        met[v, M_MAX_TILT] = math.acos(max(-1.0, min(1.0, -met[v, M_MAX_TILT])))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _record(rec, j, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, phi_c, theta_c, psi_c, nu_att, nu_pos,
-            wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b):
-    """Row j of the record (channels CHANNELS)."""
-    rec[j, 0] = t
+def _record(rec, v, j, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, l, phi_c, theta_c, psi_c, nu_att,
+            nu_pos, wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b):
+    """Row j of vehicle v's record (channels CHANNELS); ``u_cmd[l]`` its commands."""
+    rec[v, j, 0] = t
     for i in range(6):
-        rec[j, 1 + i] = s[i]
-    rec[j, 7], rec[j, 8], rec[j, 9] = phi, theta, psi
+        rec[v, j, 1 + i] = s[i]
+    rec[v, j, 7], rec[v, j, 8], rec[v, j, 9] = phi, theta, psi
     for i in range(7):
-        rec[j, 10 + i] = s[10 + i]
+        rec[v, j, 10 + i] = s[10 + i]
     for i in range(4):
-        rec[j, 17 + i] = u_cmd[i]
-    rec[j, 21], rec[j, 22], rec[j, 23], rec[j, 24] = phi_c, theta_c, psi_c, thrust_c
+        rec[v, j, 17 + i] = u_cmd[l, i]
+    rec[v, j, 21], rec[v, j, 22], rec[v, j, 23], rec[v, j, 24] = phi_c, theta_c, psi_c, thrust_c
     for i in range(3):
-        rec[j, 25 + i] = nu_att[i]
-        rec[j, 28 + i] = nu_pos[i]
-    rec[j, 31], rec[j, 32], rec[j, 33] = ref[k, R_X], ref[k, R_Y], ref[k, R_Z]
-    rec[j, 34], rec[j, 35], rec[j, 36] = ref[k, R_ROLL], ref[k, R_PITCH], ref[k, R_YAW]
-    rec[j, 37], rec[j, 38], rec[j, 39] = wi0, wi1, wi2
-    rec[j, 40], rec[j, 41], rec[j, 42], rec[j, 43], rec[j, 44], rec[j, 45] = fd0, fd1, fd2, td0, td1, td2
+        rec[v, j, 25 + i] = nu_att[i]
+        rec[v, j, 28 + i] = nu_pos[i]
+    rec[v, j, 31], rec[v, j, 32], rec[v, j, 33] = ref[k, R_X], ref[k, R_Y], ref[k, R_Z]
+    rec[v, j, 34], rec[v, j, 35], rec[v, j, 36] = ref[k, R_ROLL], ref[k, R_PITCH], ref[k, R_YAW]
+    rec[v, j, 37], rec[v, j, 38], rec[v, j, 39] = wi0, wi1, wi2
+    rec[v, j, 40], rec[v, j, 41], rec[v, j, 42] = fd0, fd1, fd2
+    rec[v, j, 43], rec[v, j, 44], rec[v, j, 45] = td0, td1, td2
     for i in range(3):
-        rec[j, 46 + i] = gyro[i]
-        rec[j, 49 + i] = acc_b[i]
-    rec[j, 52] = dev
+        rec[v, j, 46 + i] = gyro[i]
+        rec[v, j, 49 + i] = acc_b[i]
+    rec[v, j, 52] = dev
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
@@ -741,5 +852,7 @@ def simulate_batch(fleet, schedules, options, normals, out):
     out : Outputs
         ``met`` (V x N_MET) zeroed, ``rec`` (V x rows x N_CH).
     """
-    for v in prange(fleet.par.shape[0]):
-        _fly(v, fleet, schedules, options, normals, out.met[v], out.rec[v])
+    n = fleet.par.shape[0]
+    for group in prange((n + LANES - 1) // LANES):
+        v0 = group * LANES
+        _fly_group(v0, min(LANES, n - v0), fleet, schedules, options, normals, out.met, out.rec)

@@ -350,8 +350,9 @@ def fly(batch: Batch, kernel=K) -> K.Outputs:
     out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
                     rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
     # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
-    # batch per thread leaves the faster thread idle at the end
-    with numba.parallel_chunksize(CHUNK_VEHICLES):
+    # batch per thread leaves the faster thread idle at the end (a kernel flying groups of vehicles in lock
+    # step says how many of its parallel iterations make a chunk)
+    with numba.parallel_chunksize(getattr(kernel, "PARALLEL_CHUNK", CHUNK_VEHICLES)):
         kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
     return out
 
