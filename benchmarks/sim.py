@@ -140,7 +140,7 @@ def noise_tails(n_draws: int = 20_000_000, n_flights: int = 2000) -> dict:
     return out
 
 
-MAIN_KERNEL = "4cfe2c2"   # main's kernel before the one-loop port: step functions taking arrays one by one
+MAIN_KERNEL = "440dbfb"   # main's kernel before the lock-step groups: one vehicle per parallel iteration, scalar RK4
 
 
 def kernel_at(rev: str):
