@@ -198,26 +198,112 @@ def _apply_actuator(u: np.ndarray, tau_m_s: float, delay_s: float, T: float) -> 
 
 
 @njit(cache=True)
-def _first_order(du: np.ndarray, phi: float) -> np.ndarray:  # pragma: no cover - compiled
-    """w_k = phi w_{k-1} + du_k along the rows of ``du`` (zero before the first sample). Why numba: this
-    sequential recursion is most of the search's time, and compiled it runs 10-20x faster than lfilter."""
-    w = np.empty_like(du)
-    for i in range(du.shape[0]):
+def _first_order_blend(du: np.ndarray, phi: float, a: float, b: float, start: int,
+                       stop: int) -> np.ndarray:  # pragma: no cover - compiled
+    """a w[:, start:stop] + b w[:, start - 1:stop - 1] of w_k = phi w_{k-1} + du_k along the rows of ``du``
+    (zero before the first sample), in one pass: w is held in registers, never stored. Why numba: this
+    sequential recursion is a large part of the search's time; compiled, and four rows at a time (four
+    independent chains hide the latency of each multiply-add), it runs 12x faster than lfilter and 4x faster
+    than one row at a time (8 x 30000: 0.12 ms). Per element the operations are those of one row at a time, in
+    the same order, so the numbers are too, to the bit."""
+    rows = du.shape[0]
+    out = np.empty((rows, stop - start))
+    i = 0
+    while i + 4 <= rows:
+        a0 = a1 = a2 = a3 = 0.0
+        for k in range(start):
+            a0 = phi * a0 + du[i, k]
+            a1 = phi * a1 + du[i + 1, k]
+            a2 = phi * a2 + du[i + 2, k]
+            a3 = phi * a3 + du[i + 3, k]
+        for k in range(start, stop):
+            p0, p1, p2, p3 = a0, a1, a2, a3
+            a0 = phi * a0 + du[i, k]
+            a1 = phi * a1 + du[i + 1, k]
+            a2 = phi * a2 + du[i + 2, k]
+            a3 = phi * a3 + du[i + 3, k]
+            out[i, k - start] = a * a0 + b * p0
+            out[i + 1, k - start] = a * a1 + b * p1
+            out[i + 2, k - start] = a * a2 + b * p2
+            out[i + 3, k - start] = a * a3 + b * p3
+        i += 4
+    for r in range(i, rows):
         acc = 0.0
-        for k in range(du.shape[1]):
-            acc = phi * acc + du[i, k]
-            w[i, k] = acc
-    return w
+        for k in range(start):
+            acc = phi * acc + du[r, k]
+        for k in range(start, stop):
+            prev = acc
+            acc = phi * acc + du[r, k]
+            out[r, k - start] = a * acc + b * prev
+    return out
 
 
 @njit(cache=True)
-def _blend(w: np.ndarray, a: float, b: float, start: int, stop: int) -> np.ndarray:  # pragma: no cover
-    """a w[:, start:stop] + b w[:, start - 1:stop - 1] in one pass (numpy makes three temporaries)."""
-    out = np.empty((w.shape[0], stop - start))
-    for i in range(w.shape[0]):
-        for k in range(stop - start):
-            out[i, k] = a * w[i, start + k] + b * w[i, start + k - 1]
-    return out
+def _solve_in_place(A: np.ndarray, B: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """A X = B by Gaussian elimination with partial pivoting (LAPACK's gesv without blocking), X into B; False
+    at an exactly zero pivot (np.linalg.solve's LinAlgError). For the search's 4x4 and 8x8 systems, where
+    numpy's call costs 50x the arithmetic."""
+    n = A.shape[0]
+    for c in range(n):
+        p = c
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if A[p, c] == 0.0:
+            return False
+        if p != c:
+            for j in range(n):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+            for j in range(B.shape[1]):
+                B[c, j], B[p, j] = B[p, j], B[c, j]
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for j in range(c + 1, n):
+                A[r, j] -= f * A[c, j]
+            for j in range(B.shape[1]):
+                B[r, j] -= f * B[c, j]
+    for c in range(n - 1, -1, -1):
+        for j in range(B.shape[1]):
+            acc = B[c, j]
+            for k in range(c + 1, n):
+                acc -= A[c, k] * B[k, j]
+            B[c, j] = acc / A[c, c]
+    return True
+
+
+@njit(cache=True)
+def _residual_sums(gram: np.ndarray, cross: np.ndarray, yy: np.ndarray, M: int,
+                   g2_row: int) -> tuple[np.ndarray, bool]:  # pragma: no cover - compiled
+    """The residual sums of squares of ``_Problem.coefficients_from`` (the same scaled normal equations), for
+    the search; row ``g2_row`` (-1: none) takes all 2M regressors, the others the first M. False: singular."""
+    R = gram.shape[0]
+    scale = np.empty(R)
+    for i in range(R):
+        scale[i] = 1 / math.sqrt(gram[i, i] + 1e-300)
+    S, C = np.empty((R, R)), np.empty((R, 4))  # columns scaled to unit norm
+    for i in range(R):
+        for j in range(R):
+            S[i, j] = gram[i, j] * (scale[i] * scale[j])
+        for o in range(4):
+            C[i, o] = cross[i, o] * scale[i]
+    rss = np.empty(4)
+    beta = C[:M].copy()
+    if not _solve_in_place(S[:M, :M].copy(), beta):
+        return rss, False
+    for o in range(4):
+        acc = 0.0
+        for i in range(M):
+            acc += C[i, o] * beta[i, o]
+        rss[o] = yy[o] - acc
+    if g2_row >= 0:
+        b2 = C[:, g2_row:g2_row + 1].copy()
+        if not _solve_in_place(S.copy(), b2):
+            return rss, False
+        acc = 0.0
+        for i in range(R):
+            acc += C[i, g2_row] * b2[i, 0]
+        rss[g2_row] = yy[g2_row] - acc
+    return rss, True
 
 
 def _split(delay_s: float, T: float) -> tuple[int, float]:
@@ -274,10 +360,20 @@ class _Problem:
         self.t = np.concatenate(ts)
         self.source = log.source
         self._check_finite(log, drive)
-        self.yy = np.sum(self.Y ** 2, axis=0)
+        self.yy = np.einsum("ij,ij->j", self.Y, self.Y)  # (numpy's sum over axis 0 of n x 4 is 3x slower)
         self._check_excited(log)
         self.evaluations = 0
         self._cache: tuple[float, list[np.ndarray]] | None = None
+        self._gram_cache: tuple[float, int, np.ndarray] | None = None  # (tau_m, shift, unscaled Gram)
+        # the fit rows as contiguous runs (segment, first, stop, first row of Y): at a whole-sample delay the
+        # regressors of a run are a view of the recursion (see normal_equations)
+        self._runs, offset = [], 0
+        for j, (_, keep) in enumerate(self.segments):
+            rows = np.arange(keep.start, keep.stop) if isinstance(keep, slice) else keep
+            breaks = np.flatnonzero(np.diff(rows) != 1) + 1
+            for first, last in zip(np.concatenate([[0], breaks]), np.concatenate([breaks, [rows.size]])):
+                self._runs.append((j, int(rows[first]), int(rows[last - 1]) + 1, offset + int(first)))
+            offset += rows.size
 
     def _check_finite(self, log: FlightLog, drive: np.ndarray) -> None:
         """An absurd value (1e200 in one row) overflows the regression: name its column, time and value."""
@@ -307,7 +403,7 @@ class _Problem:
         """w = du / (1 - phi z^-1) per segment; every delay at this tau_m is a blend of two shifts of it."""
         if self._cache is None or self._cache[0] != tau_m_s:
             phi = math.exp(-self.T / tau_m_s)
-            self._cache = (tau_m_s, [_first_order(du, phi) for du, _ in self.segments])
+            self._cache = (tau_m_s, [_first_order_blend(du, phi, 1.0, 0.0, 0, du.shape[1]) for du, _ in self.segments])
         return self._cache[1]
 
     @staticmethod
@@ -328,10 +424,12 @@ class _Problem:
         else:  # x_k = (1 - rest) w_{k-m-1} + (rest - phi) w_{k-m-2}, w = du / (1 - phi z^-1); see _actuator
             phi = math.exp(-self.T / tau_m_s)
             rest = math.exp(-(1 - lam) * self.T / tau_m_s)
-            for w, (_, keep) in zip(self._recursions(tau_m_s), self.segments):
+            for j, (du, keep) in enumerate(self.segments):
                 if isinstance(keep, slice):
-                    parts.append(_blend(w, 1 - rest, rest - phi, keep.start - m - 1, keep.stop - m - 1))
+                    parts.append(_first_order_blend(du, phi, 1 - rest, rest - phi, keep.start - m - 1,
+                                                    keep.stop - m - 1))
                 else:
+                    w = self._recursions(tau_m_s)[j]
                     parts.append((1 - rest) * w[:, keep - m - 1] + (rest - phi) * w[:, keep - m - 2])
         return parts[0] if len(parts) == 1 else np.hstack(parts)
 
@@ -362,28 +460,57 @@ class _Problem:
         return G1, G2, rss
 
     def _coefficients(self, Zt: np.ndarray, g2: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        # the Gram matrix by a symmetric rank-k update (half the flops of Zt @ Zt.T; Zt.T is Fortran-ordered,
-        # so BLAS reads it without a copy)
-        upper = linalg.blas.dsyrk(1.0, Zt.T, trans=1)
-        gram = np.triu(upper) + np.triu(upper, 1).T
-        return self.coefficients_from(gram, Zt @ self.Y, self.yy, g2)
+        # numpy computes Zt @ Zt.T by a symmetric rank-k update (syrk), half the flops of a general product
+        return self.coefficients_from(Zt @ Zt.T, Zt @ self.Y, self.yy, g2)
+
+    def normal_equations(self, tau_m_s: float, delay_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Gram matrix (2M, 2M) and cross products with Y (2M, 4) of the regressors at (tau_m, delay).
+
+        At a whole-sample delay (every point of the search's grid) the regressors are one shift of the
+        recursion (model: x = (1 - phi) w shifted; rpm: du shifted), so the products are taken on views of it
+        and scaled, with no regressor matrix built; elsewhere on ``regressors_t``."""
+        m, lam = _split(delay_s, self.T)
+        if lam > 1e-12 or len(self._runs) > 64:
+            Zt = self.regressors_t(tau_m_s, delay_s)
+            return Zt @ Zt.T, Zt @ self.Y
+        if self.actuator == "rpm":
+            sources, shift, scale = [du for du, _ in self.segments], m, 1.0
+        else:  # _actuator at lam = 0: rest = phi, so x_k = (1 - phi) w_{k-m-1}
+            sources, shift = self._recursions(tau_m_s), -m - 1
+            scale = 1 - math.exp(-self.T / tau_m_s)
+        gram, cross = 0.0, 0.0
+        slide = self._gram_cache is not None and self._gram_cache[:2] == (tau_m_s, shift + 1)
+        for j, first, stop, row in self._runs:
+            W = sources[j][:, first + shift:stop + shift]
+            cross = cross + W @ self.Y[row:row + stop - first]
+            if slide:  # the window one sample earlier than the cached one: one column in, one out
+                gained, lost = W[:, 0], sources[j][:, stop + shift]
+                gram = gram + np.outer(gained, gained) - np.outer(lost, lost)
+            else:
+                gram = gram + W @ W.T
+        if slide:
+            gram = self._gram_cache[2] + gram
+        self._gram_cache = (tau_m_s, shift, gram)
+        return scale * scale * gram, scale * cross
 
     def solve(self, tau_m_s: float, delay_s: float, g2: bool | None = None) -> Fit:
         g2 = self.cfg.g2 == "yaw" if g2 is None else g2
         X, dX = self.regressors(tau_m_s, delay_s)
         G1, G2, _ = self._coefficients(np.vstack([X.T, dX.T]), g2)
         predicted = X @ G1.T + dX @ G2.T
-        return Fit(tau_m_s, delay_s, G1, G2, predicted, np.sum((self.Y - predicted) ** 2, axis=0))
+        residual = self.Y - predicted
+        return Fit(tau_m_s, delay_s, G1, G2, predicted, np.einsum("ij,ij->j", residual, residual))
 
     def likelihood(self, rss: np.ndarray, yy: np.ndarray) -> float:
-        return float(np.sum(np.log(np.maximum(rss, 1e-300 + 1e-12 * yy))))
+        # four numbers: Python's math is 5x faster than numpy's calls on them (the same sum, in the same order)
+        return sum(math.log(max(float(r), 1e-300 + 1e-12 * float(y))) for r, y in zip(rss, yy))
 
     def objective(self, tau_m_s: float, delay_s: float) -> float:
         """Concentrated Gaussian log-likelihood (up to constants): sum over the outputs of log RSS."""
         self.evaluations += 1
-        try:
-            rss = self._coefficients(self.regressors_t(tau_m_s, delay_s), self.cfg.g2 == "yaw")[2]
-        except np.linalg.LinAlgError:
+        gram, cross = self.normal_equations(tau_m_s, delay_s)
+        rss, regular = _residual_sums(gram, cross, self.yy, self.M, YAW if self.cfg.g2 == "yaw" else -1)
+        if not regular:  # an exactly singular regression (np.linalg.solve's LinAlgError)
             return math.inf
         return self.likelihood(rss, self.yy)
 
@@ -479,17 +606,16 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     """Sandwich covariance of (tau_m, [delay], the row coefficients), the score summed over blocks; also the
     number of nonlinear parameters in front and the number of coefficients per output row."""
     g2 = cfg.g2 == "yaw"
-    X, dX = problem.regressors(fit.tau_m_s, fit.delay_s)
-    Z = np.hstack([X, dX])
-    n = Z.shape[0]
-    residual = problem.Y - fit.predicted
+    Zt = problem.regressors_t(fit.tau_m_s, fit.delay_s)  # (2M, n): [dw, T dw'], rows contiguous along time
+    n = Zt.shape[1]
+    residual = (problem.Y - fit.predicted).T
     sigma2 = fit.rss / n
     coef = [np.concatenate([fit.G1[i], fit.G2[i]]) if (g2 and i == YAW) else fit.G1[i] for i in range(4)]
 
     def sensitivity(step_tau: float, step_delay: float) -> np.ndarray:
-        Xp, dXp = problem.regressors(fit.tau_m_s + step_tau, fit.delay_s + step_delay)
-        Xm, dXm = problem.regressors(fit.tau_m_s - step_tau, fit.delay_s - step_delay)
-        return (np.hstack([Xp, dXp]) - np.hstack([Xm, dXm])) / (2 * (step_tau + step_delay))
+        plus = problem.regressors_t(fit.tau_m_s + step_tau, fit.delay_s + step_delay)
+        minus = problem.regressors_t(fit.tau_m_s - step_tau, fit.delay_s - step_delay)
+        return (plus - minus) / (2 * (step_tau + step_delay))
 
     nonlinear = []
     if problem.actuator == "model":
@@ -505,16 +631,17 @@ def _covariance(problem: _Problem, fit: Fit, cfg: IdentifyConfig,
     offset = n_nl
     for i in range(4):
         # d y_hat_i / d theta is zero outside the shared nonlinear columns and row i's own coefficients, so each
-        # row's Jacobian is built on those columns only (n x (n_nl + k), not n x p)
+        # row's Jacobian is built on those columns only ((n_nl + k) x n, not p x n; transposed, so that every
+        # product runs along contiguous rows)
         k = sizes[i]
         cols = list(range(n_nl)) + list(range(offset, offset + k))
-        jac = np.empty((n, n_nl + k))
-        for j, dZ in enumerate(nonlinear):
-            jac[:, j] = dZ[:, :k] @ coef[i]
-        jac[:, n_nl:] = Z[:, :k]
+        jac_t = np.empty((n_nl + k, n))
+        for j, dZt in enumerate(nonlinear):
+            jac_t[j] = coef[i] @ dZt[:k]
+        jac_t[n_nl:] = Zt[:k]
         w = 1 / sigma2[i]
-        bread[np.ix_(cols, cols)] += w * jac.T @ jac
-        sums[:, cols] += np.add.reduceat(jac * (w * residual[:, i])[:, None], starts, axis=0)
+        bread[np.ix_(cols, cols)] += w * (jac_t @ jac_t.T)
+        sums[:, cols] += np.add.reduceat(jac_t * (w * residual[i]), starts, axis=1).T
         offset += k
     # small-sample correction of the block-sum estimator (G blocks)
     G = len(starts)
@@ -532,7 +659,8 @@ def _condition(Z: np.ndarray) -> float:
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> np.ndarray:
     """MATLAB's ``compare``: 100 (1 - ||y - y_hat|| / ||y - mean(y)||), per column."""
-    return 100 * (1 - np.linalg.norm(y - y_hat, axis=0) / np.linalg.norm(y - y.mean(axis=0), axis=0))
+    e, d = y - y_hat, y - y.mean(axis=0)
+    return 100 * (1 - np.sqrt(np.einsum("ij,ij->j", e, e)) / np.sqrt(np.einsum("ij,ij->j", d, d)))
 
 
 def _excitation_warnings(cond: float, fits: np.ndarray, cfg: IdentifyConfig, judged: str) -> list[str]:
@@ -590,15 +718,12 @@ def _standard_errors(problem: _Problem, fit: Fit, cfg: IdentifyConfig, free_dela
                    delay_s=float(se[n_nl - 1]) if free_delay else None, G12=G12_se, G2=G2_se)
 
 
-def _part_sums(problem: _Problem, labels: np.ndarray, K: int, tau: float, delay: float):
-    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), y'y (K, 4). The parts
-    are contiguous runs of the fit rows (labels never decrease), so each is a slice."""
+def _part_sums(problem: _Problem, parts: list[slice], yy: np.ndarray, tau: float, delay: float):
+    """Per-part normal equations at (tau, delay): Gram (K, 2M, 2M), cross (K, 2M, 4), and the parts' y'y
+    (K, 4), which does not depend on (tau, delay), passed through."""
     Zt = problem.regressors_t(tau, delay)
-    edges = np.searchsorted(labels, np.arange(K + 1))
-    parts = [slice(edges[k], edges[k + 1]) for k in range(K)]
     grams = np.stack([Zt[:, p] @ Zt[:, p].T for p in parts])
     cross = np.stack([Zt[:, p] @ problem.Y[p] for p in parts])
-    yy = np.stack([np.sum(problem.Y[p] ** 2, axis=0) for p in parts])
     problem.evaluations += 1
     return grams, cross, yy
 
@@ -612,7 +737,11 @@ def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: st
     g2 = problem.cfg.g2 == "yaw"
     h = 0.05
     taus = [fit.tau_m_s * math.exp(s * h) for s in (-1, 0, 1)] if problem.actuator == "model" else [fit.tau_m_s]
-    sums = [_part_sums(problem, labels, K, t, fit.delay_s) for t in taus]
+    # the parts are contiguous runs of the fit rows (labels never decrease), so each is a slice
+    edges = np.searchsorted(labels, np.arange(K + 1))
+    parts = [slice(edges[k], edges[k + 1]) for k in range(K)]
+    yy = np.stack([np.einsum("ij,ij->j", problem.Y[p], problem.Y[p]) for p in parts])
+    sums = [_part_sums(problem, parts, yy, t, fit.delay_s) for t in taus]
     lo, hi = (math.log(b) for b in problem.cfg.tau_m_bounds_s)
     tau_k, G12_k = np.empty(K), np.empty((K, 4, problem.M))
     for k in range(K):
@@ -626,7 +755,7 @@ def _jackknife(problem: _Problem, fit: Fit, labels: np.ndarray, K: int, kind: st
                 step = -h * (f[2] - f[0]) / (2 * curvature) if curvature > 0 else 0.0
                 lt = min(max(math.log(fit.tau_m_s) + max(min(step, 3 * h), -3 * h), lo), hi)
                 tau_k[k] = math.exp(lt)
-                g, c, y = _part_sums(problem, labels, K, tau_k[k], fit.delay_s)
+                g, c, y = _part_sums(problem, parts, yy, tau_k[k], fit.delay_s)
             else:
                 tau_k[k] = fit.tau_m_s
                 g, c, y = sums[0]

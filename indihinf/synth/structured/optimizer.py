@@ -44,13 +44,17 @@ class OptimizerOptions:
     stall_tol: float = 1e-6
     penalty: float = 10.0              # mu of the progress function
     active: float = 0.1                # hard pieces within this of their limit take part in the step's model
-    max_backtracks: int = 12           # step halvings before the metric is reset (then the run stops)
+    max_backtracks: int = 30           # step halvings before the metric is reset (then the run stops)
     certificate_window: float = 1e-3   # pieces within this (relative) of the maximum count as active
     gs_radius: float = 1e-4            # gradient sampling: first radius, relative to |x|
     gs_min_radius: float = 1e-9        # ... below which x counts as stationary
     gs_samples: int = 30               # ... at most this many sampled points per radius
     gs_tol: float = 1e-6               # ... a min-norm subgradient below this (relative) is stationary
     gs_max_steps: int = 10             # ... at most this many gradient-sampling steps per run
+    gs_backtracks: int = 12            # ... and this many halvings of each
+    # a start that ran out of iterations continues for this many more (tune.py); 0 where the caller's max_iter is
+    # each start's whole budget (a config's max_iterations, the CLI's --max-iterations)
+    continue_iter: int = 1000
 
 
 @dataclass(frozen=True)
@@ -107,7 +111,10 @@ def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
         KKT[:m, :m] = Q[np.ix_(S, S)] + reg * np.eye(m)
         KKT[:m, m] = KKT[m, :m] = 1.0
         rhs = np.concatenate([c[S], [1.0]])
-        sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
+        try:  # regularized: as lstsq's solution, which only differs where singular values fall below 1e-16
+            sol = np.linalg.solve(KKT, rhs)
+        except np.linalg.LinAlgError:
+            sol = np.linalg.lstsq(KKT, rhs, rcond=None)[0]
         target, nu = sol[:m], sol[m]
         if np.all(target >= -1e-14):
             lam = np.zeros(K)
@@ -321,7 +328,7 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
             continue
         d = -g * (radius / gnorm)
         t = 1.0
-        for _ in range(options.max_backtracks):
+        for _ in range(options.gs_backtracks):
             ev_new = problem.evaluate(x + t * d, warm)
             n_used += 1
             if _progress(ev_new, f, hp, mu) <= -1e-4 * t * radius * gnorm:
@@ -332,7 +339,22 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
 
 
 def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
-    """One local run from ``x0``: stabilize if needed, then descend on the progress function."""
+    """One local run from ``x0``: stabilize if needed, then descend on the progress function.
+
+    Parameters
+    ----------
+    problem : TuningProblem
+        The goals and the structure.
+    x0 : numpy.ndarray
+        The start, in the optimizer's coordinates.
+    options : OptimizerOptions
+        The method's settings.
+
+    Returns
+    -------
+    LocalResult
+        The end point, the evaluation there, the work done and why the run stopped.
+    """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # wild trial points are rejected
         return _minimize(problem, x0, options)
 

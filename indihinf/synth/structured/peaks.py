@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgeev as _geev
 
 GRID_POINTS = 24
 ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would be singular)
@@ -28,6 +29,20 @@ NEAR_RTOL = 1e-3     # peaks within this (relative) of the norm are all located 
 SUBGRID_POINTS = 17  # samples per interval above that level
 EXACT_MODAL_CONDITION = 1e6  # below it, modal-form values (error ~ cond x rounding) need no linear solves
 SHOULDER_POINTS = 3  # fixed-frequency pieces per interval where sigma rises without a local maximum
+# log-spaced templates (0..1) of the grid and the subgrid: scaled per call instead of rebuilt
+_GRID_STEPS = np.linspace(0.0, 1.0, GRID_POINTS)
+_SUBGRID_STEPS = np.linspace(0.0, 1.0, SUBGRID_POINTS)
+
+
+def _log_space(start: float, stop: float, steps: np.ndarray) -> np.ndarray:
+    """``start * (stop / start) ** steps`` (np.geomspace without its checks)."""
+    return start * np.exp(np.log(stop / start) * steps)
+
+
+def _local_maxima(sig: np.ndarray) -> np.ndarray:
+    """Indices i with sig[i] >= both neighbours (a missing neighbour counts as -inf)."""
+    padded = np.concatenate([[-np.inf], sig, [-np.inf]])
+    return np.flatnonzero((sig >= padded[:-2]) & (sig >= padded[2:]))
 
 
 # singular values within this (relative) of sigma_max count as a multiple top singular value
@@ -87,6 +102,8 @@ class _Response:
             poles, V, Vinv, cond = modal
             self.modal = (poles, C @ V, Vinv @ B)
             self.exact = cond < EXACT_MODAL_CONDITION
+            if self.D.shape == (1, 1):
+                self._residues = self.modal[1][0] * self.modal[2][:, 0]   # SISO residues c_i b_i
 
     def sigma(self, omegas) -> np.ndarray:
         omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
@@ -94,6 +111,8 @@ class _Response:
             return _sigma(_responses(self.A, self.B, self.C, self.D, omegas))
         poles, CV, VB = self.modal
         inv = 1.0 / (1j * omegas[:, None] - poles[None, :])          # (N, n)
+        if self._residues is not None:  # SISO: sum_i w_i / (j omega - p_i) + D
+            return np.abs(inv @ self._residues + self.D[0, 0])
         G = np.einsum("in,kn,nj->kij", CV, inv, VB, optimize=False) + self.D
         return _sigma(G)
 
@@ -108,8 +127,7 @@ class _Response:
             return None
         poles, CV, VB = self.modal
         r = 1.0 / (1j * omega - poles)
-        w = self._residues if self._residues is not None else CV[0] * VB[:, 0]
-        self._residues = w
+        w = self._residues
         r2 = r * r
         G = complex(w @ r) + self.D[0, 0]
         G1 = -1j * complex(w @ r2)
@@ -236,7 +254,12 @@ def _hamiltonian_crossings(A, B, C, D, gamma: float) -> np.ndarray:
     H[:n, n:] = -gamma * (B @ RinvBt)
     H[n:, :n] = gamma * (C.T @ SinvC)
     H[n:, n:] = -A.T + (C.T @ D) @ RinvBt
-    lam = np.linalg.eigvals(H)
+    if not np.isfinite(H).all():
+        raise np.linalg.LinAlgError("Array must not contain infs or NaNs")   # as numpy's eigvals
+    wr, wi, _, _, info = _geev(H, compute_vl=0, compute_vr=0)   # numpy's eigvals, without its wrapper
+    if info != 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    lam = wr + 1j * wi
     # generous on purpose: two crossings of a narrow peak nearly coalesce and rounding moves them off the
     # axis by ~1e-6 |lam| (seen on COMPleib HE3); a spurious crossing only costs one more evaluation
     scale = max(1.0, float(np.abs(lam).max()) * 1e-9)
@@ -282,11 +305,11 @@ def _near_peaks(A, B, C, D, resp: _Response, level: float, d_gain: float, known:
             continue
         start = lo if lo > 0 else (hi if np.isfinite(hi) else top_frequency) * 1e-4
         stop = hi if np.isfinite(hi) else max(10 * start, top_frequency)
-        sub = np.exp(np.linspace(np.log(start), np.log(stop), SUBGRID_POINTS))
+        sub = _log_space(start, stop, _SUBGRID_STEPS)
         sig = resp.sigma(sub)
         if sig.max() <= level:
             continue
-        maxima = [i for i in range(1, sub.size - 1) if sig[i] >= sig[i - 1] and sig[i] >= sig[i + 1]]
+        maxima = [int(i) for i in _local_maxima(sig) if 0 < i < sig.size - 1]
         for i in maxima:
             if sig[i] > level:
                 w, v = _maximize(resp, sub[i - 1], sub[i], sub[i + 1], sig[i])
@@ -321,13 +344,16 @@ class ChannelPeaks:
     """
 
     def __init__(self, A, B, C, D, poles: np.ndarray, warm=(), *, modal=None, rtol: float = 1e-7,
-                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf):
+                 active: float = 0.1, max_iter: int = 30, stop_above: float = np.inf, certify: bool = True):
         """``stop_above``: once a lower bound of the norm exceeds it, stop (``exceeded`` is set and
-        ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large."""
+        ``value`` is that lower bound): a line-search trial is rejected as soon as one goal is too large.
+        With ``certify`` False, ``value`` is the located lower bound until ``certify()`` is called (a line search
+        first bounds every goal from below, and certifies only a trial that none of them rejects)."""
         self.A, self.B, self.C, self.D, self.active = A, B, C, D, active
         self.d_gain = (abs(float(D[0, 0])) if D.shape == (1, 1) else float(np.linalg.norm(D, 2))) if D.size else 0.0
         self._model = None
         self.exceeded = False
+        self._pending = None
         if A.shape[0] == 0:
             self.candidates, self.value, self.top_frequency, self.resp = [(np.inf, self.d_gain)], self.d_gain, 1.0, None
             return
@@ -335,9 +361,10 @@ class ChannelPeaks:
         mags = mags[mags > 0]
         lo, hi = (mags.min(), mags.max()) if mags.size else (1.0, 1.0)
         self.top_frequency = 10 * hi
-        log_grid = np.exp(np.linspace(np.log(lo / 10), np.log(hi * 10), GRID_POINTS))
-        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(list(warm), dtype=float)])
-        grid = np.unique(grid[np.isfinite(grid) & (grid >= 0)])
+        log_grid = _log_space(lo / 10, hi * 10, _GRID_STEPS)
+        grid = np.concatenate([[0.0], log_grid, mags, np.abs(poles.imag), np.asarray(warm, dtype=float)])
+        grid = np.sort(grid[np.isfinite(grid) & (grid >= 0)])
+        grid = grid[np.concatenate(([True], grid[1:] != grid[:-1]))]   # np.unique without its overhead
         self.resp = resp = _Response(A, B, C, D, modal)
         sig = resp.sigma(grid)
         top = sig.max()
@@ -346,10 +373,8 @@ class ChannelPeaks:
             return
         # local maxima of the grid response (ends included), refined
         peaks: list[tuple[float, float]] = []
-        for i in range(grid.size):
-            left = sig[i - 1] if i > 0 else -np.inf
-            right = sig[i + 1] if i + 1 < grid.size else -np.inf
-            if sig[i] >= left and sig[i] >= right and sig[i] >= (1 - active) * top:
+        for i in _local_maxima(sig):
+            if sig[i] >= (1 - active) * top:
                 if 0 < i < grid.size - 1:
                     peaks.append(_maximize(resp, grid[i - 1], grid[i], grid[i + 1], sig[i]))
                 else:
@@ -366,6 +391,18 @@ class ChannelPeaks:
         if gamma > stop_above:  # a true lower bound (exact values) already too large: no certification needed
             self.candidates, self.value, self.exceeded = peaks, gamma, True
             return
+        self.candidates, self.value = peaks, gamma
+        self._pending = (grid, rtol, max_iter)
+        if certify:
+            self.certify()
+
+    def certify(self) -> float:
+        """Raise ``value`` to the norm, certified to ``rtol`` by the level-set test (once; returns it)."""
+        if self._pending is None:
+            return self.value
+        (grid, rtol, max_iter), self._pending = self._pending, None
+        A, B, C, D = self.A, self.B, self.C, self.D
+        peaks, gamma = self.candidates, self.value
         # level-set certification (Bruinsma & Steinbuch 1990); a channel that is identically zero (e.g.
         # K S of a zero controller) has no level set to test
         for _ in range(max_iter if gamma > ZERO_GAIN else 0):
@@ -383,19 +420,22 @@ class ChannelPeaks:
             peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
             gamma = max(gamma, peaks[-1][1])
         self.candidates, self.value = peaks, gamma
+        return gamma
 
     @property
     def warm(self) -> list[float]:
         """Finite frequencies of the peaks found, for the next iterate's grid."""
         return [w for w, _ in self.candidates if np.isfinite(w)]
 
-    def model_peaks(self) -> list[Peak]:
-        """The global peak first, then every other peak within ``active`` of it (see ``_near_peaks``)."""
+    def model_peaks(self, near: bool = True) -> list[Peak]:
+        """The global peak first, then every other peak within ``active`` of it (see ``_near_peaks``; with
+        ``near`` False, only the peaks already located: for a goal far below the maximum of the goals, whose
+        pieces do not shape the step, the second level set is not worth its eigenvalue problem)."""
         if self._model is not None:
             return self._model
         A, B, C, D, gamma, active = self.A, self.B, self.C, self.D, self.value, self.active
         peaks = list(self.candidates)
-        if self.resp is not None:
+        if self.resp is not None and near:
             peaks += _near_peaks(A, B, C, D, self.resp, gamma * (1 - NEAR_RTOL), self.d_gain, peaks,
                                  self.top_frequency)
         peaks.sort(key=lambda p: -p[1])

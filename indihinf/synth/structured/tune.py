@@ -97,11 +97,32 @@ def _init_worker(problem: TuningProblem, options: OptimizerOptions) -> None:
 
 
 def _run_start(x0: np.ndarray) -> LocalResult:
-    return _guarded(_WORKER["problem"], x0, _WORKER["options"])
+    return _one_start(_WORKER["problem"], x0, _WORKER["options"])
+
+
+def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+    """One start, continued from its end point with a fresh quasi-Newton metric for ``options.continue_iter``
+    more iterations if its iteration budget ran out (it was still descending: on ill-conditioned problems such
+    as COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, as HIFOO gives each of its
+    starts; a metric rebuilt at the end point descends faster than the old one). The continuation is kept if
+    it ends no worse. Every start is treated alike, whatever the others do, so the answer does not depend on
+    the number of workers."""
+    first = _guarded(problem, x0, options)
+    if first.status != "max_iter" or not first.stable or options.continue_iter < 1:
+        return first
+    more = _guarded(problem, first.x, replace(options, max_iter=options.continue_iter))
+    if _rank(more, 0) > _rank(first, 0):
+        return replace(first, iterations=first.iterations + more.iterations,
+                       evaluations=first.evaluations + more.evaluations, time_s=first.time_s + more.time_s,
+                       status=f"max_iter (continued {more.iterations} without a lower point)")
+    return replace(more, iterations=first.iterations + more.iterations,
+                   evaluations=first.evaluations + more.evaluations, stabilize_iterations=first.stabilize_iterations,
+                   time_s=first.time_s + more.time_s, status=f"{more.status} (continued after {first.iterations})",
+                   history=first.history + more.history)
 
 
 def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
-    """One start; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
+    """One local run; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
     try:
         return minimize(problem, x0, options)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
@@ -183,11 +204,11 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
                                  initargs=(problem, options)) as pool:
             results = list(pool.map(_run_start, points))
     else:
-        results = [_guarded(problem, x, options) for x in points]
-    summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
-                                   r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
+        results = [_one_start(problem, x, options) for x in points]
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
     best = results[best_index]
+    summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
+                                   r.evaluations, r.status, r.time_s) for i, (k, r) in enumerate(zip(kinds, results)))
     if not best.stable:
         closest = min(results, key=lambda r: r.abscissa)
         raise DesignError(
