@@ -201,17 +201,16 @@ def identity_cases():
         yield f"{stem} 40 seeds", base.repeated(40, seed=3).with_options(rec_every=0)
 
 
-def identity(rev: str = MAIN_KERNEL) -> list[dict]:
-    """Fly every case of ``identity_cases`` with the kernel of ``rev`` and the current one: whether metrics
-    and records are identical bit for bit (NaN where both are), and the largest relative difference."""
+def identity(rev: str = MAIN_KERNEL, now_kernel: str = "current") -> list[dict]:
+    """Fly every case of ``identity_cases`` with the kernel of ``rev`` and ``now_kernel`` (see
+    ``_kernel_module``): whether metrics and records are identical bit for bit (NaN where both are), and the
+    largest relative difference."""
     import numpy as np
 
-    from indihinf.sim.scenario import fly
-
-    old = kernel_at(rev)
+    old, now = _kernel_module(rev), _kernel_module(now_kernel)
     rows = []
     for name, batch in identity_cases():
-        a, b = fly_with(old, batch), fly(batch)
+        a, b = fly_with(old, batch), fly_with(now, batch)
         same = all(np.array_equal(x, y, equal_nan=True) for x, y in ((a.met, b.met), (a.rec, b.rec)))
         scale = max(1e-300, float(np.nanmax(np.abs(a.rec)))) if a.rec.size else 1.0
         rel = float(np.nanmax(np.abs(a.rec - b.rec)) / scale) if a.rec.size else 0.0
@@ -221,27 +220,92 @@ def identity(rev: str = MAIN_KERNEL) -> list[dict]:
     return rows
 
 
-def against_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3) -> dict:
-    """The kernel of git revision ``rev`` (one with the named-tuple ``simulate_batch``) against the current one,
-    interleaved in this process on the same batch: the ratio is what the changes since bought, whatever else
-    loads the cores."""
+def _kernel_module(which: str):
+    """The kernel ``which`` names: "current", a git revision, or a path to a kernel.py (imported under a name
+    of its own)."""
+    if which == "current":
+        from indihinf.sim import kernel
+
+        return kernel
+    path = Path(which)
+    if path.suffix != ".py":
+        return kernel_at(which)
+    import hashlib
+    import importlib.util
+
+    # a name of its own per file, the same in every process (numba's cache finds the module by name)
+    name = f"kernel_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def _compile_child(which: str) -> None:
+    """Subprocess body (an empty NUMBA_CACHE_DIR of its own): the CPU and wall seconds of the first flight of
+    kernel ``which`` (its compile; the flight itself, 1 s of one vehicle, takes milliseconds), as JSON."""
+    import numba
+
+    assert os.environ.get("NUMBA_CACHE_DIR"), "the compile is measured in a cache of its own"
+    assert not any(Path(os.environ["NUMBA_CACHE_DIR"]).iterdir()), "the cache must start empty"
+    batch = _batch(1.0)
+    kernel = _kernel_module(which)
+    c0, t0 = time.process_time(), time.perf_counter()
+    fly_with(kernel, batch)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - t0
+    print(json.dumps({"kernel": which, "cpu_s": cpu, "wall_s": wall, "numba": numba.__version__}))
+
+
+def compile_side_by_side(kernels: list[str]) -> dict:
+    """The first compile of each kernel of ``kernels`` (see ``_kernel_module``), all at once in subprocesses
+    with empty caches of their own, so that whatever else loads the cores loads them alike: CPU seconds of
+    each (the compile is single-threaded, so CPU seconds are what it costs; wall seconds depend on the share
+    of the cores it got)."""
+    import tempfile
+
+    result = {"loadavg": _loadavg()}
+    with tempfile.TemporaryDirectory(prefix="indihinf-compile-") as tmp:
+        children = []
+        for i, which in enumerate(kernels):
+            cache = Path(tmp) / f"cache{i}"
+            cache.mkdir()
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+            cmd = [sys.executable, "-m", "benchmarks.sim", "--compile-child", which]
+            children.append(subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, text=True))
+        runs = []
+        for child in children:
+            out, _ = child.communicate()
+            if child.returncode != 0:
+                raise RuntimeError(f"compile child failed: {child.args}")
+            runs.append(json.loads(out.strip().splitlines()[-1]))
+    result["runs"] = runs
+    result["loadavg_end"] = _loadavg()
+    base = runs[0]["cpu_s"]
+    for run in runs:
+        run["cpu_ratio_to_first"] = run["cpu_s"] / base
+    return result
+
+
+def against_kernel(rev: str, n_vehicles: int = 200, repeats: int = 3, now_kernel: str = "current") -> dict:
+    """The kernel of git revision ``rev`` (one with the named-tuple ``simulate_batch``) against ``now_kernel``
+    (see ``_kernel_module``; default the current one), interleaved in this process on the same batch: the ratio
+    is what the changes since bought, whatever else loads the cores."""
     import numba
     import numpy as np
 
-    from indihinf.sim.scenario import fly
-
-    old = kernel_at(rev)
+    old, new = _kernel_module(rev), _kernel_module(now_kernel)
     batch = _batch(BATCH_S).with_options(rec_every=0).repeated(n_vehicles)
 
     def before():
         return fly_with(old, batch).met
 
     def now():
-        return fly(batch).met
+        return fly_with(new, batch).met
 
     same = bool(np.array_equal(before(), now()))
-    result = {"revision": rev, "vehicles": n_vehicles, "flight_s": BATCH_S, "metrics_identical": same,
-              "loadavg": _loadavg()}
+    result = {"revision": rev, "kernel": now_kernel, "vehicles": n_vehicles, "flight_s": BATCH_S,
+              "metrics_identical": same, "loadavg": _loadavg()}
     steps = n_vehicles * batch.n_steps
     for threads in (1, 2):
         wall, cpu = {"before": [], "now": []}, {"before": [], "now": []}
@@ -293,10 +357,19 @@ def main() -> None:
     parser.add_argument("--baseline-repeats", type=int, default=3)
     parser.add_argument("--baseline-child", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--noise-only", action="store_true", help="only the noise-table tail statistics")
-    parser.add_argument("--against", default=MAIN_KERNEL, help="git revision whose kernel the batch speed is "
-                                                               "compared with, interleaved in one process")
+    parser.add_argument("--against", default=MAIN_KERNEL, help="git revision (or path to a kernel.py) whose "
+                                                               "kernel the batch speed is compared with, "
+                                                               "interleaved in one process")
     parser.add_argument("--against-only", action="store_true", help="only the comparison with --against")
+    parser.add_argument("--kernel", default="current", help="the kernel --against-only and --identity compare "
+                                                            "with --against: 'current', a git revision or a "
+                                                            "path to a kernel.py")
     parser.add_argument("--against-vehicles", type=int, default=200)
+    parser.add_argument("--compile", nargs="*", metavar="KERNEL",
+                        help="only: the first compile (CPU s) of each kernel, all at once with empty caches of "
+                             "their own; KERNEL is 'current', a git revision or a path to a kernel.py (default: "
+                             "--against and current)")
+    parser.add_argument("--compile-child", help=argparse.SUPPRESS)
     parser.add_argument("--identity", action="store_true", help="only: every scenario flown with the kernel of "
                                                                  "--against and the current one, compared exactly")
     args = parser.parse_args()
@@ -306,14 +379,21 @@ def main() -> None:
     if args.baseline_child:
         _baseline_child(args.baseline_s, args.baseline_repeats)
         return
+    if args.compile_child:
+        _compile_child(args.compile_child)
+        return
+    if args.compile is not None:
+        print(json.dumps(compile_side_by_side(args.compile or [args.against, "current"]), indent=1))
+        return
     if args.identity:
-        rows = identity(args.against)
+        rows = identity(args.against, args.kernel)
         for row in rows:
             print(json.dumps(row))
         print(f"{sum(r['identical'] for r in rows)} of {len(rows)} cases bit-identical")
         return
     if args.against_only:
-        print(json.dumps(against_kernel(args.against, args.against_vehicles, args.batch_repeats), indent=1))
+        print(json.dumps(against_kernel(args.against, args.against_vehicles, args.batch_repeats, args.kernel),
+                         indent=1))
         return
 
     import numba
