@@ -27,6 +27,10 @@ from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
+from numba.core import ir_utils
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.typed_passes import NopythonRewrites
 from scipy.special import ndtri
 
 # ---- per-vehicle parameters: columns of ``par`` ---------------------------------------------------------
@@ -134,11 +138,13 @@ NOISE_TABLE, NOISE_EXACT = 0, 1
 NORMAL_TABLE = ndtri((np.arange(65536) + 0.5) / 65536)
 
 
-# The loop below takes no array views and calls no function it does not inline: a view (``s[6:10]``,
+# The step loop takes no array views and calls no function it does not inline: a view (``s[6:10]``,
 # ``f_gyro[a]``, ``ref[k]``) or an array passed to a function that is not inlined costs a reference-count
 # update each time, and in this loop those updates took most of the time (measured). So the helpers take
-# scalars and whole arrays with indices, return tuples of scalars, and are all ``inline="always"``; the
-# vehicle's state lives in a few small arrays allocated once per flight and in scalars.
+# scalars and whole arrays with indices, return tuples of scalars, and are all ``inline="always"`` (a helper
+# of scalars only could be a call without reference counts, but the derivative as a call leaves the RK4 loop
+# scalar, 0.8x to 0.9x the speed, measured); the vehicle's state lives in a few small arrays allocated once per
+# group and in scalars. Only ``_fly_group``, called once per group, is a function of its own (see there).
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _bits(state):
@@ -389,10 +395,8 @@ def _stage(s, a, k):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, windy, sch):
-    """One RK4 step of length h of lane l of the group array ``G``, in place. Force and torque disturbances are
-    taken at the middle of the step (they are steps: exact unless an edge falls inside it); the wind, if
-    ``windy``, at every stage."""
+def _lane(G, l):
+    """Lane l of the group array: its state (17), commanded rotor speeds (4) and body constants (13), as tuples."""
     L = LANES
     s = (G[G_S + l], G[G_S + L + l], G[G_S + 2 * L + l], G[G_S + 3 * L + l], G[G_S + 4 * L + l],
          G[G_S + 5 * L + l], G[G_S + 6 * L + l], G[G_S + 7 * L + l], G[G_S + 8 * L + l], G[G_S + 9 * L + l],
@@ -402,22 +406,14 @@ def _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, windy, sch):
     body = (G[G_B + l], G[G_B + L + l], G[G_B + 2 * L + l], G[G_B + 3 * L + l], G[G_B + 4 * L + l],
             G[G_B + 5 * L + l], G[G_B + 6 * L + l], G[G_B + 7 * L + l], G[G_B + 8 * L + l], G[G_B + 9 * L + l],
             G[G_B + 10 * L + l], G[G_B + 11 * L + l], G[G_B + 12 * L + l])
-    wi0 = wi1 = wi2 = 0.0
-    if windy:
-        wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
-    k1 = _derivative(s, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
-    s2 = _stage(s, h / 2, k1)
-    if windy:
-        wi0, wi1, wi2 = _wind(t + h / 2, s2[0], s2[1], s2[2], sch)
-    k2 = _derivative(s2, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
-    s3 = _stage(s, h / 2, k2)
-    if windy:
-        wi0, wi1, wi2 = _wind(t + h / 2, s3[0], s3[1], s3[2], sch)
-    k3 = _derivative(s3, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
-    s4 = _stage(s, h, k3)
-    if windy:
-        wi0, wi1, wi2 = _wind(t + h, s4[0], s4[1], s4[2], sch)
-    k4 = _derivative(s4, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+    return s, w_cmd, body
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rk4_update(G, l, s, h, k1, k2, k3, k4):
+    """Lane l's state after the RK4 step of length h from ``s`` with stage derivatives k1..k4, the quaternion
+    normalized, stored in G."""
+    L = LANES
     c = h / 6
     G[G_S + l] = s[0] + c * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
     G[G_S + L + l] = s[1] + c * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
@@ -444,17 +440,52 @@ def _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, windy, sch):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _rk4_lane(G, l, h, fd0, fd1, fd2, td0, td1, td2):
+    """One RK4 step of length h of lane l of the group array ``G`` in still air, in place: the four stages
+    written out (tuples in registers, no call left), so that the loop over the lanes vectorizes."""
+    s, w_cmd, body = _lane(G, l)
+    k1 = _derivative(s, w_cmd, fd0, fd1, fd2, td0, td1, td2, 0.0, 0.0, 0.0, body)
+    k2 = _derivative(_stage(s, h / 2, k1), w_cmd, fd0, fd1, fd2, td0, td1, td2, 0.0, 0.0, 0.0, body)
+    k3 = _derivative(_stage(s, h / 2, k2), w_cmd, fd0, fd1, fd2, td0, td1, td2, 0.0, 0.0, 0.0, body)
+    k4 = _derivative(_stage(s, h, k3), w_cmd, fd0, fd1, fd2, td0, td1, td2, 0.0, 0.0, 0.0, body)
+    _rk4_update(G, l, s, h, k1, k2, k3, k4)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rk4_lane_windy(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, sch):
+    """The same step with the wind at every stage's time and position: the wind (a loop over its components,
+    a cosine) keeps this loop scalar anyway, so its stages are a loop (one derivative to compile, not four)."""
+    s, w_cmd, body = _lane(G, l)
+    x = k1 = k2 = k3 = k4 = s
+    for stage in range(4):
+        ts = t if stage == 0 else (t + h if stage == 3 else t + h / 2)
+        wi0, wi1, wi2 = _wind(ts, x[0], x[1], x[2], sch)
+        k = _derivative(x, w_cmd, fd0, fd1, fd2, td0, td1, td2, wi0, wi1, wi2, body)
+        if stage == 0:
+            k1 = k
+        elif stage == 1:
+            k2 = k
+        elif stage == 2:
+            k3 = k
+        else:
+            k4 = k
+        if stage < 3:
+            x = _stage(s, h if stage == 2 else h / 2, k)
+    _rk4_update(G, l, s, h, k1, k2, k3, k4)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _rk4_group(G, n_lanes, t, h, sch):
-    """One RK4 step of every lane of the group. Without wind the lane loop holds no call and is vectorized; the
-    wind (a loop over its components, a cosine) keeps it scalar, so it has a loop of its own."""
+    """One RK4 step of every lane of the group. Force and torque disturbances are taken at the middle of the
+    step (they are steps: exact unless an edge falls inside it)."""
     fd0, fd1, fd2 = _disturbance(t + h / 2, D_FORCE, sch)
     td0, td1, td2 = _disturbance(t + h / 2, D_TORQUE, sch)
     if sch.w_t0.size > 0:
         for l in range(n_lanes):
-            _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, True, sch)
+            _rk4_lane_windy(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, sch)
     else:
         for l in range(n_lanes):
-            _rk4_lane(G, l, t, h, fd0, fd1, fd2, td0, td1, td2, False, sch)
+            _rk4_lane(G, l, h, fd0, fd1, fd2, td0, td1, td2)
 
 
 # ---- discrete controller pieces ------------------------------------------------------------------------
@@ -505,8 +536,46 @@ def _delayed_commands(k, lag, u_cmd, hist, n_hist, l, u_applied):
 
 
 # ---- a group of vehicles' flights ---------------------------------------------------------------------------
+# A group's flight is a function of its own, called once per group by the parallel loop of ``simulate_batch``,
+# not inlined into it: numba's parallel-loop passes over a body this size took most of the first compile
+# (measured in fresh caches side by side with the kernel of one vehicle per parallel iteration: inlined, 3.2x
+# its CPU; not inlined, 0.7x; with the windy RK4 a loop of stages as well, 0.4x). One thing those passes did
+# for the inlined body kept its step fast, so this function's pipeline does it too: copy propagation, which
+# removes the copies of array variables that inlining makes (``par`` as ``_filter_step``'s argument, ...) and
+# with them their reference-count updates in the step loop (without it the step took about a fifth longer,
+# measured). The array arguments are also declared ``noalias`` to LLVM, as numba declares them for the body of
+# a parallel loop: they are distinct arrays, the batch's inputs and outputs (alone this bought a few percent,
+# within the noise of the measurement).
 
-@njit(cache=True, error_model="numpy", inline="always")
+@register_pass(mutates_CFG=True, analysis_only=False)
+class _CopyPropagation(FunctionPass):
+    """Copy propagation and dead-code removal on the typed IR (numba's ``ir_utils.simplify``, what its
+    parallel-loop pass runs on a parallel function)."""
+
+    _name = "indihinf_copy_propagation"
+
+    def __init__(self):
+        FunctionPass.__init__(self)
+
+    def run_pass(self, state):
+        ir_utils.simplify(state.func_ir, state.typemap, state.calltypes, state.metadata)
+        return True
+
+
+class _GroupPipeline(CompilerBase):
+    """numba's nopython pipeline with ``_CopyPropagation`` after the typed rewrites (where the parallel-loop
+    passes would run), and the array arguments declared ``noalias`` (as numba declares them for the body of a
+    parallel loop whose arrays do not alias)."""
+
+    def define_pipelines(self):
+        self.state.flags.noalias = True
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(_CopyPropagation, NopythonRewrites)
+        pm.finalize()
+        return [pm]
+
+
+@njit(cache=True, error_model="numpy", pipeline_class=_GroupPipeline)
 def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
     """The flights of vehicles v0 .. v0 + n_lanes - 1 (n_lanes <= LANES), in lock step: per step, each lane
     senses, filters, guides, stabilizes and measures as it would alone, then the truth of all lanes is

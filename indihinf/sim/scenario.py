@@ -432,7 +432,7 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
 
 
 def kernel_needs_compiling() -> bool:
-    """True when the next flight compiles the kernel (minutes): not yet compiled in this process, and no
+    """True when the next flight compiles the kernel (about a minute): not yet compiled in this process, and no
     fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
     if K.simulate_batch.signatures:
         return False
@@ -467,7 +467,7 @@ def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str],
     built = build_batch(cfg, path)
     batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
     if on_compile is not None and kernel_needs_compiling():
-        on_compile("compiling the simulator kernel (first run only, several minutes; numba caches it)")
+        on_compile("compiling the simulator kernel (first run only, about a minute; numba caches it)")
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
