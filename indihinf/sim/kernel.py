@@ -536,16 +536,16 @@ def _delayed_commands(k, lag, u_cmd, hist, n_hist, l, u_applied):
 
 
 # ---- a group of vehicles' flights ---------------------------------------------------------------------------
-# A group's flight is a function of its own, called once per group by the parallel loop of ``simulate_batch``,
-# not inlined into it: numba's parallel-loop passes over a body this size took most of the first compile
-# (measured in fresh caches side by side with the kernel of one vehicle per parallel iteration: inlined, 3.2x
-# its CPU; not inlined, 0.7x; with the windy RK4 a loop of stages as well, 0.4x). One thing those passes did
-# for the inlined body kept its step fast, so this function's pipeline does it too: copy propagation, which
-# removes the copies of array variables that inlining makes (``par`` as ``_filter_step``'s argument, ...) and
+# A group's flight is a function of its own, called once per group by the parallel loop of ``simulate_batch``, not
+# inlined into it: numba's parallel-loop passes over a body this size took most of the first compile (measured in
+# fresh caches side by side with the kernel of one vehicle per parallel iteration: inlined, 3.2x its CPU; not
+# inlined, 0.7x; with the windy RK4 a loop of stages as well, 0.4x to 0.6x in two measurements). One thing those
+# passes did for the inlined body kept its step fast, so this function's pipeline does it too: copy propagation,
+# which removes the copies of array variables that inlining makes (``par`` as ``_filter_step``'s argument, ...) and
 # with them their reference-count updates in the step loop (without it the step took about a fifth longer,
-# measured). The array arguments are also declared ``noalias`` to LLVM, as numba declares them for the body of
-# a parallel loop: they are distinct arrays, the batch's inputs and outputs (alone this bought a few percent,
-# within the noise of the measurement).
+# measured). The array arguments are also declared ``noalias`` to LLVM, as numba declares them for the body of a
+# parallel loop: they are distinct arrays, the batch's inputs and outputs (alone this bought a few percent, within
+# the noise of the measurement).
 
 @register_pass(mutates_CFG=True, analysis_only=False)
 class _CopyPropagation(FunctionPass):
@@ -919,7 +919,8 @@ def simulate_batch(fleet, schedules, options, normals, out):
     normals : ndarray
         NORMAL_TABLE (quantiles of the standard normal).
     out : Outputs
-        ``met`` (V x N_MET) zeroed, ``rec`` (V x rows x N_CH).
+        ``met`` (V x N_MET) zeroed, ``rec`` (V x rows x N_CH): arrays of their own, sharing no memory with the
+        inputs (the group's flight is compiled with its array arguments declared not to alias).
     """
     n = fleet.par.shape[0]
     for group in prange((n + LANES - 1) // LANES):
