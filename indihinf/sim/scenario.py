@@ -350,8 +350,9 @@ def fly(batch: Batch, kernel=K) -> K.Outputs:
     out = K.Outputs(met=np.zeros((len(batch.names), K.N_MET)),
                     rec=np.full((len(batch.names), n_rec, K.N_CH), np.nan))
     # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
-    # batch per thread leaves the faster thread idle at the end
-    with numba.parallel_chunksize(CHUNK_VEHICLES):
+    # batch per thread leaves the faster thread idle at the end (a kernel flying groups of vehicles in lock
+    # step says how many of its parallel iterations make a chunk)
+    with numba.parallel_chunksize(getattr(kernel, "PARALLEL_CHUNK", CHUNK_VEHICLES)):
         kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
     return out
 
@@ -431,7 +432,7 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
 
 
 def kernel_needs_compiling() -> bool:
-    """True when the next flight compiles the kernel (two to three minutes): not yet compiled in this process, and no
+    """True when the next flight compiles the kernel (about a minute): not yet compiled in this process, and no
     fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
     if K.simulate_batch.signatures:
         return False
@@ -466,7 +467,7 @@ def run_scenario(cfg: ScenarioConfig, path: Path, *, on_compile: Callable[[str],
     built = build_batch(cfg, path)
     batch, vehicle, controller_model = built.batch, built.vehicle, built.controller_model
     if on_compile is not None and kernel_needs_compiling():
-        on_compile("compiling the simulator kernel (first run only, two to three minutes; numba caches it)")
+        on_compile("compiling the simulator kernel (first run only, about a minute; numba caches it)")
     met, rec = fly(batch)
     for v in range(len(batch.names)):
         msg = divergence_message(batch, met, v)
