@@ -446,12 +446,18 @@ def main() -> None:
           f"{'1 thread v-steps/s':>19s} {'threads speed-up':>17s}")
     for n in BATCH_SIZES:
         batch = base.repeated(n)
+        # one untimed flight first at each size and thread count: the first flight of a new batch, or the first
+        # after numba's thread count changed, runs up to 1.4x slower (fresh output pages, threads waking); a sweep
+        # flies many batches in a row, so the steady state is the figure (the cold first runs are kept beside it)
+        cold = _times(lambda: fly(batch), 1)[0]
         runs, cpu = _times(lambda: fly(batch), args.batch_repeats)
+        cold_1 = _with_threads(1, lambda: _times(lambda: fly(batch), 1)[0])
         runs_1, _ = _with_threads(1, lambda: _times(lambda: fly(batch), args.batch_repeats))
         t, t_1 = statistics.median(runs), statistics.median(runs_1)
         rate = n * base.n_steps / t
         # cpu / wall: the cores the batch actually kept busy (below the thread count on a loaded machine)
-        entry = {"wall_s_median": t, "wall_s_runs": runs, "cpu_s_runs": cpu,
+        entry = {"wall_s_median": t, "wall_s_runs": runs, "cpu_s_runs": cpu, "cold_first_run_s": cold[0],
+                 "cold_first_run_one_thread_s": cold_1[0],
                  "cores_busy": statistics.median(c / w for c, w in zip(cpu, runs)),
                  "vehicle_steps_per_s": rate, "vehicle_real_time_factor": rate * base.dt,
                  "one_thread": {"wall_s_median": t_1, "wall_s_runs": runs_1,
