@@ -146,7 +146,6 @@ MAIN_KERNEL = "440dbfb"   # main's kernel before the lock-step groups: one vehic
 def kernel_at(rev: str):
     """The kernel module of git revision ``rev``, imported from a copy in a folder of its own (kept across runs,
     so numba's cache of it is too)."""
-    import importlib.util
     import tempfile
 
     source = subprocess.run(["git", "show", f"{rev}:indihinf/sim/kernel.py"], cwd=ROOT, check=True,
@@ -157,6 +156,13 @@ def kernel_at(rev: str):
     path = folder / f"{name}.py"
     if not path.is_file() or path.read_text() != source:
         path.write_text(source)
+    return _import_kernel_file(name, path)
+
+
+def _import_kernel_file(name: str, path: Path):
+    """The module at ``path``, imported as ``name``."""
+    import importlib.util
+
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module    # numba's cache rebuilds the compiled functions' environment by module name
@@ -231,15 +237,9 @@ def _kernel_module(which: str):
     if path.suffix != ".py":
         return kernel_at(which)
     import hashlib
-    import importlib.util
 
     # a name of its own per file, the same in every process (numba's cache finds the module by name)
-    name = f"kernel_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]}"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return _import_kernel_file(f"kernel_{hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:12]}", path)
 
 
 def _compile_child(which: str) -> None:
