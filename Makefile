@@ -14,12 +14,12 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# every test (the README's command; CI runs it)
+# every test (the README's command; CI runs it), on both cores: the tests are independent, and the designs that
+# start worker processes of their own still pass when both cores are busy (they are deterministic, none is timed)
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n 2
 
-# the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow, on both
-# cores (the full suite stays in one process: its designs already use both cores, and share session fixtures)
+# the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow, on both cores
 test-fast: $(STAMP)
 	$(PY) -m pytest -m "not slow" -n 2
 
