@@ -110,12 +110,14 @@ def _goal(plant) -> list[Goal]:
 
 
 def time_to_reference(plant, reference_gamma: float, reference_time_s: float | None, starts: int) -> dict:
-    """The starts run one after another on one core (as HIFOO runs), and from their traces: when the run first
-    held a controller within 1 % of ``reference_gamma`` (``SOF_WORST_RATIO``) and at or below it, and the best
+    """The starts run one after another on one core (as HIFOO runs; no screening), and from their traces: when the
+    run first held a controller within 1 % of ``reference_gamma`` (``SOF_WORST_RATIO``) and at or below it, and the best
     value it held at ``reference_time_s``. The time before the first start and after the last (problem set-up,
     verification) is counted as set-up, before the first start: the figures are upper bounds of the time to each
     value."""
-    r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, workers=1)
+    # unscreened, so that each start runs whole before the next (the traces then give times on one clock)
+    r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, workers=1,
+             options=OptimizerOptions(screen_iter=0))
     setup_s = max(r.time_s - sum(s.time_s for s in r.starts), 0.0)
     offsets = np.concatenate([[setup_s], setup_s + np.cumsum([s.time_s for s in r.starts])])
 
@@ -159,6 +161,7 @@ def main() -> None:
         "wall_s_one_core_median": statistics.median(t for t, _ in serial),
         "gamma": best.gamma, "goals": {k: g.value for k, g in best.goals.items()},
         "blocks": best.blocks, "iterations": best.iterations,
+        "abandoned_starts": [s.index for s in best.starts if s.status.startswith("abandoned")],
         "certificate": best.certificate.to_dict(),
         "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (docs/conventions.md)",
     }
@@ -184,7 +187,8 @@ def main() -> None:
         t0 = time.perf_counter()
         try:
             r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=args.starts, seed=0)
-            entry.update(gamma=r.gamma, stabilizing=True)
+            entry.update(gamma=r.gamma, stabilizing=True,
+                         abandoned_starts=sum(s.status.startswith("abandoned") for s in r.starts))
         except Exception as exc:  # a benchmark reports failures, it does not stop on them
             entry.update(gamma=None, stabilizing=False, error=str(exc))
         entry["time_s"] = time.perf_counter() - t0

@@ -284,6 +284,8 @@ def test_structure_naming_an_unknown_signal_is_a_design_error(write_config, tmp_
     ("K_mu: {type: first_order,", "K_mu: {type: second_order,", "type"),
     ("start: {b1: 10.7, b0: 107.0, a0: 10.0}", "start: {b1: 10.7, kp: 1.0}", "'kp' is not a parameter"),
     ("      starts: 10          # the PD", "      starts: 0          # the PD", "starts"),
+    ("      starts: 10          # the PD", "      screen_factor: 1\n      starts: 10          # the PD",
+     "screen_factor"),
 ])
 def test_bad_structured_config_names_the_field(write_config, tmp_path, old, new, expected):
     path = write_config("bad.yaml", old, new)
@@ -333,6 +335,68 @@ def test_each_start_keeps_a_timed_trace_across_its_continuation():
         assert "history" not in start.to_dict()
     best = result.starts[result.best_start]
     assert best.time_to_reach(INDEX["AC4"]["hifoo_static_gamma"] * 1.01) is not None
+
+
+def _attitude_reduced():
+    from indihinf.synth.structured import from_config
+
+    path = CONFIGS / "attitude.yaml"
+    cfg = load_design_config(path)
+    plant = loop_model(cfg, path).design
+    spec = cfg.controllers.structured["reduced"]
+    built = from_config(spec, plant, cfg.residualize_above_rad_s)
+    return plant, built.structure, built.goals, spec
+
+
+def test_a_paused_run_resumes_as_if_it_never_paused():
+    """The screening pauses every start and resumes the survivors, possibly in another process: the resumed run
+    must take exactly the steps of a run that never paused (bit for bit: points, values, counts, status)."""
+    import pickle
+
+    from indihinf.synth.structured.optimizer import minimize
+
+    plant, structure, goals, spec = _attitude_reduced()
+    problem = TuningProblem(structure.augment(plant), structure, goals)
+    x0 = start_points(structure, problem, 6, seed=spec.seed)[0][5]     # the best start of the shipped design
+    options = OptimizerOptions(max_iter=60, continue_iter=0)
+    straight = minimize(problem, x0, options)
+    paused = minimize(problem, x0, options, pause_after=7)
+    assert paused.status == "paused" and paused.iterations == 7
+    assert paused.merit == straight.history[len(paused.history) - 1]
+    state = pickle.loads(pickle.dumps(paused.paused))
+    resumed = minimize(problem, None, options, resume=state)
+    assert np.array_equal(resumed.x, straight.x)
+    assert resumed.history == straight.history
+    assert (resumed.iterations, resumed.evaluations, resumed.status) == \
+        (straight.iterations, straight.evaluations, straight.status)
+    assert resumed.soft == straight.soft and resumed.time_s >= paused.time_s
+
+
+@pytest.mark.slow
+def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer():
+    """The shipped attitude ``reduced`` design with and without screening (10 starts, seed 0). Unscreened, five
+    of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near 4400 rad/s); after 10
+    iterations they stand more than 100 times above the lowest start and are abandoned. The answer is the same
+    bit for bit; every start kept is unchanged; on one core or two."""
+    plant, structure, goals, spec = _attitude_reduced()
+    options = OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0)
+    screened = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1, options=options)
+    full = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1,
+                options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=0))
+    abandoned = [s.index for s in screened.starts if s.status.startswith("abandoned after 10 iterations")]
+    assert abandoned == [1, 2, 6, 8, 9]
+    assert all(full.starts[i].soft > 150 * full.gamma for i in abandoned)
+    assert all(screened.starts[i].soft > 100 * min(s.history[10] for s in screened.starts) for i in abandoned)
+    for kept, unscreened in zip(screened.starts, full.starts):
+        if kept.index not in abandoned:
+            assert (kept.soft, kept.iterations, kept.evaluations) == \
+                (unscreened.soft, unscreened.iterations, unscreened.evaluations)
+    assert np.array_equal(screened.theta, full.theta) and screened.gamma == full.gamma
+    assert screened.best_start == full.best_start == 5
+    assert screened.gamma == pytest.approx(0.9461039, rel=1e-7)     # the README's figure of this design
+    two = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=2, options=options)
+    assert np.array_equal(two.theta, screened.theta) and [s.status for s in two.starts] == \
+        [s.status for s in screened.starts]
 
 
 @pytest.mark.slow

@@ -252,6 +252,10 @@ class StructuredConfig(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
     min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
     max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
+    screen_iterations: Annotated[int, Field(ge=0, le=100000)] = Field(
+        10, description="every start first runs this many iterations; 0 runs every start to its end")
+    screen_factor: Annotated[float, Field(gt=1, allow_inf_nan=False)] = Field(
+        100.0, description="after screen_iterations, starts more than this times the lowest start's value stop")
     disk_margin: DiskMarginGoalConfig | None = None
     models: Literal["nominal", "vertices"] | Annotated[int, Field(ge=1, le=200)] = "nominal"
     nominal_only: list[Literal["We_S", "Wd_S_di", "KS", "S_n", "disk_margin"]] = Field(default_factory=list)

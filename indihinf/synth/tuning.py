@@ -44,7 +44,8 @@ def tune_structured(config: DesignConfig, name: str, plant: GeneralizedPlant,
     try:
         return tune(spec.plant or plant, spec.structure, spec.goals, starts=cfg.starts, seed=cfg.seed,
                     min_decay=cfg.min_decay_rad_s,
-                    options=OptimizerOptions(max_iter=cfg.max_iterations, continue_iter=0),  # the whole budget
+                    options=OptimizerOptions(max_iter=cfg.max_iterations, continue_iter=0,  # the whole budget
+                                             screen_iter=cfg.screen_iterations, screen_factor=cfg.screen_factor),
                     models=spec.models)
     except DesignError as exc:
         raise DesignError(f"{where}: {exc}") from None

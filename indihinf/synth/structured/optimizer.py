@@ -55,6 +55,10 @@ class OptimizerOptions:
     # a start that ran out of iterations continues for this many more (tune.py); 0 where the caller's max_iter is
     # each start's whole budget (a config's max_iterations, the CLI's --max-iterations)
     continue_iter: int = 1000
+    # screening of the starts (tune.py): every start first runs this many iterations, and those whose value is
+    # then more than screen_factor times the lowest any start holds are abandoned; 0 runs every start to its end
+    screen_iter: int = 10
+    screen_factor: float = 100.0
 
 
 @dataclass(frozen=True)
@@ -94,6 +98,32 @@ class LocalResult:
     # seconds from the start of the run to each entry of ``history``: when the run first held a point at least
     # as good as a given value (benchmarks compare time to a reference gamma, not only time to stationarity)
     history_time_s: tuple[float, ...] = ()
+    paused: PausedRun | None = None   # set when the run stopped at ``pause_after`` (status "paused")
+
+    @property
+    def merit(self) -> float:
+        """The value the run descends (soft maximum plus the penalty of a hard violation) where it stands."""
+        return self.history[-1] if self.history else np.inf
+
+
+@dataclass(frozen=True, kw_only=True)
+class PausedRun:
+    """Everything the descent loop of ``minimize`` holds between two iterations: given back as ``resume``, the
+    run goes on exactly as if it had never stopped (in this process or another: the evaluation is materialized)."""
+
+    next_iteration: int
+    evaluation: Evaluation
+    metric: np.ndarray
+    first: bool
+    failures: int
+    gs_steps: int
+    radius: float
+    decrease: float
+    evaluations: int
+    stabilize_iterations: int
+    history: tuple[float, ...]
+    history_time_s: tuple[float, ...]
+    elapsed_s: float
 
 
 def simplex_qp(Q: np.ndarray, c: np.ndarray, max_iter: int = 200) -> np.ndarray:
@@ -348,17 +378,23 @@ def _gradient_sampling_step(problem, ev, f, hp, mu, warm, radius, it, options):
     return None, n_used, radius
 
 
-def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions = OptimizerOptions()) -> LocalResult:
+def minimize(problem: TuningProblem, x0: np.ndarray | None, options: OptimizerOptions = OptimizerOptions(), *,
+             pause_after: int | None = None, resume: PausedRun | None = None) -> LocalResult:
     """One local run from ``x0``: stabilize if needed, then descend on the progress function.
 
     Parameters
     ----------
     problem : TuningProblem
         The goals and the structure.
-    x0 : numpy.ndarray
-        The start, in the optimizer's coordinates.
+    x0 : numpy.ndarray or None
+        The start, in the optimizer's coordinates (None with ``resume``).
     options : OptimizerOptions
         The method's settings.
+    pause_after : int, optional
+        Stop after this many iterations of the descent, if the run has not ended by then, and return a result
+        with status "paused" whose ``paused`` holds the run's state.
+    resume : PausedRun, optional
+        A paused run's state: go on from it (the iterates are those of a run that never paused).
 
     Returns
     -------
@@ -366,33 +402,54 @@ def minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions =
         The end point, the evaluation there, the work done and why the run stopped.
     """
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # wild trial points are rejected
-        return _minimize(problem, x0, options)
+        return _minimize(problem, x0, options, pause_after, resume)
 
 
-def _minimize(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
-    start = time.perf_counter()
-    x = np.array(x0, dtype=float)
-    ev = problem.evaluate(x)
-    evals, stab_iters = 1, 0
-    if not ev.stable:
-        x, ok, alpha, stab_iters, n = stabilize(problem, x, options)
-        evals += n
-        if not ok:
-            return _unstabilized(x, alpha, stab_iters, evals, start)
-        ev = problem.evaluate(x)
-        evals += 1
-        if not ev.stable:  # the decay test of evaluate and the eigenvalue phase disagree at the boundary
-            return _unstabilized(x, ev.abscissa, stab_iters, evals, start)
+def _minimize(problem: TuningProblem, x0: np.ndarray | None, options: OptimizerOptions, pause_after: int | None,
+              resume: PausedRun | None) -> LocalResult:
     mu = options.penalty
+    if resume is None:
+        start = time.perf_counter()
+        x = np.array(x0, dtype=float)
+        ev = problem.evaluate(x)
+        evals, stab_iters = 1, 0
+        if not ev.stable:
+            x, ok, alpha, stab_iters, n = stabilize(problem, x, options)
+            evals += n
+            if not ok:
+                return _unstabilized(x, alpha, stab_iters, evals, start)
+            ev = problem.evaluate(x)
+            evals += 1
+            if not ev.stable:  # the decay test of evaluate and the eigenvalue phase disagree at the boundary
+                return _unstabilized(x, ev.abscissa, stab_iters, evals, start)
+        H = _initial_metric(x, ev.piece_grads)
+        first, failures, gs_steps = True, 0, 0
+        radius = options.gs_radius * max(1.0, float(np.linalg.norm(x)))
+        history = [ev.soft_max + mu * max(ev.hard_max, 0)]
+        history_time = [time.perf_counter() - start]
+        decrease, first_iteration = np.inf, 1
+    else:
+        start = time.perf_counter() - resume.elapsed_s
+        ev = resume.evaluation
+        x, H, first, failures, gs_steps = ev.x, resume.metric, resume.first, resume.failures, resume.gs_steps
+        radius, decrease, evals, stab_iters = resume.radius, resume.decrease, resume.evaluations, \
+            resume.stabilize_iterations
+        history, history_time = list(resume.history), list(resume.history_time_s)
+        first_iteration = resume.next_iteration
     offsets, used, f, hp = _progress_pieces(ev, mu, options.active)
-    H = _initial_metric(x, ev.piece_grads)
-    first, failures, gs_steps = True, 0, 0
-    radius = options.gs_radius * max(1.0, float(np.linalg.norm(x)))
-    history = [ev.soft_max + mu * max(ev.hard_max, 0)]
-    history_time = [time.perf_counter() - start]
-    status, decrease, it = "max_iter", np.inf, 0
+    status, it = "max_iter", first_iteration - 1
     warm = ev.goal_peaks
-    for it in range(1, options.max_iter + 1):
+    for it in range(first_iteration, options.max_iter + 1):
+        if pause_after is not None and it > pause_after:
+            ev.materialize()
+            state = PausedRun(next_iteration=it, evaluation=ev, metric=H, first=first, failures=failures,
+                              gs_steps=gs_steps, radius=radius, decrease=decrease, evaluations=evals,
+                              stabilize_iterations=stab_iters, history=tuple(history),
+                              history_time_s=tuple(history_time), elapsed_s=time.perf_counter() - start)
+            return LocalResult(x=x, evaluation=ev, stable=True, abscissa=ev.abscissa, soft=ev.soft_max,
+                               hard=ev.hard_max, iterations=it - 1, stabilize_iterations=stab_iters,
+                               evaluations=evals, status="paused", certificate=None, time_s=state.elapsed_s,
+                               history=state.history, history_time_s=state.history_time_s, paused=state)
         d, lam_used, decrease = _step(offsets[used], ev.piece_grads[used], H)
         lam = np.zeros(used.size)
         lam[used] = lam_used

@@ -1,7 +1,8 @@
 """Multi-start structured H-infinity tuning (what ``systune`` / ``hinfstruct`` do), verified independently.
 
 ``tune`` runs the local method of optimizer.py from the user's start and from seeded random starts, on
-the available cores, keeps the best point (ties broken by start index, so the answer does not depend on
+the available cores, abandons after a few iterations the starts that stand far above the others (screening,
+``_run_starts``), keeps the best point (ties broken by start index, so the answer does not depend on
 scheduling), rebuilds the controller from its blocks and recomputes every goal with the project's
 independent closed-loop and norm routines (lti.norms). The recomputed values are the ones reported.
 """
@@ -108,25 +109,49 @@ def _init_worker(problem: TuningProblem, options: OptimizerOptions) -> None:
     _WORKER["problem"], _WORKER["options"] = problem, options
 
 
-def _run_first(x0: np.ndarray) -> LocalResult:
-    return _guarded(_WORKER["problem"], x0, _WORKER["options"])
+# A start's work comes in tasks: its first run (paused after the screening iterations), its resumption if it
+# survives the screening, and its continuation if its iteration budget ran out while it was still descending.
+def _first_run(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+    return _guarded(problem, x0, options, pause_after=options.screen_iter if _screens(options) else None)
 
 
-def _run_continuation(x: np.ndarray) -> LocalResult:
-    return _guarded(_WORKER["problem"], x, _continuation_options(_WORKER["options"]))
+def _resumed_run(problem: TuningProblem, paused: LocalResult, options: OptimizerOptions) -> LocalResult:
+    return _guarded(problem, paused.x, options, resume=paused.paused)
 
 
-def _one_start(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
-    """One start, continued from its end point with a fresh quasi-Newton metric for ``options.continue_iter``
-    more iterations if its iteration budget ran out (it was still descending: on ill-conditioned problems such
-    as COMPleib AC12 and HE3 the method descends slowly for a thousand iterations, as HIFOO gives each of its
-    starts; a metric rebuilt at the end point descends faster than the old one). The continuation is kept if
-    it ends no worse. Every start is treated alike, whatever the others do, so the answer does not depend on
-    the number of workers. (On several workers the two runs are separate tasks: ``_run_parallel``.)"""
-    first = _guarded(problem, x0, options)
-    if not _needs_continuation(first, options):
-        return first
-    return _continued(first, _guarded(problem, first.x, _continuation_options(options)))
+def _continuation_run(problem: TuningProblem, first: LocalResult, options: OptimizerOptions) -> LocalResult:
+    return _guarded(problem, first.x, _continuation_options(options))
+
+
+_TASKS = {"first": _first_run, "resume": _resumed_run, "continuation": _continuation_run}
+
+
+def _in_worker(kind: str, arg) -> LocalResult:
+    return _TASKS[kind](_WORKER["problem"], arg, _WORKER["options"])
+
+
+class _InProcess:
+    """The pool's interface on one core: each task runs when submitted."""
+
+    def __init__(self, problem: TuningProblem, options: OptimizerOptions):
+        self.problem, self.options = problem, options
+
+    def submit(self, kind: str, arg) -> Future:
+        future: Future = Future()
+        future.set_result(_TASKS[kind](self.problem, arg, self.options))
+        return future
+
+
+class _Pool:
+    def __init__(self, executor: ProcessPoolExecutor):
+        self.executor = executor
+
+    def submit(self, kind: str, arg) -> Future:
+        return self.executor.submit(_in_worker, kind, arg)
+
+
+def _screens(options: OptimizerOptions) -> bool:
+    return options.screen_iter >= 1 and np.isfinite(options.screen_factor)
 
 
 def _needs_continuation(first: LocalResult, options: OptimizerOptions) -> bool:
@@ -138,7 +163,10 @@ def _continuation_options(options: OptimizerOptions) -> OptimizerOptions:
 
 
 def _continued(first: LocalResult, more: LocalResult) -> LocalResult:
-    """A start's result from its first run and its continuation (kept if it ends no worse)."""
+    """A start's result from its first run and its continuation (kept if it ends no worse). The continuation
+    starts with a fresh quasi-Newton metric: on ill-conditioned problems such as COMPleib AC12 and HE3 the method
+    descends slowly for a thousand iterations, as HIFOO gives each of its starts, and a metric rebuilt at the
+    end point descends faster than the old one."""
     if _rank(more, 0) > _rank(first, 0):
         return replace(first, iterations=first.iterations + more.iterations,
                        evaluations=first.evaluations + more.evaluations, time_s=first.time_s + more.time_s,
@@ -150,68 +178,93 @@ def _continued(first: LocalResult, more: LocalResult) -> LocalResult:
                    history_time_s=first.history_time_s + tuple(first.time_s + t for t in more.history_time_s))
 
 
-def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions) -> LocalResult:
+def _abandoned(paused: LocalResult, lowest: float) -> LocalResult:
+    ratio = paused.merit / lowest if lowest > 0 else np.inf
+    return replace(paused, paused=None, status=f"abandoned after {paused.iterations} iterations ({ratio:.3g} times "
+                                               f"the lowest value a start held then, {lowest:.4g})")
+
+
+def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions, **run) -> LocalResult:
     """One local run; a numerical failure (a singular matrix at a wild point) ends that start, not the run."""
     try:
-        return minimize(problem, x0, options)
+        return minimize(problem, x0, options, **run)
     except (np.linalg.LinAlgError, ValueError, FloatingPointError) as exc:
         return LocalResult(x=np.asarray(x0), evaluation=None, stable=False, abscissa=np.inf, soft=np.inf, hard=np.inf,
                            iterations=0, stabilize_iterations=0, evaluations=0,
                            status=f"error: {type(exc).__name__}: {exc}", certificate=None, time_s=0.0)
 
 
-def _run_parallel(problem: TuningProblem, points: list[np.ndarray], options: OptimizerOptions,
-                  n_workers: int) -> list[LocalResult]:
-    """Every start on ``n_workers`` processes, each start's result as ``_one_start`` gives it (the same runs on
-    the same points; only their scheduling differs). For the balance of the workers, a continuation (up to
-    ``continue_iter`` iterations, the longest kind of task) is a task of its own queued before the first runs
-    still waiting, and the first runs are queued by ``_dispatch_order``. Only a worker's worth of tasks is queued
-    ahead, so that a continuation does not wait behind every start."""
-    # fork where the platform has it (no re-import of the package per worker)
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
+def _run_starts(problem: TuningProblem, points: list[np.ndarray], options: OptimizerOptions,
+                n_workers: int) -> list[LocalResult]:
+    """Every start, on ``n_workers`` processes (in this one for 1), with the same result per start whatever the
+    number of workers; only the scheduling differs.
+
+    Screening: each start's first run stops after ``options.screen_iter`` iterations (unless it ended before).
+    When every first run is back, a paused start whose value (``LocalResult.merit``) is more than
+    ``options.screen_factor`` times the lowest any start then holds is abandoned; the others resume where they
+    stopped, the lowest first (on the attitude ``reduced`` design the starts that begin lowest run longest, with
+    many peaks equalized; those a hundred times higher after 10 iterations sit in a poor local minimum, about
+    200 times gamma, and took 36 % of the time). A start that runs out of iterations while descending is
+    continued (``_continued``). Resumptions and continuations, the longest tasks, are queued before the first
+    runs still waiting, and only a worker's worth of tasks is queued ahead."""
     results: list[LocalResult | None] = [None] * len(points)
-    waiting = _dispatch_order(problem, points)
-    continuations: list[tuple[int, LocalResult]] = []
-    with ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
-                             initargs=(problem, options)) as pool:
-        running: dict[Future, tuple[int, LocalResult | None]] = {}
-        while waiting or continuations or running:
-            while len(running) <= n_workers and (continuations or waiting):
-                if continuations:
-                    index, first = continuations.pop(0)
-                    running[pool.submit(_run_continuation, first.x)] = (index, first)
+    paused: dict[int, LocalResult] = {}
+    waiting = list(range(len(points)))          # first runs not yet queued
+    urgent: list[tuple[str, int, object]] = []  # resumptions and continuations, queued first
+    firsts_out = len(points)
+    methods = multiprocessing.get_all_start_methods()
+    # fork where the platform has it (no re-import of the package per worker; the problem is inherited)
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
+    executor = ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
+                                   initargs=(problem, options)) if n_workers > 1 else None
+    pool = _Pool(executor) if executor else _InProcess(problem, options)
+    try:
+        running: dict[Future, tuple[str, int, LocalResult | None]] = {}
+        while waiting or urgent or running:
+            while len(running) <= n_workers and (urgent or waiting):
+                if urgent:
+                    kind, index, arg = urgent.pop(0)
+                    running[pool.submit(kind, arg)] = (kind, index, arg)
                 else:
                     index = waiting.pop(0)
-                    running[pool.submit(_run_first, points[index])] = (index, None)
+                    running[pool.submit("first", points[index])] = ("first", index, None)
             done, _ = wait(running, return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: running[f][0]):
-                index, first = running.pop(future)
+            for future in sorted(done, key=lambda f: running[f][1]):
+                kind, index, arg = running.pop(future)
                 result = future.result()
-                if first is not None:
-                    results[index] = _continued(first, result)
+                if kind == "continuation":
+                    results[index] = _continued(arg, result)
+                elif result.paused is not None:
+                    paused[index] = result
                 elif _needs_continuation(result, options):
-                    continuations.append((index, result))
+                    urgent.append(("continuation", index, result))
+                    results[index] = result     # until its continuation is back (its value for the screening)
                 else:
                     results[index] = result
+                if kind == "first":
+                    firsts_out -= 1
+                    if firsts_out == 0 and paused:
+                        urgent.extend(_screened(paused, results, options))
+    finally:
+        if executor:
+            executor.shutdown()
     return results
 
 
-def _dispatch_order(problem: TuningProblem, points: list[np.ndarray]) -> list[int]:
-    """Start indices in the order their first runs are queued: unstable starts (a stabilization phase, then the
-    whole descent) first, then by ascending value of the soft goals at the start. On the attitude ``reduced``
-    design the starts that begin lowest end in the good minima, with the most iterations (many peaks
-    equalized), and those that begin thousands of times higher fall quickly into a poor local minimum: the
-    long tasks go first, and the last task a worker takes is a short one. One evaluation per start, in the
-    parent; the order affects the time only, never a result."""
-    def key(index: int):
-        try:
-            evaluation = problem.evaluate(points[index])
-        except (np.linalg.LinAlgError, ValueError, FloatingPointError):
-            return (False, 0.0, index)
-        return (evaluation.stable, evaluation.soft_max if evaluation.stable else 0.0, index)
-
-    return sorted(range(len(points)), key=key)
+def _screened(paused: dict[int, LocalResult], results: list[LocalResult | None],
+              options: OptimizerOptions) -> list[tuple[str, int, LocalResult]]:
+    """Abandon (in ``results``) the paused starts far above the lowest value any start holds; the resumptions of
+    the others, lowest first."""
+    held = [r.merit for r in (*paused.values(), *(r for r in results if r is not None)) if r.stable]
+    lowest = min(held, default=np.inf)
+    resume = []
+    for index, result in sorted(paused.items(), key=lambda item: (item[1].merit, item[0])):
+        if result.merit > options.screen_factor * lowest:
+            results[index] = _abandoned(result, lowest)
+        else:
+            resume.append(("resume", index, result))
+    paused.clear()
+    return resume
 
 
 def start_points(structure: ControllerStructure, problem: TuningProblem, starts: int, seed: int,
@@ -279,10 +332,7 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     _check_fixed_modes(problem)
     points, kinds = start_points(structure, problem, starts, seed, initial)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), len(points)))
-    if n_workers > 1:
-        results = _run_parallel(problem, points, options, n_workers)
-    else:
-        results = [_one_start(problem, x, options) for x in points]
+    results = _run_starts(problem, points, options, n_workers)
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
     best = results[best_index]
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
