@@ -1,6 +1,7 @@
 """``make bench``, structured synthesis: wall time and gamma of the configs' ``reduced`` designs, and COMPleib.
 
 * attitude ``reduced`` (10 starts on the machine's cores): median wall time of several runs, and on one core;
+  and with the opt-in screening of the starts (10 iterations, factor 100), on the machine's cores;
 * position ``reduced``: one run;
 * COMPleib static output feedback (10 starts, seed 0) against HIFOO 3.5 (index.json: gamma and time on
   this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilized and
@@ -52,7 +53,7 @@ FULL_ORDER_ITERATIONS = 1000
 GAMMA_FLOOR = 1e-6
 
 
-def _config_design(name: str, workers: int | None):
+def _config_design(name: str, workers: int | None, screen_iter: int = 0):
     path = ROOT / "configs" / name
     cfg = load_design_config(path)
     plant = loop_model(cfg, path).design
@@ -61,7 +62,7 @@ def _config_design(name: str, workers: int | None):
     structure, goals = built.structure, built.goals
     t0 = time.perf_counter()
     result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
-                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=screen_iter))
     return time.perf_counter() - t0, result
 
 
@@ -154,6 +155,8 @@ def main() -> None:
 
     runs = [_config_design("attitude.yaml", None) for _ in range(args.repeats)]
     serial = [_config_design("attitude.yaml", 1) for _ in range(max(1, args.repeats // 2))]
+    # the opt-in screening (10 iterations, factor 100): its time, and whether it kept the answer here
+    screened = [_config_design("attitude.yaml", None, screen_iter=10) for _ in range(args.repeats)]
     best = runs[0][1]
     report["attitude_reduced"] = {
         "starts": len(best.starts), "workers": best.workers,
@@ -161,7 +164,11 @@ def main() -> None:
         "wall_s_one_core_median": statistics.median(t for t, _ in serial),
         "gamma": best.gamma, "goals": {k: g.value for k, g in best.goals.items()},
         "blocks": best.blocks, "iterations": best.iterations,
-        "abandoned_starts": [s.index for s in best.starts if s.status.startswith("abandoned")],
+        "screened": {"screen_iter": 10, "wall_s_median": statistics.median(t for t, _ in screened),
+                     "gamma": screened[0][1].gamma,
+                     "same_answer": bool(np.array_equal(screened[0][1].theta, best.theta)),
+                     "abandoned_starts": [s.index for s in screened[0][1].starts
+                                          if s.status.startswith("abandoned")]},
         "certificate": best.certificate.to_dict(),
         "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (docs/conventions.md)",
     }

@@ -374,15 +374,15 @@ def test_a_paused_run_resumes_as_if_it_never_paused():
 
 @pytest.mark.slow
 def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer():
-    """The shipped attitude ``reduced`` design with and without screening (10 starts, seed 0). Unscreened, five
-    of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near 4400 rad/s); after 10
-    iterations they stand more than 100 times above the lowest start and are abandoned. The answer is the same
-    bit for bit; every start kept is unchanged; on one core or two."""
+    """The shipped attitude ``reduced`` design with screening (10 iterations, factor 100) and without (the
+    default). Unscreened, five of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near
+    4400 rad/s); after 10 iterations they stand more than 100 times above the lowest start and are abandoned.
+    The answer is the same bit for bit; every start kept is unchanged; on one core or two."""
     plant, structure, goals, spec = _attitude_reduced()
-    options = OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0)
+    options = OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=10, screen_factor=100.0)
     screened = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1, options=options)
     full = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1,
-                options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=0))
+                options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
     abandoned = [s.index for s in screened.starts if s.status.startswith("abandoned after 10 iterations")]
     assert abandoned == [1, 2, 6, 8, 9]
     assert all(full.starts[i].soft > 150 * full.gamma for i in abandoned)
@@ -397,6 +397,28 @@ def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer
     two = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=2, options=options)
     assert np.array_equal(two.theta, screened.theta) and [s.status for s in two.starts] == \
         [s.status for s in screened.starts]
+
+
+@pytest.mark.slow
+def test_a_start_far_above_after_ten_iterations_can_still_end_near_the_best():
+    """Why screening is off by default: on the shipped experimental attitude ``reduced`` design (10 starts,
+    seed 0, no screening) the given start stands more than 100 times above the lowest start after 10
+    iterations and still ends within 7 % of gamma (with the identified motor time constant of the pipeline's
+    experimental stage it is the best start, which a screening at 10 iterations and factor 100 abandons), and
+    start 6 sits near the poor local minimum of 37 (40 times gamma) for 20 iterations before ending within 7 %."""
+    from indihinf.synth.structured import from_config
+
+    path = CONFIGS / "experimental" / "attitude.yaml"
+    cfg = load_design_config(path)
+    plant = loop_model(cfg, path).design
+    spec = cfg.controllers.structured["reduced"]
+    built = from_config(spec, plant, cfg.residualize_above_rad_s)
+    result = tune(plant, built.structure, built.goals, starts=spec.starts, seed=spec.seed,
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
+    lowest_at_10 = min(s.history[min(10, len(s.history) - 1)] for s in result.starts if s.history)
+    given, sixth = result.starts[0], result.starts[6]
+    assert given.history[10] > 100 * lowest_at_10 and given.soft < 1.07 * result.gamma
+    assert all(30 < v < 45 for v in sixth.history[20:41]) and sixth.soft < 1.07 * result.gamma
 
 
 @pytest.mark.slow
