@@ -1,8 +1,9 @@
 """The compiled hot loop: a batch of quadrotors, each with its own sensors and INDI/linear controllers.
 
 One code path for one vehicle and for N: the outer loop runs over groups of up to LANES vehicles (in
-parallel), the inner loop over 500 Hz control steps, each step first over the group's vehicles (sensors and
-controllers, one vehicle at a time), then the truth of all of them at once (RK4 vectorized across vehicles).
+parallel), the inner loop over 500 Hz control steps, each step first through the controller's phases, each
+phase over the group's vehicles (the plain arithmetic vectorized across them, the libm calls, linear controllers
+and metrics one vehicle at a time), then the truth of all of them at once (RK4 vectorized across vehicles).
 Everything a vehicle needs is in its row of the arrays below or its lane of the group's, so vehicles never
 interact and the result depends neither on the number of threads nor on the grouping.
 
@@ -220,7 +221,7 @@ def _perturb(w, x, y, z, ex, ey, ez):
     o1 = x + w * hx + y * hz - z * hy
     o2 = y + w * hy - x * hz + z * hx
     o3 = z + w * hz + x * hy - y * hx
-    n = math.sqrt(o0 ** 2 + o1 ** 2 + o2 ** 2 + o3 ** 2)
+    n = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2 + o3 * o3)   # x * x: the square root vectorizes (see _rk4_update)
     return o0 / n, o1 / n, o2 / n, o3 / n
 
 
@@ -318,10 +319,11 @@ def _acceleration(v0, v1, v2, thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi
 def _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body):
     """The world acceleration alone (what the accelerometer needs): the rotors' thrust, no torques."""
     kT = body[3]
-    thrust = 0.0
-    for i in range(4):
-        w = s[13 + i]
-        thrust += kT * w * w
+    thrust = 0.0   # the four rotors written out, in their order (a loop here kept the lanes' loop scalar)
+    thrust += kT * s[13] * s[13]
+    thrust += kT * s[14] * s[14]
+    thrust += kT * s[15] * s[15]
+    thrust += kT * s[16] * s[16]
     r02, r12, r22 = _thrust_axis(s)
     return _acceleration(s[3], s[4], s[5], thrust, r02, r12, r22, fd0, fd1, fd2, wi0, wi1, wi2, body)
 
@@ -335,8 +337,31 @@ def _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body):
 # no fused multiply-add), so the result is the same bit for bit.
 LANES = 8
 PARALLEL_CHUNK = 1      # groups handed to a thread at a time (scenario.fly)
-G_S, G_W, G_B = 0, 17 * LANES, 21 * LANES
-N_G = 34 * LANES
+# The controller's phases keep their rows there too (see ``_fly_group``): the attitude estimate's quaternion
+# (G_Q, 4), the applied motor commands (G_U, 4), the motor map's constants (G_C: the lowest rotor speed, the speed
+# range, the command range), the filters' states (G_F, two rows per filter, see ``_fx``), inputs (G_FU, one per
+# filter) and coefficients (G_FC, 6: the columns P_FILT of ``par``), the sensors' readings: gyro (G_GY, 3),
+# accelerometer (G_AC, 3), position and velocity (G_PM, G_VM, 3 each), the actuators' state (G_UA, 4: the
+# model's or the rotor-speed sensor's commands), the wind at the vehicle (G_WI, 3), the sensors' constants (G_PS,
+# 12: see ``_sensor_constants``) and the step's normal draws (G_Z, 19: see ``_draws_lane``); for the stabilization
+# INDI (``_stabilization_group``) the increments (G_IN, 4), INDI's model G2 and G12inv (G_G2, G_GI, 16 each, row
+# by row), the actuator model's alpha (G_AL), the motor commands and their last increments (G_UC, G_DU, 4 each)
+# and whether a command saturated (G_SAT, 1.0 or 0.0); for the guidance's tilt limit (``_tilt_group``) its inputs
+# (G_T, 3: the thrust vector T_c of eq. 18; G_MC, the controller's mass; G_TT, tan of max_tilt; G_TD, tan of the
+# largest tilt demand so far) and results (G_TH, thrust_c; G_SA, asin's argument of eq. 20; G_AY, G_AX, atan2's;
+# G_UP, G_HZ, the vertical and horizontal thrust before the limit; G_FD, 1.0 where the tilt demand may have risen;
+# G_FL, 1.0 where the limit acted); the arguments of the attitude estimate's Euler angles (G_EA, 5: see
+# ``_estimates_group``).
+G_S, G_W, G_B, G_Q, G_U, G_C = 0, 17 * LANES, 21 * LANES, 34 * LANES, 38 * LANES, 42 * LANES
+G_F, G_FU, G_FC = 45 * LANES, 73 * LANES, 87 * LANES
+G_GY, G_AC, G_PM, G_VM, G_UA, G_WI = 93 * LANES, 96 * LANES, 99 * LANES, 102 * LANES, 105 * LANES, 109 * LANES
+G_PS, G_Z = 112 * LANES, 124 * LANES
+G_IN, G_G2, G_GI, G_AL, G_UC, G_DU, G_SAT = 143 * LANES, 147 * LANES, 163 * LANES, 179 * LANES, 180 * LANES, \
+    184 * LANES, 188 * LANES
+G_T, G_MC, G_TT, G_TD, G_TH, G_SA, G_AY, G_AX = 189 * LANES, 192 * LANES, 193 * LANES, 194 * LANES, 195 * LANES, \
+    196 * LANES, 197 * LANES, 198 * LANES
+G_UP, G_HZ, G_FD, G_FL, G_EA = 199 * LANES, 200 * LANES, 201 * LANES, 202 * LANES, 203 * LANES
+N_G = 208 * LANES
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -488,18 +513,318 @@ def _rk4_group(G, n_lanes, t, h, sch):
             _rk4_lane(G, l, h, fd0, fd1, fd2, td0, td1, td2)
 
 
+# the commanded attitude and thrust of a lane, as its phases hand them on: columns of ``cmd_l`` in ``_fly_group``
+C_PHI, C_THETA, C_THRUST, C_FBF, C_BZF = 0, 1, 2, 3, 4   # phi_c, theta_c, thrust_c, f_Bf, b_zf (3)
+N_CMD = 7
+
+
 # ---- discrete controller pieces ------------------------------------------------------------------------
-# The controller's filters H(s), eq. (15), in states (y, y_dot): one row of ``fx`` per filtered signal.
+# The controller's filters H(s), eq. (15), in states (y, y_dot): two rows of the group's array per filtered
+# signal.
 F_GYRO, F_ACC, F_ATT, F_FZ, F_ACT = 0, 3, 6, 9, 10   # gyro (3), world acceleration (3), Euler angles (3),
 N_FILT = 14                                          # body-z specific force, actuators (4)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _filter_step(par, v, fx, l, i, u):
-    """One ZOH step of H(s) of row i of lane l: the filtered value and its derivative stay in fx[l, i]."""
-    y, yd = fx[l, i, 0], fx[l, i, 1]
-    fx[l, i, 0] = par[v, P_FILT] * y + par[v, P_FILT + 1] * yd + par[v, P_FILT + 4] * u
-    fx[l, i, 1] = par[v, P_FILT + 2] * y + par[v, P_FILT + 3] * yd + par[v, P_FILT + 5] * u
+def _fx(i, j):
+    """The row of the group's array of filter i's state j (0: the filtered value, 1: its derivative)."""
+    return G_F + (2 * i + j) * LANES
+
+
+# ---- sensors of a lane: noise draws from its stream, in the order of the vehicle's own flight ------------------
+S_BIAS_GYRO, S_BIAS_ACC, S_SIG_GYRO, S_SIG_ACC, S_SIG_POS, S_SIG_VEL, S_SIG_ATT, S_SIG_RPM = 0, 3, 6, 7, 8, 9, 10, 11
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sensor_constants(G, l, p):
+    """Lane l's sensor constants from its parameters ``p`` into the rows G_PS + S_* of the group's array."""
+    for a in range(3):
+        G[G_PS + (S_BIAS_GYRO + a) * LANES + l] = p[P_BIAS_GYRO + a]
+        G[G_PS + (S_BIAS_ACC + a) * LANES + l] = p[P_BIAS_ACC + a]
+    G[G_PS + S_SIG_GYRO * LANES + l], G[G_PS + S_SIG_ACC * LANES + l] = p[P_SIG_GYRO], p[P_SIG_ACC]
+    G[G_PS + S_SIG_POS * LANES + l], G[G_PS + S_SIG_VEL * LANES + l] = p[P_SIG_POS], p[P_SIG_VEL]
+    G[G_PS + S_SIG_ATT * LANES + l], G[G_PS + S_SIG_RPM * LANES + l] = p[P_SIG_ATT], p[P_SIG_RPM]
+
+
+# the lane's normal draws of a step, rows G_Z + Z_* of the group's array, in the order of its stream: gyro and
+# accelerometer per axis (6), position and velocity per axis (6, every pos_every steps), the attitude estimate's
+# error (3), the rotor speeds (4, with rotor-speed feedback)
+Z_IMU, Z_POS, Z_ATT, Z_RPM = 0, 6, 12, 15
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _draws_lane(G, l, rng_l, spare_l, normals, noise, pos_now, rpm_feedback):
+    """Lane l's normal draws of the step (rows G_Z), from its stream."""
+    L = LANES
+    rng, spare = rng_l[l], spare_l[l]
+    for j in range(Z_IMU, Z_POS):
+        rng, spare, G[G_Z + j * L + l] = _draw(noise, rng, spare, normals)
+    if pos_now:
+        for j in range(Z_POS, Z_ATT):
+            rng, spare, G[G_Z + j * L + l] = _draw(noise, rng, spare, normals)
+    for j in range(Z_ATT, Z_RPM):
+        rng, spare, G[G_Z + j * L + l] = _draw(noise, rng, spare, normals)
+    if rpm_feedback == 1:
+        for j in range(Z_RPM, Z_RPM + 4):
+            rng, spare, G[G_Z + j * L + l] = _draw(noise, rng, spare, normals)
+    rng_l[l], spare_l[l] = rng, spare
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _gyro_acc_axis(G, l, a, s, Rt, aw0, aw1, aw2, g):
+    """Axis a of lane l's gyro and accelerometer (bias, noise)."""
+    L = LANES
+    z_gyro, z_acc = G[G_Z + (Z_IMU + 2 * a) * L + l], G[G_Z + (Z_IMU + 2 * a + 1) * L + l]
+    G[G_GY + a * L + l] = s[10 + a] + G[G_PS + (S_BIAS_GYRO + a) * L + l] + G[G_PS + S_SIG_GYRO * L + l] * z_gyro
+    sf = (aw0 * Rt[a] + aw1 * Rt[3 + a] + (aw2 - g) * Rt[6 + a])  # R^T (a - g e_z)
+    G[G_AC + a * L + l] = sf + G[G_PS + (S_BIAS_ACC + a) * L + l] + G[G_PS + S_SIG_ACC * L + l] * z_acc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _sense_imu(G, l, fd0, fd1, fd2, wi0, wi1, wi2):
+    """Lane l's gyro and accelerometer in the wind (wi0, wi1, wi2) at the vehicle."""
+    L = LANES
+    s, _, body = _lane(G, l)
+    G[G_WI + l], G[G_WI + L + l], G[G_WI + 2 * L + l] = wi0, wi1, wi2
+    aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body)
+    Rt = _rotation(s[6], s[7], s[8], s[9])
+    g = body[8]
+    _gyro_acc_axis(G, l, 0, s, Rt, aw0, aw1, aw2, g)
+    _gyro_acc_axis(G, l, 1, s, Rt, aw0, aw1, aw2, g)
+    _gyro_acc_axis(G, l, 2, s, Rt, aw0, aw1, aw2, g)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _position_axis(G, l, a):
+    """Axis a of lane l's position and velocity measurement."""
+    L = LANES
+    G[G_PM + a * L + l] = G[G_S + a * L + l] + G[G_PS + S_SIG_POS * L + l] * G[G_Z + (Z_POS + 2 * a) * L + l]
+    G[G_VM + a * L + l] = (G[G_S + (3 + a) * L + l]
+                           + G[G_PS + S_SIG_VEL * L + l] * G[G_Z + (Z_POS + 2 * a + 1) * L + l])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _rpm_motor(G, l, i):
+    """Motor i's rotor-speed measurement of lane l as a command (G_UA)."""
+    L = LANES
+    w_meas = G[G_S + (13 + i) * L + l] + G[G_PS + S_SIG_RPM * L + l] * G[G_Z + (Z_RPM + i) * L + l]
+    G[G_UA + i * L + l] = (w_meas - G[G_C + l]) / G[G_C + L + l] * G[G_C + 2 * L + l]
+
+
+# The sensors of every lane: first each lane's draws from its stream (scalar: with the table's reads the loop
+# stays scalar), then their arithmetic, one function per loop over the lanes (vectorized; in one function
+# together only some of the loops were). In wind the gyro and accelerometer are the caller's: the wind is a loop
+# of its own per lane.
+
+@njit(cache=True, error_model="numpy")
+def _draws_group(G, n_lanes, rng_l, spare_l, normals, noise, pos_now, rpm_feedback):
+    """Every lane's normal draws of the step (rows G_Z)."""
+    for l in range(n_lanes):
+        _draws_lane(G, l, rng_l, spare_l, normals, noise, pos_now, rpm_feedback)
+
+
+@njit(cache=True, error_model="numpy")
+def _imu_group(G, n_lanes, fd0, fd1, fd2):
+    """Every lane's gyro and accelerometer in still air."""
+    for l in range(n_lanes):
+        _sense_imu(G, l, fd0, fd1, fd2, 0.0, 0.0, 0.0)
+
+
+@njit(cache=True, error_model="numpy")
+def _position_group(G, n_lanes):
+    """Every lane's position and velocity measurements."""
+    for l in range(n_lanes):
+        _position_axis(G, l, 0)
+        _position_axis(G, l, 1)
+        _position_axis(G, l, 2)
+
+
+@njit(cache=True, error_model="numpy")
+def _rpm_group(G, n_lanes):
+    """Every lane's rotor-speed sensor."""
+    for l in range(n_lanes):
+        _rpm_motor(G, l, 0)
+        _rpm_motor(G, l, 1)
+        _rpm_motor(G, l, 2)
+        _rpm_motor(G, l, 3)
+
+
+# The phases of the group's step that are plain arithmetic, over every lane (``_fly_group``): functions of their
+# own, called once per step, because inlined into the group's flight their loops stayed scalar (measured in the
+# object code), and alone they vectorize as the RK4 does. A stopped lane goes through them too (its values are no
+# longer read).
+
+@njit(cache=True, error_model="numpy")
+def _estimates_group(G, n_lanes):
+    """The attitude estimate of every lane: the truth's quaternion rotated by small random angles (an ideal AHRS
+    with noise); from it the inputs of the filters but the Euler angles', and the arguments of the Euler angles'
+    atan2, asin, atan2 (``_euler``; rows G_EA: roll's y and x, pitch's, yaw's y and x), which the caller takes."""
+    L = LANES
+    for l in range(n_lanes):
+        sig = G[G_PS + S_SIG_ATT * L + l]
+        z0, z1, z2 = G[G_Z + Z_ATT * L + l], G[G_Z + (Z_ATT + 1) * L + l], G[G_Z + (Z_ATT + 2) * L + l]
+        w, x, y, z = _perturb(G[G_S + 6 * L + l], G[G_S + 7 * L + l], G[G_S + 8 * L + l], G[G_S + 9 * L + l],
+                              sig * z0, sig * z1, sig * z2)
+        G[G_Q + l], G[G_Q + L + l], G[G_Q + 2 * L + l], G[G_Q + 3 * L + l] = w, x, y, z
+        G[G_EA + l], G[G_EA + L + l] = 2 * (w * x + y * z), 1 - 2 * (x * x + y * y)
+        G[G_EA + 2 * L + l] = max(-1.0, min(1.0, 2 * (w * y - z * x)))
+        G[G_EA + 3 * L + l], G[G_EA + 4 * L + l] = 2 * (w * z + x * y), 1 - 2 * (y * y + z * z)
+        Re = _rotation(w, x, y, z)
+        a0, a1, a2 = G[G_AC + l], G[G_AC + L + l], G[G_AC + 2 * L + l]
+        G[G_FU + F_ACC * L + l] = Re[0] * a0 + Re[1] * a1 + Re[2] * a2 + 0.0   # the world acceleration
+        G[G_FU + (F_ACC + 1) * L + l] = Re[3] * a0 + Re[4] * a1 + Re[5] * a2 + 0.0
+        G[G_FU + (F_ACC + 2) * L + l] = Re[6] * a0 + Re[7] * a1 + Re[8] * a2 + G[G_B + 8 * L + l]
+        G[G_FU + F_GYRO * L + l] = G[G_GY + l]
+        G[G_FU + (F_GYRO + 1) * L + l] = G[G_GY + L + l]
+        G[G_FU + (F_GYRO + 2) * L + l] = G[G_GY + 2 * L + l]
+        G[G_FU + F_FZ * L + l] = a2
+        G[G_FU + F_ACT * L + l] = G[G_UA + l]
+        G[G_FU + (F_ACT + 1) * L + l] = G[G_UA + L + l]
+        G[G_FU + (F_ACT + 2) * L + l] = G[G_UA + 2 * L + l]
+        G[G_FU + (F_ACT + 3) * L + l] = G[G_UA + 3 * L + l]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _filter_lane(G, l, i, c):
+    """One ZOH step of H(s) of filter i of lane l (coefficients ``c``, the columns P_FILT of ``par``)."""
+    y, yd, u = G[_fx(i, 0) + l], G[_fx(i, 1) + l], G[G_FU + i * LANES + l]
+    G[_fx(i, 0) + l] = c[0] * y + c[1] * yd + c[4] * u
+    G[_fx(i, 1) + l] = c[2] * y + c[3] * yd + c[5] * u
+
+
+@njit(cache=True, error_model="numpy")
+def _filters_group(G, n_lanes):
+    """One ZOH step of H(s) of every filter of every lane, its input in row G_FU + i (the filters written out:
+    with a loop over them inside the loop over the lanes, the lanes' loop stays scalar)."""
+    L = LANES
+    for l in range(n_lanes):
+        c = (G[G_FC + l], G[G_FC + L + l], G[G_FC + 2 * L + l], G[G_FC + 3 * L + l], G[G_FC + 4 * L + l],
+             G[G_FC + 5 * L + l])
+        _filter_lane(G, l, 0, c)
+        _filter_lane(G, l, 1, c)
+        _filter_lane(G, l, 2, c)
+        _filter_lane(G, l, 3, c)
+        _filter_lane(G, l, 4, c)
+        _filter_lane(G, l, 5, c)
+        _filter_lane(G, l, 6, c)
+        _filter_lane(G, l, 7, c)
+        _filter_lane(G, l, 8, c)
+        _filter_lane(G, l, 9, c)
+        _filter_lane(G, l, 10, c)
+        _filter_lane(G, l, 11, c)
+        _filter_lane(G, l, 12, c)
+        _filter_lane(G, l, 13, c)
+
+
+@njit(cache=True, error_model="numpy")
+def _rotor_commands_group(G, n_lanes):
+    """The commanded rotor speeds of every lane: its applied commands (row G_U) mapped linearly."""
+    L = LANES
+    for l in range(n_lanes):
+        w0, dw, umax = G[G_C + l], G[G_C + L + l], G[G_C + 2 * L + l]
+        G[G_W + l] = w0 + dw * G[G_U + l] / umax
+        G[G_W + L + l] = w0 + dw * G[G_U + L + l] / umax
+        G[G_W + 2 * L + l] = w0 + dw * G[G_U + 2 * L + l] / umax
+        G[G_W + 3 * L + l] = w0 + dw * G[G_U + 3 * L + l] / umax
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _g2_row(G, l, row):
+    """Row ``row`` of lane l's increment plus G2 times its last command increments (eq. 14's G2 term)."""
+    L = LANES
+    acc2 = 0.0
+    acc2 += G[G_G2 + 4 * row * L + l] * G[G_DU + l]
+    acc2 += G[G_G2 + (4 * row + 1) * L + l] * G[G_DU + L + l]
+    acc2 += G[G_G2 + (4 * row + 2) * L + l] * G[G_DU + 2 * L + l]
+    acc2 += G[G_G2 + (4 * row + 3) * L + l] * G[G_DU + 3 * L + l]
+    G[G_IN + row * L + l] += acc2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _motor_command(G, l, i):
+    """Motor i's command of lane l before the clamp, eq. (14): the filtered actuator state plus G12inv times the
+    increments; and that filtered state."""
+    L = LANES
+    du = 0.0
+    du += G[G_GI + 4 * i * L + l] * G[G_IN + l]
+    du += G[G_GI + (4 * i + 1) * L + l] * G[G_IN + L + l]
+    du += G[G_GI + (4 * i + 2) * L + l] * G[G_IN + 2 * L + l]
+    du += G[G_GI + (4 * i + 3) * L + l] * G[G_IN + 3 * L + l]
+    u_f = G[_fx(F_ACT + i, 0) + l]
+    return u_f + du, u_f
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _actuator_model(G, l, i):
+    """Motor i's actuator model of lane l, eq. (23): a first-order step toward its command."""
+    L = LANES
+    u_a = G[G_UA + i * L + l]
+    G[G_UA + i * L + l] = u_a + G[G_AL + l] * (G[G_UC + i * L + l] - u_a)
+
+
+@njit(cache=True, error_model="numpy")
+def _stabilization_group(G, n_lanes, use_g2, rpm_feedback):
+    """The stabilization INDI of every lane after its increments (G_IN): the G2 term (``use_g2``), the motor
+    commands (G_SAT 1.0 if one saturated) and, without rotor-speed feedback, the actuator model (each loop
+    vectorized)."""
+    if use_g2 == 1:
+        for l in range(n_lanes):
+            _g2_row(G, l, 0)
+            _g2_row(G, l, 1)
+            _g2_row(G, l, 2)
+            _g2_row(G, l, 3)
+    # the clamps written out in the loop: min and max inside an inlined helper left the loop scalar
+    L = LANES
+    for l in range(n_lanes):
+        umax = G[G_C + 2 * L + l]
+        u0, f0 = _motor_command(G, l, 0)
+        u1, f1 = _motor_command(G, l, 1)
+        u2, f2 = _motor_command(G, l, 2)
+        u3, f3 = _motor_command(G, l, 3)
+        c0, c1, c2, c3 = min(umax, max(0.0, u0)), min(umax, max(0.0, u1)), min(umax, max(0.0, u2)), \
+            min(umax, max(0.0, u3))
+        G[G_UC + l], G[G_UC + L + l], G[G_UC + 2 * L + l], G[G_UC + 3 * L + l] = c0, c1, c2, c3
+        G[G_DU + l], G[G_DU + L + l], G[G_DU + 2 * L + l], G[G_DU + 3 * L + l] = c0 - f0, c1 - f1, c2 - f2, c3 - f3
+        saturated = ((u0 <= 0.0) | (u0 >= umax) | (u1 <= 0.0) | (u1 >= umax) | (u2 <= 0.0) | (u2 >= umax)
+                     | (u3 <= 0.0) | (u3 >= umax))
+        G[G_SAT + l] = 1.0 if saturated else 0.0
+    if rpm_feedback == 0:
+        for l in range(n_lanes):
+            _actuator_model(G, l, 0)
+            _actuator_model(G, l, 1)
+            _actuator_model(G, l, 2)
+            _actuator_model(G, l, 3)
+
+
+@njit(cache=True, error_model="numpy")
+def _tilt_group(G, n_lanes, h_sin, h_cos):
+    """The guidance of every lane in position mode from its thrust vector T_c (eq. 18, rows G_T) to the arguments
+    of eq. (20)'s asin and atan2 (heading trig h_sin, h_cos): thrust must point up, the tilt of -T_c from the
+    vertical is limited to max_tilt (vectorized; the min and max written in the loop, not in a helper, which
+    left it scalar)."""
+    L = LANES
+    for l in range(n_lanes):
+        T_c0, T_c1, T_c2 = G[G_T + l], G[G_T + L + l], G[G_T + 2 * L + l]
+        mc, g = G[G_MC + l], G[G_B + 8 * L + l]
+        up = max(-T_c2, 1e-3 * mc * g)
+        horiz = math.sqrt(T_c0 * T_c0 + T_c1 * T_c1)
+        # the tilt demand's maximum: atan2 (the caller's) only when horiz / up may pass tan(max so far), with a
+        # margin of 1e-9 (below a tan of 1e5 that is at least 1e-14 rad, far beyond atan2's and tan's rounding: a
+        # skipped step could not have raised the maximum)
+        tan_demand = G[G_TD + l]
+        G[G_FD + l] = 1.0 if (tan_demand > 1e5) | (horiz >= up * tan_demand * (1.0 - 1e-9)) else 0.0
+        lim = up * G[G_TT + l]
+        limited = horiz > lim
+        G[G_FL + l] = 1.0 if limited else 0.0
+        scale = lim / horiz
+        T_c0 = T_c0 * scale if limited else T_c0
+        T_c1 = T_c1 * scale if limited else T_c1
+        T_c2 = -up
+        thrust_c = math.sqrt(T_c0 * T_c0 + T_c1 * T_c1 + T_c2 * T_c2)
+        bx, by, bz = -T_c0 / thrust_c, -T_c1 / thrust_c, -T_c2 / thrust_c
+        G[G_TH + l], G[G_UP + l], G[G_HZ + l] = thrust_c, up, horiz
+        G[G_SA + l] = max(-1.0, min(1.0, h_sin * bx - h_cos * by))
+        G[G_AY + l], G[G_AX + l] = h_cos * bx + h_sin * by, bz
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -521,18 +846,19 @@ def _linear_controller(K_A, K_B, K_C, K_D, K_n, v, loop, xK, l, xn, e, rate):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _delayed_commands(k, lag, u_cmd, hist, n_hist, l, u_applied):
+def _delayed_commands(k, lag, hist, n_hist, l, G, row):
     """The commands the motors receive over [t_k, t_k+1) under the transport delay d = lag dt = (n + f) dt:
     the delayed zero-order hold switches from u_(k-n-1) to u_(k-n) at t_k + f dt, and its mean over the
     period, (1 - f) u_(k-n) + f u_(k-n-1), is held (the command's integral over each period is exact; d = 0
-    gives u_k itself). ``hist[l]`` keeps lane l's last ``n_hist`` commands, the trim before the first step."""
+    gives u_k itself), into G[row + i LANES + l] for motor i. ``hist[l]`` keeps lane l's last ``n_hist``
+    commands, the trim before the first step."""
     for i in range(4):
-        hist[l, k % n_hist, i] = u_cmd[l, i]
+        hist[l, k % n_hist, i] = G[G_UC + i * LANES + l]
     n = int(lag)
     f = lag - n
     now, before = (k - n) % n_hist, (k - n - 1) % n_hist
     for i in range(4):
-        u_applied[i] = hist[l, now, i] if f == 0.0 else (1.0 - f) * hist[l, now, i] + f * hist[l, before, i]
+        G[row + i * LANES + l] = hist[l, now, i] if f == 0.0 else (1.0 - f) * hist[l, now, i] + f * hist[l, before, i]
 
 
 # ---- a group of vehicles' flights ---------------------------------------------------------------------------
@@ -541,7 +867,7 @@ def _delayed_commands(k, lag, u_cmd, hist, n_hist, l, u_applied):
 # fresh caches side by side with the kernel of one vehicle per parallel iteration: inlined, 3.2x its CPU; not
 # inlined, 0.7x; with the windy RK4 a loop of stages as well, 0.4x to 0.6x in two measurements). One thing those
 # passes did for the inlined body kept its step fast, so this function's pipeline does it too: copy propagation,
-# which removes the copies of array variables that inlining makes (``par`` as ``_filter_step``'s argument, ...) and
+# which removes the copies of array variables that inlining makes (``K_A`` as ``_linear_controller``'s, ...) and
 # with them their reference-count updates in the step loop (without it the step took about a fifth longer,
 # measured). The array arguments are also declared ``noalias`` to LLVM, as numba declares them for the body of a
 # parallel loop: they are distinct arrays, the batch's inputs and outputs (alone this bought a few percent, within
@@ -578,8 +904,9 @@ class _GroupPipeline(CompilerBase):
 @njit(cache=True, error_model="numpy", pipeline_class=_GroupPipeline)
 def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
     """The flights of vehicles v0 .. v0 + n_lanes - 1 (n_lanes <= LANES), in lock step: per step, each lane
-    senses, filters, guides, stabilizes and measures as it would alone, then the truth of all lanes is
-    integrated to the next step with the commands held (``_rk4_group``). A vehicle starts at the hover trim:
+    senses, filters, guides, stabilizes and measures as it would alone (phase by phase, every lane through a phase
+    before the next), then the truth of all lanes is integrated to the next step with the commands held
+    (``_rk4_group``). A vehicle starts at the hover trim:
     level, at the first reference position, rotors at the speed that carries the weight, the filters at the
     trim (no start-up transient). A diverged lane stops; the group stops when all have."""
     par, ref, window = fleet.par, sch.ref, sch.window
@@ -588,13 +915,10 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
     mode, noise, axis, rec_every, rpm_feedback = opt.mode, opt.noise, opt.axis, opt.rec_every, opt.rpm_feedback
     L = LANES
     G = np.zeros(N_G)
-    s = np.zeros(17)                     # the lane's state, copied from G for its controller
+    s = np.zeros(17)                     # the lane's state, copied from G for its metrics and record
     rng_l = np.zeros(LANES, np.uint64)   # the streams and the second values of Box-Muller pairs
     spare_l = np.full(LANES, np.nan)
-    fx = np.zeros((LANES, N_FILT, 2))
-    u_act, u_cmd, du_prev = np.zeros((LANES, 4)), np.zeros((LANES, 4)), np.zeros((LANES, 4))
-    incr, u_applied = np.zeros(4), np.zeros(4)
-    lag_l, tan_max_tilt_l = np.zeros(LANES), np.zeros(LANES)
+    lag_l = np.zeros(LANES)
     n_hist_l = np.zeros(LANES, np.int64)
     n_hist_max = 2
     for l in range(n_lanes):
@@ -603,21 +927,30 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
         n_hist_max = max(n_hist_max, n_hist_l[l])
     u_hist = np.zeros((LANES, n_hist_max, 4))
     xK, xn = np.zeros((LANES, 6, K_A.shape[2])), np.zeros(K_A.shape[2])
-    pos_m, vel_m = np.zeros((LANES, 3)), np.zeros((LANES, 3))
-    gyro, acc_b, nu_att, nu_pos = np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3)
+    # what a lane's phases hand on to the next ones (and to the record) besides the rows of G: its virtual
+    # accelerations and commanded attitude and thrust (columns C_*)
+    nu_att_l, nu_pos_l, cmd_l = np.zeros((LANES, 3)), np.zeros((LANES, 3)), np.zeros((LANES, N_CMD))
     # caches: the heading's trig and the attitude mode's thrust tilt factor (functions of the shared reference);
     # per lane the commanded quaternion (qc_l: phi_c, theta_c, psi_c it is of, then the quaternion)
     h_psi = h_cos = h_sin = h_cos_half = h_sin_half = np.nan
     qc_l = np.zeros((LANES, 7))
     tilt_of0 = tilt_of1 = np.nan
     tilt_cos = 1.0
-    tan_demand_l = np.zeros(LANES)      # tan of the largest tilt demand so far
     done = np.zeros(LANES, np.bool_)
     n_done = 0
     for l in range(n_lanes):
         v = v0 + l
         g, umax, wmin, wmax = par[v, P_G], par[v, P_UMAX], par[v, P_WMIN], par[v, P_WMAX]
-        tan_max_tilt_l[l] = math.tan(par[v, P_MAX_TILT])
+        G[G_TT + l], G[G_MC + l] = math.tan(par[v, P_MAX_TILT]), par[v, P_CTRL_MASS]
+        G[G_C + l], G[G_C + L + l], G[G_C + 2 * L + l] = wmin, wmax - wmin, umax
+        _sensor_constants(G, l, par[v])
+        G[G_AL + l] = par[v, P_ALPHA_ACT]
+        for row in range(4):
+            for i in range(4):
+                G[G_G2 + (4 * row + i) * L + l] = G2[v, row, i]
+                G[G_GI + (4 * i + row) * L + l] = G12inv[v, i, row]
+        for c in range(6):
+            G[G_FC + c * L + l] = par[v, P_FILT + c]
         body = _body(par[v])
         for c in range(13):
             G[G_B + c * L + l] = body[c]
@@ -633,15 +966,15 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
         for i in range(4):
             G[G_S + (13 + i) * L + l] = w_hover
         for a in range(3):
-            fx[l, F_ATT + a, 0] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
-        fx[l, F_FZ, 0] = -g
+            G[_fx(F_ATT + a, 0) + l] = ref[0, R_ROLL + a] if (mode == MODE_ATTITUDE or a == 2) else 0.0
+        G[_fx(F_FZ, 0) + l] = -g
         for i in range(4):
-            fx[l, F_ACT + i, 0] = u_hover
-            u_act[l, i] = u_cmd[l, i] = u_hover
+            G[_fx(F_ACT + i, 0) + l] = u_hover
+            G[G_UA + i * L + l] = G[G_UC + i * L + l] = u_hover
             for j in range(n_hist_max):
                 u_hist[l, j, i] = u_hover
         for a in range(3):
-            pos_m[l, a], vel_m[l, a] = G[G_S + a * L + l], G[G_S + (3 + a) * L + l]
+            G[G_PM + a * L + l], G[G_VM + a * L + l] = G[G_S + a * L + l], G[G_S + (3 + a) * L + l]
         for c in range(3):
             qc_l[l, c] = np.nan
         met[v, M_MIN_ROTOR] = np.inf
@@ -649,6 +982,7 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
         met[v, M_MAX_ROTOR] = 0.0
         met[v, M_DIVERGED_STEP] = -1.0
     h = opt.dt / opt.substeps
+    windy = sch.w_t0.size > 0
     for k in range(opt.n_steps):
         t = k * opt.dt
         fd0, fd1, fd2 = _disturbance(t, D_FORCE, sch)
@@ -659,157 +993,142 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
         if psi_c != h_psi:
             h_psi, h_cos, h_sin = psi_c, math.cos(psi_c), math.sin(psi_c)
             h_cos_half, h_sin_half = math.cos(psi_c / 2), math.sin(psi_c / 2)
+        # The step runs in phases, each a loop over the group's lanes, so that the plain arithmetic of the lanes
+        # runs at once: the sensors' arithmetic (the gyro and accelerometer in still air), the attitude
+        # estimate's quaternion, the filters and the commanded rotor speeds run over every lane of the group's
+        # array ``G`` in functions of their own and vectorize as the RK4 does; the noise draws and the
+        # phases with libm calls (Euler angles, guidance, the commanded quaternion) stay scalar, lane by lane. Each
+        # lane still does exactly the arithmetic of one vehicle alone, in the same order; a stopped lane goes
+        # through the vectorized phases too (its values are no longer read).
+        pos_now = k % opt.pos_every == 0
+        # ---- sensors at t_k: gyro and accelerometer (bias, noise), position and velocity every pos_every
+        # steps, the attitude estimate's error (the truth rotated by a small random error: an ideal AHRS with
+        # noise), the rotor speeds
+        _draws_group(G, n_lanes, rng_l, spare_l, normals, noise, pos_now, rpm_feedback)
+        if windy:
+            for l in range(n_lanes):
+                wi0, wi1, wi2 = _wind(t, G[G_S + l], G[G_S + L + l], G[G_S + 2 * L + l], sch)
+                _sense_imu(G, l, fd0, fd1, fd2, wi0, wi1, wi2)
+        else:
+            _imu_group(G, n_lanes, fd0, fd1, fd2)
+        if pos_now:
+            _position_group(G, n_lanes)
+        if rpm_feedback == 1:
+            _rpm_group(G, n_lanes)
+        _estimates_group(G, n_lanes)
+        # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment; the inputs of the
+        # Euler angles' (the others are ``_estimates_group``'s)
+        for l in range(n_lanes):
+            if done[l]:
+                continue
+            G[G_FU + F_ATT * L + l] = math.atan2(G[G_EA + l], G[G_EA + L + l])
+            G[G_FU + (F_ATT + 1) * L + l] = math.asin(G[G_EA + 2 * L + l])
+            # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the filtered
+            # heading (and b_zf of eq. 17) through zero
+            ang = math.atan2(G[G_EA + 3 * L + l], G[G_EA + 4 * L + l])
+            yaw_f = G[_fx(F_ATT + 2, 0) + l]
+            turn = ang - yaw_f
+            G[G_FU + (F_ATT + 2) * L + l] = yaw_f + turn - 2 * math.pi * round(turn / (2 * math.pi))
+        _filters_group(G, n_lanes)
+        # ---- position (or vertical) controllers: the virtual accelerations; guidance INDI, eqs. (16)-(20):
+        # the commanded attitude and thrust
         for l in range(n_lanes):
             if done[l]:
                 continue
             v = v0 + l
             g, mc, umax, wmin, wmax = par[v, P_G], par[v, P_CTRL_MASS], par[v, P_UMAX], par[v, P_WMIN], par[v, P_WMAX]
-            for i in range(17):
-                s[i] = G[G_S + i * L + l]
-            rng, spare = rng_l[l], spare_l[l]
-            # ---- sensors at t_k: gyro and accelerometer (bias, noise), position and velocity every pos_every
-            # steps, the attitude estimate (the truth rotated by a small random error: an ideal AHRS with noise)
-            wi0, wi1, wi2 = _wind(t, s[0], s[1], s[2], sch)
-            body = (G[G_B + l], G[G_B + L + l], G[G_B + 2 * L + l], G[G_B + 3 * L + l], G[G_B + 4 * L + l],
-                    G[G_B + 5 * L + l], G[G_B + 6 * L + l], G[G_B + 7 * L + l], G[G_B + 8 * L + l],
-                    G[G_B + 9 * L + l], G[G_B + 10 * L + l], G[G_B + 11 * L + l], G[G_B + 12 * L + l])
-            aw0, aw1, aw2 = _specific_force_acceleration(s, fd0, fd1, fd2, wi0, wi1, wi2, body)
-            Rt = _rotation(s[6], s[7], s[8], s[9])
-            for a in range(3):
-                rng, spare, z = _draw(noise, rng, spare, normals)
-                gyro[a] = s[10 + a] + par[v, P_BIAS_GYRO + a] + par[v, P_SIG_GYRO] * z
-                sf = (aw0 * Rt[a] + aw1 * Rt[3 + a] + (aw2 - g) * Rt[6 + a])  # R^T (a - g e_z)
-                rng, spare, z = _draw(noise, rng, spare, normals)
-                acc_b[a] = sf + par[v, P_BIAS_ACC + a] + par[v, P_SIG_ACC] * z
-            if k % opt.pos_every == 0:
-                for a in range(3):
-                    rng, spare, z = _draw(noise, rng, spare, normals)
-                    pos_m[l, a] = s[a] + par[v, P_SIG_POS] * z
-                    rng, spare, z = _draw(noise, rng, spare, normals)
-                    vel_m[l, a] = s[3 + a] + par[v, P_SIG_VEL] * z
-            sig = par[v, P_SIG_ATT]
-            rng, spare, z0 = _draw(noise, rng, spare, normals)
-            rng, spare, z1 = _draw(noise, rng, spare, normals)
-            rng, spare, z2 = _draw(noise, rng, spare, normals)
-            qe0, qe1, qe2, qe3 = _perturb(s[6], s[7], s[8], s[9], sig * z0, sig * z1, sig * z2)
-            eul_est = _euler(qe0, qe1, qe2, qe3)
-            Re = _rotation(qe0, qe1, qe2, qe3)
-            # ---- filters H(s), eq. (15): the same filter on every signal the INDI laws increment
-            for a in range(3):
-                _filter_step(par, v, fx, l, F_GYRO + a, gyro[a])
-                aw = Re[3 * a] * acc_b[0] + Re[3 * a + 1] * acc_b[1] + Re[3 * a + 2] * acc_b[2] + (g if a == 2 else 0.0)
-                _filter_step(par, v, fx, l, F_ACC + a, aw)
-                # yaw is unwrapped against the filter's state: across +/-pi a wrapped input would drag the
-                # filtered heading (and b_zf of eq. 17) through zero
-                ang = eul_est[a]
-                if a == 2:
-                    turn = ang - fx[l, F_ATT + 2, 0]
-                    ang = fx[l, F_ATT + 2, 0] + turn - 2 * math.pi * round(turn / (2 * math.pi))
-                _filter_step(par, v, fx, l, F_ATT + a, ang)
-            _filter_step(par, v, fx, l, F_FZ, acc_b[2])
-            for i in range(4):
-                if rpm_feedback == 1:
-                    rng, spare, z = _draw(noise, rng, spare, normals)
-                    w_meas = s[13 + i] + par[v, P_SIG_RPM] * z
-                    u_act[l, i] = (w_meas - wmin) / (wmax - wmin) * umax
-                _filter_step(par, v, fx, l, F_ACT + i, u_act[l, i])
-            rng_l[l], spare_l[l] = rng, spare
-            # ---- position (or vertical) controllers: the virtual accelerations
             if mode == MODE_POSITION:
                 for a in range(3):
-                    nu_pos[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_X + a, xK, l, xn,
-                                                   ref[k, R_X + a] - pos_m[l, a], vel_m[l, a])
+                    nu_pos_l[l, a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_X + a, xK, l, xn,
+                                                        ref[k, R_X + a] - G[G_PM + a * L + l], G[G_VM + a * L + l])
             else:
-                nu_pos[0] = nu_pos[1] = 0.0
-                nu_pos[2] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_Z, xK, l, xn,
-                                               ref[k, R_Z] - pos_m[l, 2], vel_m[l, 2])
-            nu_pos[0] += dp0
-            nu_pos[1] += dp1
-            nu_pos[2] += dp2
-            # ---- guidance INDI, eqs. (16)-(20): the commanded attitude and thrust
+                nu_pos_l[l, 0] = nu_pos_l[l, 1] = 0.0
+                nu_pos_l[l, 2] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_Z, xK, l, xn,
+                                                    ref[k, R_Z] - G[G_PM + 2 * L + l], G[G_VM + 2 * L + l])
+            nu_pos_l[l, 0] += dp0
+            nu_pos_l[l, 1] += dp1
+            nu_pos_l[l, 2] += dp2
             # filtered thrust vector T_f = -f_Bf b_zf
             if opt.thrust_estimate == THRUST_ROTOR_SPEEDS:
                 # eq. (8): f_B = K_T sum w_i^2, the speeds from the filtered actuator state (the model or the RPM
                 # sensor)
                 f_Bf = 0.0
                 for i in range(4):
-                    w_f = wmin + fx[l, F_ACT + i, 0] / umax * (wmax - wmin)
+                    w_f = wmin + G[_fx(F_ACT + i, 0) + l] / umax * (wmax - wmin)
                     f_Bf += par[v, P_CTRL_KT] * w_f * w_f
             else:
                 # the filtered body-z specific force (Smeur's guidance INDI): no thrust model, in sync with a_f
-                f_Bf = -mc * fx[l, F_FZ, 0]
-            bzf0, bzf1, bzf2 = _body_z(fx[l, F_ATT, 0], fx[l, F_ATT + 1, 0], fx[l, F_ATT + 2, 0])
-            T_c0 = mc * (nu_pos[0] - fx[l, F_ACC, 0]) - f_Bf * bzf0                              # eq. (18)
-            T_c1 = mc * (nu_pos[1] - fx[l, F_ACC + 1, 0]) - f_Bf * bzf1
-            T_c2 = mc * (nu_pos[2] - fx[l, F_ACC + 2, 0]) - f_Bf * bzf2
+                f_Bf = -mc * G[_fx(F_FZ, 0) + l]
+            bzf0, bzf1, bzf2 = _body_z(G[_fx(F_ATT, 0) + l], G[_fx(F_ATT + 1, 0) + l], G[_fx(F_ATT + 2, 0) + l])
+            T_c0 = mc * (nu_pos_l[l, 0] - G[_fx(F_ACC, 0) + l]) - f_Bf * bzf0                    # eq. (18)
+            T_c1 = mc * (nu_pos_l[l, 1] - G[_fx(F_ACC + 1, 0) + l]) - f_Bf * bzf1
+            T_c2 = mc * (nu_pos_l[l, 2] - G[_fx(F_ACC + 2, 0) + l]) - f_Bf * bzf2
+            cmd_l[l, C_FBF], cmd_l[l, C_BZF], cmd_l[l, C_BZF + 1], cmd_l[l, C_BZF + 2] = f_Bf, bzf0, bzf1, bzf2
             if mode == MODE_POSITION:
-                # thrust must point up; the tilt of -T_c from the vertical is limited to max_tilt
-                up = max(-T_c2, 1e-3 * mc * g)
-                horiz = math.sqrt(T_c0 ** 2 + T_c1 ** 2)
-                # the tilt demand's maximum: atan2 only when horiz / up may pass tan(max so far), with a margin
-                # of 1e-9 (below a tan of 1e5 that is at least 1e-14 rad, far beyond atan2's and tan's rounding:
-                # a skipped step could not have raised the maximum)
-                tan_demand = tan_demand_l[l]
-                if tan_demand > 1e5 or horiz >= up * tan_demand * (1.0 - 1e-9):
-                    demand = math.atan2(horiz, up)
-                    if demand > met[v, M_MAX_TILT_DEMAND]:
-                        met[v, M_MAX_TILT_DEMAND] = demand
-                        tan_demand_l[l] = math.tan(demand)
-                lim = up * tan_max_tilt_l[l]
-                if horiz > lim:
-                    T_c0 *= lim / horiz
-                    T_c1 *= lim / horiz
-                    met[v, M_TILT_LIMIT_STEPS] += 1
-                T_c2 = -up
-                thrust_c = math.sqrt(T_c0 ** 2 + T_c1 ** 2 + T_c2 ** 2)
-                bx, by, bz = -T_c0 / thrust_c, -T_c1 / thrust_c, -T_c2 / thrust_c
-                phi_c = math.asin(max(-1.0, min(1.0, h_sin * bx - h_cos * by)))               # eq. (20)
-                theta_c = math.atan2(h_cos * bx + h_sin * by, bz)
+                G[G_T + l], G[G_T + L + l], G[G_T + 2 * L + l] = T_c0, T_c1, T_c2
             else:
                 phi_c, theta_c = ref[k, R_ROLL], ref[k, R_PITCH]
                 if phi_c != tilt_of0 or theta_c != tilt_of1:
                     tilt_of0, tilt_of1, tilt_cos = phi_c, theta_c, math.cos(phi_c) * math.cos(theta_c)
                 thrust_c = max(-T_c2, 1e-3 * mc * g) / tilt_cos
                 met[v, M_MAX_TILT_DEMAND] = max(met[v, M_MAX_TILT_DEMAND], 0.0)
-            # ---- attitude loop: linear controllers on the attitude error and the gyro
+                cmd_l[l, C_PHI], cmd_l[l, C_THETA], cmd_l[l, C_THRUST] = phi_c, theta_c, thrust_c
+        if mode == MODE_POSITION:
+            _tilt_group(G, n_lanes, h_sin, h_cos)
+            for l in range(n_lanes):
+                if done[l]:
+                    continue
+                v = v0 + l
+                if G[G_FD + l] != 0.0:
+                    demand = math.atan2(G[G_HZ + l], G[G_UP + l])
+                    if demand > met[v, M_MAX_TILT_DEMAND]:
+                        met[v, M_MAX_TILT_DEMAND] = demand
+                        G[G_TD + l] = math.tan(demand)
+                if G[G_FL + l] != 0.0:
+                    met[v, M_TILT_LIMIT_STEPS] += 1
+                cmd_l[l, C_PHI] = math.asin(G[G_SA + l])                                       # eq. (20)
+                cmd_l[l, C_THETA] = math.atan2(G[G_AY + l], G[G_AX + l])
+                cmd_l[l, C_THRUST] = G[G_TH + l]
+        # ---- attitude loop: linear controllers on the attitude error and the gyro; stabilization INDI, eq.
+        # (14): the motor commands
+        for l in range(n_lanes):
+            if done[l]:
+                continue
+            v = v0 + l
+            mc = par[v, P_CTRL_MASS]
+            phi_c, theta_c, thrust_c = cmd_l[l, C_PHI], cmd_l[l, C_THETA], cmd_l[l, C_THRUST]
             if phi_c != qc_l[l, 0] or theta_c != qc_l[l, 1] or psi_c != qc_l[l, 2]:
                 qc_l[l, 3], qc_l[l, 4], qc_l[l, 5], qc_l[l, 6] = _quat_from_euler_cs(phi_c, theta_c, h_cos_half,
                                                                                      h_sin_half)
                 qc_l[l, 0], qc_l[l, 1], qc_l[l, 2] = phi_c, theta_c, psi_c
-            e_att = _attitude_error(qe0, qe1, qe2, qe3, qc_l[l, 3], qc_l[l, 4], qc_l[l, 5], qc_l[l, 6])
+            e_att = _attitude_error(G[G_Q + l], G[G_Q + L + l], G[G_Q + 2 * L + l], G[G_Q + 3 * L + l],
+                                    qc_l[l, 3], qc_l[l, 4], qc_l[l, 5], qc_l[l, 6])
             for a in range(3):
-                nu_att[a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_ROLL + a, xK, l, xn, e_att[a],
-                                               gyro[a]) + da[a]
-            # ---- stabilization INDI, eq. (14): the motor commands
+                nu_att_l[l, a] = _linear_controller(K_A, K_B, K_C, K_D, K_n, v, LOOP_ROLL + a, xK, l, xn,
+                                                    e_att[a], G[G_GY + a * L + l]) + da[a]
             for a in range(3):
-                incr[a] = nu_att[a] - fx[l, F_GYRO + a, 1]
+                G[G_IN + a * L + l] = nu_att_l[l, a] - G[_fx(F_GYRO + a, 1) + l]
             if opt.thrust_increment == INCREMENT_NORM:
                 # eq. (19) as written: the norm of the thrust-vector increment, which can never ask for less thrust
+                f_Bf, bzf0, bzf1, bzf2 = cmd_l[l, C_FBF], cmd_l[l, C_BZF], cmd_l[l, C_BZF + 1], cmd_l[l, C_BZF + 2]
                 bzc0, bzc1, bzc2 = _body_z(phi_c, theta_c, psi_c)
-                incr[3] = -math.sqrt((thrust_c * bzc0 - f_Bf * bzf0) ** 2 + (thrust_c * bzc1 - f_Bf * bzf1) ** 2
-                                     + (thrust_c * bzc2 - f_Bf * bzf2) ** 2) / mc
+                G[G_IN + 3 * L + l] = -math.sqrt((thrust_c * bzc0 - f_Bf * bzf0) ** 2
+                                                 + (thrust_c * bzc1 - f_Bf * bzf1) ** 2
+                                                 + (thrust_c * bzc2 - f_Bf * bzf2) ** 2) / mc
             else:
                 # body-z specific-force increment of the thrust change, signed
-                incr[3] = -(thrust_c - f_Bf) / mc
-            if opt.use_g2 == 1:
-                for row in range(4):
-                    acc2 = 0.0
-                    for i in range(4):
-                        acc2 += G2[v, row, i] * du_prev[l, i]
-                    incr[row] += acc2
-            saturated = False
-            for i in range(4):
-                du = 0.0
-                for row in range(4):
-                    du += G12inv[v, i, row] * incr[row]
-                u = fx[l, F_ACT + i, 0] + du
-                if u <= 0.0 or u >= umax:
-                    saturated = True
-                u_cmd[l, i] = min(umax, max(0.0, u))
-                du_prev[l, i] = u_cmd[l, i] - fx[l, F_ACT + i, 0]
-                if rpm_feedback == 0:
-                    u_act[l, i] += par[v, P_ALPHA_ACT] * (u_cmd[l, i] - u_act[l, i])      # actuator model, eq. (23)
-            # ---- metrics at t_k: the metric axis minus its reference
+                G[G_IN + 3 * L + l] = -(thrust_c - cmd_l[l, C_FBF]) / mc
+        _stabilization_group(G, n_lanes, opt.use_g2, rpm_feedback)
+        # ---- metrics at t_k: the metric axis minus its reference; divergence: stop the vehicle and say when
+        # and which state; the (delayed) commands held from t_k to t_k+1
+        record_now = rec_every > 0 and k % rec_every == 0
+        for l in range(n_lanes):
+            if done[l]:
+                continue
+            v = v0 + l
+            for i in range(17):
+                s[i] = G[G_S + i * L + l]
+            phi_c, theta_c = cmd_l[l, C_PHI], cmd_l[l, C_THETA]
             phi = theta = psi = 0.0
             if axis <= AXIS_YAW or rec_every > 0:
                 phi, theta, psi = _euler(s[6], s[7], s[8], s[9])
@@ -826,6 +1145,8 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
                 dev = psi - ref[k, R_YAW]
             else:
                 dev = s[axis - AXIS_X] - ref[k, R_X + axis - AXIS_X]
+            if G[G_SAT + l] != 0.0:
+                met[v, M_SAT_STEPS] += 1
             if window[k]:
                 met[v, M_PEAK] = max(met[v, M_PEAK], abs(dev))
                 met[v, M_SUMSQ] += dev * dev
@@ -834,15 +1155,12 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
             met[v, M_MAX_TILT] = max(met[v, M_MAX_TILT], -cos_tilt)   # stored as -cos, turned into an angle at the end
             met[v, M_MAX_PITCH_CMD] = max(met[v, M_MAX_PITCH_CMD], abs(theta_c))
             met[v, M_MAX_ROLL_CMD] = max(met[v, M_MAX_ROLL_CMD], abs(phi_c))
-            if saturated:
-                met[v, M_SAT_STEPS] += 1
             for i in range(4):
                 met[v, M_MIN_ROTOR] = min(met[v, M_MIN_ROTOR], s[13 + i])
                 met[v, M_MAX_ROTOR] = max(met[v, M_MAX_ROTOR], s[13 + i])
-            if rec_every > 0 and k % rec_every == 0:
-                _record(rec, v, k // rec_every, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, l, phi_c,
-                        theta_c, psi_c, nu_att, nu_pos, wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b)
-            # ---- divergence: stop this vehicle and say when and which state
+            if record_now:
+                _record(rec, v, k // rec_every, t, ref, k, cmd_l[l, C_THRUST], dev, s, phi, theta, psi, l,
+                        phi_c, theta_c, psi_c, nu_att_l, nu_pos_l, G, fd0, fd1, fd2, td0, td1, td2)
             code = 0
             for i in range(16, -1, -1):
                 if not math.isfinite(s[i]):
@@ -863,10 +1181,8 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
                 done[l] = True
                 n_done += 1
                 continue
-            # ---- the (delayed) commands held from t_k to t_k+1: commanded rotor speeds (linear map)
-            _delayed_commands(k, lag_l[l], u_cmd, u_hist, n_hist_l[l], l, u_applied)
-            for i in range(4):
-                G[G_W + i * L + l] = wmin + (wmax - wmin) * u_applied[i] / umax
+            _delayed_commands(k, lag_l[l], u_hist, n_hist_l[l], l, G, G_U)
+        _rotor_commands_group(G, n_lanes)   # a stopped lane's are unchanged (so are its applied commands)
         if n_done == n_lanes:
             break
         # ---- the truth of every lane from t_k to t_k+1
@@ -878,9 +1194,10 @@ def _fly_group(v0, n_lanes, fleet, sch, opt, normals, met, rec):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _record(rec, v, j, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, l, phi_c, theta_c, psi_c, nu_att,
-            nu_pos, wi0, wi1, wi2, fd0, fd1, fd2, td0, td1, td2, gyro, acc_b):
-    """Row j of vehicle v's record (channels CHANNELS); ``u_cmd[l]`` its commands."""
+def _record(rec, v, j, t, ref, k, thrust_c, dev, s, phi, theta, psi, l, phi_c, theta_c, psi_c, nu_att, nu_pos, G,
+            fd0, fd1, fd2, td0, td1, td2):
+    """Row j of vehicle v's record (channels CHANNELS); row l of ``nu_att`` and ``nu_pos`` its virtual
+    accelerations, lane l of the group's array ``G`` its commands, wind and sensors."""
     rec[v, j, 0] = t
     for i in range(6):
         rec[v, j, 1 + i] = s[i]
@@ -888,19 +1205,19 @@ def _record(rec, v, j, t, ref, k, thrust_c, dev, s, phi, theta, psi, u_cmd, l, p
     for i in range(7):
         rec[v, j, 10 + i] = s[10 + i]
     for i in range(4):
-        rec[v, j, 17 + i] = u_cmd[l, i]
+        rec[v, j, 17 + i] = G[G_UC + i * LANES + l]
     rec[v, j, 21], rec[v, j, 22], rec[v, j, 23], rec[v, j, 24] = phi_c, theta_c, psi_c, thrust_c
     for i in range(3):
-        rec[v, j, 25 + i] = nu_att[i]
-        rec[v, j, 28 + i] = nu_pos[i]
+        rec[v, j, 25 + i] = nu_att[l, i]
+        rec[v, j, 28 + i] = nu_pos[l, i]
     rec[v, j, 31], rec[v, j, 32], rec[v, j, 33] = ref[k, R_X], ref[k, R_Y], ref[k, R_Z]
     rec[v, j, 34], rec[v, j, 35], rec[v, j, 36] = ref[k, R_ROLL], ref[k, R_PITCH], ref[k, R_YAW]
-    rec[v, j, 37], rec[v, j, 38], rec[v, j, 39] = wi0, wi1, wi2
+    rec[v, j, 37], rec[v, j, 38], rec[v, j, 39] = G[G_WI + l], G[G_WI + LANES + l], G[G_WI + 2 * LANES + l]
     rec[v, j, 40], rec[v, j, 41], rec[v, j, 42] = fd0, fd1, fd2
     rec[v, j, 43], rec[v, j, 44], rec[v, j, 45] = td0, td1, td2
     for i in range(3):
-        rec[v, j, 46 + i] = gyro[i]
-        rec[v, j, 49 + i] = acc_b[i]
+        rec[v, j, 46 + i] = G[G_GY + i * LANES + l]
+        rec[v, j, 49 + i] = G[G_AC + i * LANES + l]
     rec[v, j, 52] = dev
 
 
