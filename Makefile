@@ -17,7 +17,7 @@ setup: $(STAMP)
 # every test (the README's command; CI runs it), on both cores: the tests are independent, and the designs that
 # start worker processes of their own still pass when both cores are busy (they are deterministic, none is timed)
 test: $(STAMP)
-	$(PY) -m pytest -n 2
+	$(PY) -m pytest -n 2 --dist loadgroup
 
 # the fast tier, under a minute: everything but the designs, flights and pipeline runs marked slow, on both cores
 test-fast: $(STAMP)

@@ -1,7 +1,7 @@
 """``make bench``, the test suite: wall and CPU time of both tiers, each run once in a subprocess.
 
 * the fast tier, ``pytest -m "not slow" -n 2`` as ``make test-fast`` runs it (target under 60 s);
-* the full suite, ``pytest -n 2`` as ``make test`` runs it (target under 360 s on an idle machine).
+* the full suite, ``pytest -n 2 --dist loadgroup`` as ``make test`` runs it (target under 360 s on an idle machine).
 
 CPU time is that of the pytest process and every process it waited for (``resource.RUSAGE_CHILDREN``: the
 design workers and subprocesses the tests start count too). The load average at the start and end of each run
@@ -24,7 +24,7 @@ from benchmarks.sim import _loadavg, _machine
 
 ROOT = Path(__file__).resolve().parents[1]
 TIERS = {"fast": {"args": ["-m", "not slow", "-n", "2"], "target_s": 60.0},
-         "full": {"args": ["-n", "2"], "target_s": 360.0}}
+         "full": {"args": ["-n", "2", "--dist", "loadgroup"], "target_s": 360.0}}
 RAN = ("passed", "failed", "skipped", "error", "errors", "xfailed", "xpassed")   # words of tests that were run
 
 

@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import pytest
@@ -5,6 +6,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 DATA = Path(__file__).resolve().parent / "data"
+_XDIST_WORKER = re.compile(r"popen-gw\d+")   # a worker's base folder, inside the run's own
 
 
 @pytest.fixture
@@ -29,14 +31,23 @@ def write_config(tmp_path):
 
 
 def _synth(tmp_path_factory, config: str, name: str) -> Path:
-    """The designs of a shipped config, made and written through the library (the CLI has tests of its own)."""
+    """The designs of a shipped config, made and written through the library (the CLI has tests of its own).
+    Made once per test run: under pytest-xdist the workers share the run's base folder, the first to ask takes a
+    lock and designs, the others wait and read its folder (each design is a minute or more of CPU)."""
+    import fcntl
+
     from indihinf.config import load_design_config
     from indihinf.synth.design import synthesize_config
     from indihinf.synth.output import write_synth_outputs
 
-    out = tmp_path_factory.mktemp(name)
-    path = CONFIGS / config
-    write_synth_outputs(synthesize_config(load_design_config(path), path), out)
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if _XDIST_WORKER.match(base.name) else base
+    out = shared / f"session-design-{name}"
+    with open(shared / f"session-design-{name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "synth.json").exists():   # written in one rename: present means complete
+            path = CONFIGS / config
+            write_synth_outputs(synthesize_config(load_design_config(path), path), out)
     return out
 
 
@@ -118,7 +129,15 @@ EXPENSIVE_FIXTURES = {"attitude_synth_dir", "position_synth_dir", "experimental_
                       "synth_dirs"}
 
 
+# module fixtures that fly or run a pipeline: under ``pytest -n 2 --dist loadgroup`` the tests that use one go to
+# the same worker, so that it is made once, not once per worker
+SHARED_MODULE_FIXTURES = {"quick_run", "flown", "flight_log", "small_sweep"}
+
+
 def pytest_collection_modifyitems(items):
     for item in items:
-        if EXPENSIVE_FIXTURES & set(getattr(item, "fixturenames", ())):
+        used = set(getattr(item, "fixturenames", ()))
+        if EXPENSIVE_FIXTURES & used:
             item.add_marker(pytest.mark.slow)
+        for name in sorted(SHARED_MODULE_FIXTURES & used)[:1]:
+            item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{name}"))

@@ -19,7 +19,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from indihinf.config import load_design_config, load_scenario_config
+from indihinf.config import load_scenario_config
 from indihinf.errors import InputError
 from indihinf.export import export_controller, write_export
 from indihinf.export.cheader import read_json_controller
@@ -27,30 +27,16 @@ from indihinf.export.export import check_inputs, simulate
 from indihinf.export.paparazzi import (GUIDANCE_SECTION, INDI_SECTION, STAB_SECTION, cascade_from_defines,
                                        read_fragment)
 from indihinf.sim.scenario import run_scenario
-from indihinf.synth.design import synthesize_config
-from indihinf.synth.output import write_synth_outputs
 from indihinf.synth.synthfile import read_synth_file
 from indihinf_cli.main import app
 
-from conftest import CONFIGS, SCENARIOS
-
-# the shipped designs without the controllers the export tests do not read (pd_tuned; position's full-order)
-ATTITUDE_OVERRIDE = {"controllers": {"structured": {"pd_tuned": {"enabled": False}}}}
-POSITION_OVERRIDE = {"controllers": {"full": {"enabled": False}, "structured": {"pd_tuned": {"enabled": False}}}}
-
+from conftest import SCENARIOS
 
 @pytest.fixture(scope="module")
-def designs(tmp_path_factory) -> dict[str, Path]:
-    """The attitude and position synth.json of the shipped configs, designed once for this module by the
-    library (about 20 s: every test that uses it is marked slow)."""
-    out = {}
-    for loop, override in (("attitude", ATTITUDE_OVERRIDE), ("position", POSITION_OVERRIDE)):
-        path = CONFIGS / f"{loop}.yaml"
-        result = synthesize_config(load_design_config(path, override), path)
-        folder = tmp_path_factory.mktemp(loop)
-        write_synth_outputs(result, folder)
-        out[loop] = folder / "synth.json"
-    return out
+def designs(attitude_synth_dir, position_synth_dir) -> dict[str, Path]:
+    """The attitude and position synth.json of the shipped configs: the test run's shared designs (every test
+    that uses them is marked slow)."""
+    return {"attitude": attitude_synth_dir / "synth.json", "position": position_synth_dir / "synth.json"}
 
 
 # the reduced attitude controller of the shipped design (indihinf synth configs/attitude.yaml, summary.md)

@@ -1,6 +1,6 @@
 """The simulator's normal draws: the 16-bit quantile table (default) and the exact normal (``noise: exact``),
 against the standard normal's tails (theory: P(|Z| > x) = 2 Q(x), scipy.special.ndtr); and the notice the
-CLI prints before the kernel compiles."""
+CLI prints before the kernel compiles, and the lock that lets one process compile while the others wait."""
 
 import numpy as np
 import pytest
@@ -64,3 +64,41 @@ def test_cli_says_when_it_compiles(scenario, tmp_path, monkeypatch):
     assert "compiling the simulator kernel" in result.output
     monkeypatch.undo()
     assert sc.kernel_needs_compiling() is False     # compiled in this process now
+
+
+def test_a_second_process_waits_for_the_first_compilation(tmp_path, monkeypatch):
+    """While one process holds the compile lock (here a child process), a flight that would compile waits for it
+    instead of compiling alongside; once the lock is released it goes on."""
+    import subprocess
+    import sys
+    import threading
+
+    from indihinf.sim import kernel as K
+    from indihinf.sim import scenario as sc
+
+    monkeypatch.setattr(sc, "kernel_needs_compiling", lambda: True)
+    monkeypatch.setattr(K.simulate_batch._cache, "_cache_path", str(tmp_path))
+    holder = subprocess.Popen([sys.executable, "-c", f"""
+import fcntl, sys
+with open({str(tmp_path / "simulate_batch.compile-lock")!r}, "a") as f:
+    fcntl.flock(f, fcntl.LOCK_EX)
+    print("held", flush=True)
+    sys.stdin.readline()
+"""], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "held"
+    entered = threading.Event()
+
+    def waiter():
+        with sc._one_compilation_at_a_time(K):
+            entered.set()
+
+    thread = threading.Thread(target=waiter)
+    thread.start()
+    assert not entered.wait(1.0), "entered while another process held the compile lock"
+    holder.stdin.write("\n")
+    holder.stdin.flush()
+    assert entered.wait(30.0), "still waiting after the other process released the lock"
+    thread.join()
+    assert holder.wait(10) == 0
+    with sc._one_compilation_at_a_time(object()):   # another kernel module: never locks
+        pass

@@ -6,9 +6,11 @@ batch with the same noise seed, so that the flights differ by their controller o
 
 from __future__ import annotations
 
+import fcntl
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -352,9 +354,31 @@ def fly(batch: Batch, kernel=K) -> K.Outputs:
     # small chunks handed out as threads come free: on cores shared with other work, a fixed half of the
     # batch per thread leaves the faster thread idle at the end (a kernel flying groups of vehicles in lock
     # step says how many of its parallel iterations make a chunk)
-    with numba.parallel_chunksize(getattr(kernel, "PARALLEL_CHUNK", CHUNK_VEHICLES)):
+    with _one_compilation_at_a_time(kernel), numba.parallel_chunksize(getattr(kernel, "PARALLEL_CHUNK",
+                                                                                 CHUNK_VEHICLES)):
         kernel.simulate_batch(batch.fleet, batch.schedules, batch.options, kernel.NORMAL_TABLE, out)
     return out
+
+
+@contextmanager
+def _one_compilation_at_a_time(kernel) -> Iterator[None]:
+    """Processes that fly together on a fresh install (test workers, Dask workers, CLI runs side by side) would
+    each compile the kernel, a minute of CPU apiece; instead the first takes a lock beside numba's cache and
+    compiles, and the others wait for it and then load what it wrote (numba reads its cache index when it
+    compiles, so a waiter finds the new entry)."""
+    if kernel is not K or not kernel_needs_compiling():
+        yield
+        return
+    try:
+        cache = Path(K.simulate_batch._cache._cache_path)
+        cache.mkdir(parents=True, exist_ok=True)
+        lock = open(cache / "simulate_batch.compile-lock", "a")
+    except (AttributeError, OSError):   # another numba, or a cache we cannot write: compile without the lock
+        yield
+        return
+    with lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)   # released when the file is closed, or by the OS if the process dies
+        yield
 
 
 def divergence_message(batch: Batch, met: np.ndarray, v: int) -> str | None:
