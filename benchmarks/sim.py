@@ -8,7 +8,7 @@
 * the baseline: the very same kernel source run uncompiled (a subprocess with ``NUMBA_DISABLE_JIT=1``, where
   every ``@njit`` function is plain Python and ``prange`` is ``range``) on a short flight, extrapolated per
   step to 60 s; its metrics are checked against the compiled kernel's on the same flight;
-* the peers' figures as the issue reports them (not measured here).
+* the peers' published figures (not measured here).
 
 Only ``fly`` is timed (the batch is built before). Writes results/bench/sim.json.
 """
@@ -32,7 +32,7 @@ SCENARIO = ROOT / "configs" / "scenarios" / "position-disturbance.yaml"
 SINGLE_S, BATCH_S = 60.0, 10.0
 BATCH_SIZES = (1, 10, 100, 1000)
 PEERS = {
-    "note": "reported in the issue, simpler 12-state quadrotor with PD; not measured here",
+    "note": "published figures, simpler 12-state quadrotor with PD; not measured here",
     "rotorpy_real_time_factor": [0.5, 0.8],
     "python_control_input_output_response_real_time_factor": 14.0,
     "crazyflow_jax_cpu_1000_vehicles_vehicle_steps_per_s": {"euler": 1.8e6, "rk4": 8.8e5},
@@ -511,7 +511,7 @@ def main() -> None:
           f"(one vehicle; {b['speedup_compiled_single_one_thread_per_vehicle_step']:.0f}x on one thread), "
           f"{b['speedup_compiled_batch_1000_per_vehicle_step']:.0f}x (batch of 1000)")
 
-    # 4. peers, as reported in the issue
+    # 4. peers, as published
     report["peers"] = PEERS
     print(f"\npeers ({PEERS['note']}): rotorpy 0.5-0.8x real time; python-control input_output_response ~14x; "
           f"crazyflow (JAX CPU) 1.8e6 (Euler) / 8.8e5 (RK4) vehicle-steps/s for 1000 vehicles")

@@ -204,13 +204,26 @@ def _markdown(rows: list[TargetRow]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _machine_note(identify: dict | None) -> str:
+    """How fast this machine is, read off a peer whose code never changes: the generic solver of the
+    identification benchmark, against its time on the machine the targets were set on."""
+    if identify is None:
+        return ""
+    from benchmarks.identify import PEER_IDLE_S
+
+    peer = identify["generator_60s_500Hz_delay_6ms"]["generic_17_variables"]["median_s"]
+    return (f"\nMachine speed: the identification peer (scipy least_squares, code that never changes here) took "
+            f"{peer:.2f} s on this machine against {PEER_IDLE_S} s on the machine the targets were set on "
+            f"({peer / PEER_IDLE_S:.2f}x its time). Every row is judged on this machine's own measurement.\n")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "results" / "bench")
     args = parser.parse_args()
     rows = summarize(args.out)
     (args.out / "summary.json").write_text(json.dumps([asdict(r) for r in rows], indent=1))
-    table = _markdown(rows)
+    table = _markdown(rows) + _machine_note(_load(args.out, "identify"))
     (args.out / "summary.md").write_text(table)
     print(table, end="")
 

@@ -67,3 +67,12 @@ def test_the_attitude_row_is_judged_on_the_default_run_not_the_opt_in_screening(
     row = {r.work: r for r in summarize(tmp_path)}["attitude structured design `reduced`, 10 starts"]
     assert row.met is False
     assert "opt-in screening of the starts 0.80 s, the same answer" in row.measured
+
+
+def test_the_machine_note_reads_the_identification_peer_against_its_reference_time():
+    from benchmarks.identify import PEER_IDLE_S
+    from benchmarks.summary import _machine_note
+
+    assert _machine_note(None) == ""
+    note = _machine_note({"generator_60s_500Hz_delay_6ms": {"generic_17_variables": {"median_s": 2 * PEER_IDLE_S}}})
+    assert "2.82 s on this machine" in note and "(2.00x its time)" in note

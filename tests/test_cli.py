@@ -1,4 +1,4 @@
-"""The command line: help texts, exit codes, one-line errors and no partial output (issue point 8)."""
+"""The command line: help texts, exit codes, one-line errors and no partial output."""
 
 import numpy as np
 from conftest import DATA

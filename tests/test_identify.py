@@ -64,7 +64,7 @@ def test_recovers_tau_delay_and_G12_of_the_linear_generator(synthetic_csv):
 
 
 def test_an_ignored_delay_biases_tau_m_upwards(synthetic_csv):
-    """The issue's point: with delay_max_s = 0 the 6 ms delay is absorbed by a longer time constant
+    """With delay_max_s = 0 the 6 ms delay is absorbed by a longer time constant
     (measured: +47 %)."""
     gen, path = synthetic_csv
     r = _identify(path, delay_max_s=0.0)

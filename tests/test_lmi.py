@@ -62,7 +62,7 @@ def test_design_error_unstabilizable():
         lmi_hinf_synthesis(plant_of(A, B1, B2, C1, C2, D11, D12, D21))
 
 
-# Acceptance of the design-core issue: within 0.5 % of the Riccati value 1.4155 (1e-4 rate noise); the
+# Acceptance: within 0.5 % of the Riccati value 1.4155 (1e-4 rate noise); the
 # noise-free infimum is no larger (about 1.4154), so 1.4155 * 1.005 bounds what we must reach.
 ATTITUDE_REFERENCE_GAMMA = 1.4155
 

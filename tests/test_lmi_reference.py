@@ -1,7 +1,7 @@
 """Full-order LMI synthesis against references.
 
 * Regular plants: python-control ``hinfsyn`` (SLICOT SB10AD, Riccati); both controllers are re-verified
-  with the project's norm routine and must agree within 0.5 % (acceptance of the design-core issue).
+  with the project's norm routine and must agree within 0.5 %.
   hinfsyn's controller is only a reference where it stabilizes its own closed loop (checked).
 * Singular plants (D21 = 0, which hinfsyn refuses): the full-order optimum cannot exceed the optimum of
   static output feedback, so gamma <= 1.005 x HIFOO's static gamma from COMPleib's reference table

@@ -63,7 +63,7 @@ def test_mu_of_a_repeated_complex_scalar_is_the_spectral_radius_for_a_normal_mat
 
 
 def test_input_margins_are_the_synth_json_numbers():
-    # the disk margins the issue measured on synth.json: pd 0.762 (phase margin 41.7 deg), full 1.405,
+    # the disk margins measured on the shipped synth.json: pd 0.762 (phase margin 41.7 deg), full 1.405,
     # reduced 0.497 (27.9 deg), each +-5e-4
     config, _ = attitude()
     model = build_loop_model(config)

@@ -102,3 +102,14 @@ with open({str(tmp_path / "simulate_batch.compile-lock")!r}, "a") as f:
     assert holder.wait(10) == 0
     with sc._one_compilation_at_a_time(object()):   # another kernel module: never locks
         pass
+
+
+def test_nothing_compiles_or_locks_when_numba_runs_the_kernel_as_plain_python(monkeypatch, tmp_path):
+    """NUMBA_DISABLE_JIT=1 makes the kernel's functions plain Python (no dispatcher, no cache)."""
+    from indihinf.sim import kernel as K
+    from indihinf.sim import scenario as sc
+
+    monkeypatch.setattr(K, "simulate_batch", K.simulate_batch.py_func)
+    assert sc.kernel_needs_compiling() is False
+    with sc._one_compilation_at_a_time(K):
+        pass

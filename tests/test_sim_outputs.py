@@ -40,7 +40,7 @@ def _refused(result, *words):
 
 
 def test_out_holding_other_files_is_refused_and_nothing_is_touched(scenario, tmp_path):
-    """The issue's repro: a user's CSV files next to the scenario, ``--out`` that folder."""
+    """A user's CSV files next to the scenario, ``--out`` that folder."""
     path = scenario("attitude-step", _short)
     (tmp_path / "my-flight.csv").write_text("t,p\n0,1\n")
     (tmp_path / "pd.csv").write_text("a user's file that happens to share a flight's name\n")
@@ -91,7 +91,7 @@ def test_rerun_into_its_own_folder_and_a_folder_a_user_added_to(scenario, tmp_pa
 
 @pytest.mark.parametrize("force", [[], ["--force"]])
 def test_log_never_overwrites_an_input_of_the_run(scenario, tmp_path, force):
-    """The issue's repro: ``--log S.yaml`` (and the vehicle file); refused even with --force."""
+    """``--log S.yaml`` (and the vehicle file); refused even with --force."""
     path = scenario("attitude-step", _short, quiet=True)
     for target in (path, tmp_path / "quiet-vehicle.yaml"):
         text = target.read_text()

@@ -1,5 +1,5 @@
 """``indihinf simulate``: the nonlinear 6-DoF quadrotor with the INDI loops, against the linear design models
-and against its own invariants; the acceptance numbers of the simulation issue.
+and against its own invariants; the acceptance numbers of the simulator.
 
 The linear references come from the design core (``indihinf.lti.loops``): the continuous closed loop of the
 attitude design with the continuous controller of synth.json. The nonlinear loop differs by the 500 Hz

@@ -2,7 +2,7 @@
 
 References: finite differences (central, step 1e-6) for the gradients; COMPleib static-output-feedback
 gammas reached by HIFOO 3.5 on this project's machines (tests/data/compleib/index.json); the full-order
-LMI synthesis of the design-core issue for the full-order comparison.
+LMI synthesis for the full-order comparison.
 """
 
 import json

@@ -388,7 +388,7 @@ def test_pipeline_sweep_names_an_unknown_design(tmp_path):
         load_pipeline_config(path)
 
 
-def test_the_shipped_sweep_is_the_box_of_the_issue():
+def test_the_shipped_sweep_is_the_box_of_the_robustness_requirements():
     cfg = load_sweep_config(ROOT / "configs" / "sweeps" / "attitude-robustness.yaml")
     u = cfg.uncertainty
     assert cfg.samples == 10_000 and cfg.controllers == ["pd", "reduced", "reduced_robust"] and cfg.override == {}

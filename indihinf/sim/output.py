@@ -27,7 +27,7 @@ from indihinf.errors import InputError
 from indihinf.sim import kernel as K
 from indihinf.sim.scenario import AXIS_UNIT, ScenarioResult
 
-# the columns `indihinf identify` reads (the identification issue's log format)
+# the columns `indihinf identify` reads
 LOG_COLUMNS = (("t", "t"), ("p", "gyro_p"), ("q", "gyro_q"), ("r", "gyro_r"), ("az", "acc_z"),
                ("u1", "u1"), ("u2", "u2"), ("u3", "u3"), ("u4", "u4"))
 MANIFEST = "outputs.json"

@@ -458,6 +458,8 @@ def check_hover_trim(batch: Batch, duration_s: float = 1.0) -> None:
 def kernel_needs_compiling() -> bool:
     """True when the next flight compiles the kernel (about a minute): not yet compiled in this process, and no
     fresh copy in numba's on-disk cache (written by the first compilation, reused by later processes)."""
+    if not hasattr(K.simulate_batch, "signatures"):   # NUMBA_DISABLE_JIT=1: plain Python, nothing compiles
+        return False
     if K.simulate_batch.signatures:
         return False
     try:
