@@ -1,4 +1,4 @@
-import re
+import os
 from pathlib import Path
 
 import pytest
@@ -6,7 +6,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
 DATA = Path(__file__).resolve().parent / "data"
-_XDIST_WORKER = re.compile(r"popen-gw\d+")   # a worker's base folder, inside the run's own
 
 
 @pytest.fixture
@@ -41,7 +40,7 @@ def _synth(tmp_path_factory, config: str, name: str) -> Path:
     from indihinf.synth.output import write_synth_outputs
 
     base = tmp_path_factory.getbasetemp()
-    shared = base.parent if _XDIST_WORKER.match(base.name) else base
+    shared = base.parent if "PYTEST_XDIST_WORKER" in os.environ else base   # a worker's folder is in the run's
     out = shared / f"session-design-{name}"
     with open(shared / f"session-design-{name}.lock", "a") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
