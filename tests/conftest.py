@@ -133,6 +133,48 @@ EXPENSIVE_FIXTURES = {"attitude_synth_dir", "position_synth_dir", "experimental_
 SHARED_MODULE_FIXTURES = {"quick_run", "flown", "flight_log", "small_sweep"}
 
 
+# On a fresh install the simulator's kernel is not in numba's cache yet, and the first flight compiles it (about
+# two minutes of CPU here). The whole compilation runs under a lock (``indihinf.sim.scenario.fly``): one process
+# compiles and every other process that wants to fly waits. So that the test workers do not wait, a process
+# started with the session compiles it while they run the tests of these modules, which never fly, first.
+NON_FLYING_MODULES = ("test_architecture", "test_bench_summary", "test_cli", "test_config", "test_discretize",
+                      "test_lmi", "test_lmi_reference", "test_loops", "test_margins", "test_norms", "test_readers",
+                      "test_reduced_robust", "test_structured", "test_structured_robust", "test_synth_acceptance",
+                      "test_uncertainty")
+COLD_KERNEL = "INDIHINF_TESTS_COLD_KERNEL"   # set by the controlling process, read by every pytest-xdist worker
+_compiler_key = pytest.StashKey()
+_COMPILE_KERNEL = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import sim_kernel_reference
+from indihinf.sim.scenario import fly
+fly(sim_kernel_reference.load()[sim_kernel_reference.CASES[0]]["batch"])
+"""
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput"):   # a pytest-xdist worker: the controlling process decided
+        return
+    import subprocess
+    import sys
+
+    from indihinf.sim.scenario import kernel_needs_compiling
+
+    if kernel_needs_compiling():
+        os.environ[COLD_KERNEL] = "1"
+        config.stash[_compiler_key] = subprocess.Popen(
+            [sys.executable, "-c", _COMPILE_KERNEL, str(Path(__file__).parent)],
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def pytest_unconfigure(config):
+    compiler = config.stash.get(_compiler_key, None)
+    if compiler is not None and compiler.poll() is None:   # a short session: no need to finish (numba writes its
+        compiler.terminate()                               # cache only once a compilation is complete)
+        compiler.wait()
+
+
+
 def pytest_collection_modifyitems(items):
     for item in items:
         used = set(getattr(item, "fixturenames", ()))
@@ -140,3 +182,5 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.slow)
         for name in sorted(SHARED_MODULE_FIXTURES & used)[:1]:
             item.add_marker(pytest.mark.xdist_group(f"{item.module.__name__}.{name}"))
+    if os.environ.get(COLD_KERNEL):   # the same order on every worker: the decision was taken once, before them
+        items.sort(key=lambda item: item.module.__name__ not in NON_FLYING_MODULES)

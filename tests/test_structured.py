@@ -215,6 +215,61 @@ def test_a_channel_that_is_identically_zero_has_norm_zero():
     assert ev.stable and ev.goal_values[0] == 0.0
 
 
+@pytest.mark.parametrize("n, m, p", [(1, 1, 1), (6, 1, 1), (12, 1, 1), (12, 3, 2), (15, 2, 4)])
+def test_compiled_shifted_solves_agree_with_numpy(n, m, p):
+    """The compiled LU of j omega I - A (the peak search's route where the modal form is ill-conditioned)
+    against numpy's solve: the same algorithm (partial pivoting), so agreement to rounding, 1e-12 relative
+    (measured up to 5e-13 on random systems), for G, dG/domega, the adjoint solve and the SISO slope."""
+    from indihinf.synth.structured import shifted
+
+    rng = np.random.default_rng(n * 100 + m * 10 + p)
+    A = rng.standard_normal((n, n)) - 2.0 * np.eye(n)
+    B, C, D = rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m))
+    omegas = np.array([0.0, 1e-3, 0.7, 3.0, 1e3])
+    M = (1j * omegas)[:, None, None] * np.eye(n) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (omegas.size, n, m)))
+    G, regular = shifted.responses(A, B, C, D, omegas)
+    assert regular and np.abs(G - (C @ X + D)).max() <= 1e-12 * np.abs(C @ X + D).max()
+    w = 0.7
+    Mw = 1j * w * np.eye(n) - A
+    G1, dG, regular = shifted.response_and_derivative(A, B, C, D, w)
+    dG_ref = -1j * (C @ np.linalg.solve(Mw, np.linalg.solve(Mw, B)))
+    assert regular and np.abs(dG - dG_ref).max() <= 1e-12 * np.abs(dG_ref).max()
+    left, right = rng.standard_normal(n) + 1j * rng.standard_normal(n), rng.standard_normal(n) + 0j
+    x, y, regular = shifted.adjoint_and_direct(A, w, left, right)
+    assert regular and np.abs(x - np.linalg.solve(Mw.T, left)).max() <= 1e-12 * np.abs(x).max()
+    assert np.abs(y - np.linalg.solve(Mw, right)).max() <= 1e-12 * np.abs(y).max()
+    if m == p == 1:
+        sigma, slope, regular = shifted.siso_sigma_and_slope(A, B, C, D, w)
+        g, dg = G1[0, 0], dG[0, 0]
+        assert sigma == pytest.approx(abs(g), rel=1e-14)
+        assert slope == pytest.approx((np.conj(g) * dg).real / abs(g), rel=1e-12, abs=1e-14 * abs(dg))
+
+
+def test_a_frequency_on_a_pole_is_reported_as_singular():
+    """j omega I - A singular (omega = 2 on a pole at 2j): numpy's LinAlgError, not a division by zero."""
+    from indihinf.synth.structured.peaks import _responses
+
+    A = np.array([[0.0, 2.0], [-2.0, 0.0]])
+    B, C, D = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    with pytest.raises(np.linalg.LinAlgError, match="Singular"):
+        _responses(A, B, C, D, np.array([1.0, 2.0]))
+
+
+def test_norm_of_a_defective_loop_by_direct_solves_matches_slycot():
+    """A Jordan block (no eigenvector basis: every evaluation takes the direct solves) certified to 1e-7 by the
+    level set, against SLICOT's AB13DD."""
+    from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
+
+    A = np.array([[-1.0, 1.0, 0.0, 0.0], [0.0, -1.0, 1.0, 0.0], [0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, -0.05]])
+    A[3, 2] = 3.0   # an oscillation-free but strongly peaked chain
+    B, C, D = np.array([[0.0], [0.0], [1.0], [0.5]]), np.array([[1.0, -0.4, 0.2, 0.3]]), np.array([[0.01]])
+    poles, modal = modal_basis(A)
+    assert modal is None
+    value = ChannelPeaks(A, B, C, D, poles, modal=modal).value
+    assert value == pytest.approx(hinf_norm(A, B, C, D).value, rel=2e-7)
+
+
 @pytest.mark.slow
 def test_same_seed_same_controller_on_one_or_two_cores():
     plant = load_plant_file(DATA / "compleib" / "AC4.npz")

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgeev as _geev
 
+from indihinf.synth.structured import shifted
+
 GRID_POINTS = 24
 ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would be singular)
 IMAG_RTOL = 1e-4
@@ -75,11 +77,16 @@ def _directions(U: np.ndarray, s: np.ndarray, V: np.ndarray) -> tuple:
     return tuple(out)
 
 
+def _real(X) -> np.ndarray:
+    return np.ascontiguousarray(X, dtype=np.float64)   # one compiled variant of the solves (a no-op usually)
+
+
 def _responses(A, B, C, D, omegas: np.ndarray) -> np.ndarray:
-    n = A.shape[0]
-    M = (1j * omegas)[:, None, None] * np.eye(n) - A
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (omegas.size, *B.shape)))
-    return C @ X + D
+    """G(j omega) by direct solves (``shifted``), shape (len(omegas), p, m)."""
+    G, regular = shifted.responses(_real(A), _real(B), _real(C), _real(D), _real(omegas))
+    if not regular:
+        raise np.linalg.LinAlgError("Singular matrix")   # as numpy's solve: j omega is a pole
+    return G
 
 
 def _sigma(G: np.ndarray) -> np.ndarray:
@@ -95,6 +102,7 @@ class _Response:
 
     def __init__(self, A, B, C, D, modal):
         self.A, self.B, self.C, self.D = A, B, C, D
+        self._real = (_real(A), _real(B), _real(C), _real(D)) if modal is None else None
         self._residues = None
         self.modal = None
         self.exact = False  # modal values good to rounding (a well-conditioned basis)
@@ -146,10 +154,14 @@ class _Response:
     def slope(self, omega: float) -> tuple[float, float]:
         """sigma_max(G(j omega)) and Re(u^H dG/domega v), with dG/domega = -j C (j omega - A)^-2 B."""
         if self.modal is None:
-            M = 1j * omega * np.eye(self.A.shape[0]) - self.A
-            RB = np.linalg.solve(M, self.B)
-            G = self.C @ RB + self.D
-            dG = -1j * (self.C @ np.linalg.solve(M, RB))
+            siso = self.D.shape == (1, 1)
+            solve = shifted.siso_sigma_and_slope if siso else shifted.response_and_derivative
+            *out, regular = solve(*self._real, float(omega))
+            if not regular:
+                raise np.linalg.LinAlgError("Singular matrix")
+            if siso:
+                return out[0], out[1]
+            G, dG = out
         else:
             poles, CV, VB = self.modal
             r = 1.0 / (1j * omega - poles)

@@ -25,6 +25,7 @@ from scipy.linalg.lapack import dgebal as _gebal
 
 from indihinf.errors import InputError
 from indihinf.lti.norms import STABILITY_RTOL, stability_threshold
+from indihinf.synth.structured import shifted
 from indihinf.synth.structured.peaks import ChannelPeaks, PoleGrid, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
@@ -473,8 +474,7 @@ class TuningProblem:
         A, Bv, Dzv, Cy, Dyw = cl.A, factors.Bv, factors.Dzv, factors.Cy, factors.Dyw
         values, owner, hard, outers, principal = [], [], [], [], []
         goal_grads = np.zeros((len(self.goals), nxf))
-        n = A.shape[0]
-        eye = np.eye(n)
+        A_real = np.ascontiguousarray(A, dtype=np.float64)
         if modal is not None:  # gradient factors in modal coordinates: no linear solve per piece
             _, V, Vinv, _ = modal
             VinvBv, CyV = Vinv @ Bv, Cy @ V
@@ -488,15 +488,20 @@ class TuningProblem:
             near = channel.value >= (1 - NEAR_GOAL) * (1.0 if goal.hard else soft_max)
             for j, pk in enumerate(channel.model_peaks(near)):
                 finite = np.isfinite(pk.omega)
-                M = 1j * pk.omega * eye - A if finite and modal is None else None
+                solves = finite and modal is None
                 r = 1.0 / (1j * pk.omega - poles) if finite and modal is not None else None
                 for d, (value, u, v) in enumerate(pk.directions):
                     if r is not None:
                         a = ((u.conj() @ CgV) * r) @ VinvBv + u.conj() @ Dz
                         b = CyV @ (r * (VinvBg @ v)) + Dw @ v
-                    elif M is not None:
-                        a = np.linalg.solve(M.T, (u.conj() @ Cg)) @ Bv + u.conj() @ Dz
-                        b = Cy @ np.linalg.solve(M, Bg @ v) + Dw @ v
+                    elif solves:   # (j omega I - A)^-T C_g^T conj(u) and (j omega I - A)^-1 B_g v
+                        left, right, regular = shifted.adjoint_and_direct(A_real, float(pk.omega),
+                                                                          (u.conj() @ Cg).astype(complex),
+                                                                          (Bg @ v).astype(complex))
+                        if not regular:
+                            raise np.linalg.LinAlgError("Singular matrix")
+                        a = left @ Bv + u.conj() @ Dz
+                        b = Cy @ right + Dw @ v
                     else:
                         a, b = u.conj() @ Dz, Dw @ v
                     if j == 0 and d == 0:
