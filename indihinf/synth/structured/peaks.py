@@ -22,7 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgeev as _geev
 
-from indihinf.synth.structured import shifted
+from indihinf.synth.structured.shifted import response_and_derivative, siso_sigma_and_slope
+from indihinf.synth.structured.shifted import responses as solved_responses
 
 GRID_POINTS = 24
 ZERO_GAIN = 1e-150   # a channel gain below this is zero (its Hamiltonian would be singular)
@@ -83,7 +84,7 @@ def _real(X) -> np.ndarray:
 
 def _responses(A, B, C, D, omegas: np.ndarray) -> np.ndarray:
     """G(j omega) by direct solves (``shifted``), shape (len(omegas), p, m)."""
-    G, regular = shifted.responses(_real(A), _real(B), _real(C), _real(D), _real(omegas))
+    G, regular = solved_responses(_real(A), _real(B), _real(C), _real(D), _real(omegas))
     if not regular:
         raise np.linalg.LinAlgError("Singular matrix")   # as numpy's solve: j omega is a pole
     return G
@@ -155,7 +156,7 @@ class _Response:
         """sigma_max(G(j omega)) and Re(u^H dG/domega v), with dG/domega = -j C (j omega - A)^-2 B."""
         if self.modal is None:
             siso = self.D.shape == (1, 1)
-            solve = shifted.siso_sigma_and_slope if siso else shifted.response_and_derivative
+            solve = siso_sigma_and_slope if siso else response_and_derivative
             *out, regular = solve(*self._real, float(omega))
             if not regular:
                 raise np.linalg.LinAlgError("Singular matrix")

@@ -25,7 +25,7 @@ from scipy.linalg.lapack import dgebal as _gebal
 
 from indihinf.errors import InputError
 from indihinf.lti.norms import STABILITY_RTOL, stability_threshold
-from indihinf.synth.structured import shifted
+from indihinf.synth.structured.shifted import adjoint_and_direct
 from indihinf.synth.structured.peaks import ChannelPeaks, PoleGrid, modal_basis
 from indihinf.lti.plant import GeneralizedPlant
 from indihinf.synth.structured.structure import ControllerStructure
@@ -495,7 +495,7 @@ class TuningProblem:
                         a = ((u.conj() @ CgV) * r) @ VinvBv + u.conj() @ Dz
                         b = CyV @ (r * (VinvBg @ v)) + Dw @ v
                     elif solves:   # (j omega I - A)^-T C_g^T conj(u) and (j omega I - A)^-1 B_g v
-                        left, right, regular = shifted.adjoint_and_direct(A_real, float(pk.omega),
+                        left, right, regular = adjoint_and_direct(A_real, float(pk.omega),
                                                                           (u.conj() @ Cg).astype(complex),
                                                                           (Bg @ v).astype(complex))
                         if not regular:
