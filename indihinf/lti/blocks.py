@@ -18,17 +18,83 @@ control in aerial robotics"):
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+
 import control as ct
 import numpy as np
+import scipy.linalg as sla
+from control.statesp import LinearICSystem
 
 from indihinf.errors import InputError
 
 
+_EXACT = contextvars.ContextVar("exact_interconnections", default=False)
+
+
+@contextlib.contextmanager
+def exact_interconnections():
+    """Within it, every ``connect`` is ``connect_exact`` (for a loop built at many points of a box, where
+    python-control's numerical linearization is most of the time; the designs keep ``connect`` itself, whose
+    floats they were tuned on)."""
+    token = _EXACT.set(True)
+    try:
+        yield
+    finally:
+        _EXACT.reset(token)
+
+
 def connect(systems, inputs, outputs, name, **kwargs) -> ct.StateSpace:
     """Interconnect ``systems`` by signal name; the result keeps the external signal names."""
+    if _EXACT.get():
+        return connect_exact(systems, inputs, outputs, name, **kwargs)
     inputs, outputs = list(inputs), list(outputs)
     return ct.interconnect(systems, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs, name=name,
                            **kwargs)
+
+
+def connect_exact(systems, inputs, outputs, name, **kwargs) -> ct.StateSpace:
+    """``connect`` with the interconnection's matrices formed algebraically rather than by python-control's
+    numerical linearization (which evaluates the interconnected system once per state and input, a few hundred
+    Python-level passes through every block for a loop with a controller); the signals, names and checks are
+    ``control.interconnect``'s, the matrices the same to rounding.
+
+    With the blocks stacked (x' = A x + B u_s, y_s = C x + D u_s), the interconnection's maps give
+    u_s = Mc y_s + Mi u and y = Mo [y_s; u_s]; y_s = E (C x + D Mi u) with E = (I - D Mc)^-1 = sum_k (D Mc)^k, a
+    finite sum since the interconnection has no algebraic loop (python-control's condition: the series ends
+    within as many terms as there are blocks, else it raises)."""
+    systems = list(systems)
+    inputs, outputs = list(inputs), list(outputs)
+    if not systems or not all(isinstance(s, ct.StateSpace) and s.dt in (0, None) for s in systems):
+        return ct.interconnect(systems, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs, name=name,
+                               **kwargs)
+    shells = [ct.nlsys(_unused, _unused, inputs=s.input_labels, outputs=s.output_labels, states=s.state_labels,
+                       name=s.name) for s in systems]
+    ic = ct.interconnect(shells, inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs, name=name,
+                         **kwargs)
+    ic.syslist = systems     # the blocks themselves, as control.interconnect keeps them
+    A, B, C, D = (sla.block_diag(*(np.asarray(getattr(s, m), float) for s in systems)) for m in "ABCD")
+    A = A.reshape(sum(s.nstates for s in systems), -1)
+    nu, ny = sum(s.ninputs for s in systems), sum(s.noutputs for s in systems)
+    B, C, D = B.reshape(-1, nu), C.reshape(ny, -1), D.reshape(ny, nu)
+    Mc, Mi, Mo = ic.connect_map, ic.input_map, ic.output_map
+    N = D @ Mc
+    E, term = np.eye(ny), np.eye(ny)
+    for _ in range(len(systems) + 1):
+        term = term @ N
+        if not term.any():
+            break
+        E = E + term
+    else:
+        raise RuntimeError("algebraic loop detected")
+    Yx, Yu = E @ C, E @ D @ Mi
+    Ux, Uu = Mc @ Yx, Mc @ Yu + Mi
+    ss = ct.ss(A + B @ Ux, B @ Uu, Mo @ np.vstack([Yx, Ux]), Mo @ np.vstack([Yu, Uu]))
+    return LinearICSystem(ic, ss)
+
+
+def _unused(t, x, u, params):
+    raise AssertionError("connect_exact's stand-in blocks are never evaluated")
 
 
 def _check_positive(name: str, value: float) -> None:

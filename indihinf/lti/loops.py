@@ -191,8 +191,8 @@ def full_order_plant(config: DesignConfig, model: LoopModel) -> GeneralizedPlant
 def close_loop(analysis: ct.StateSpace, controller: Controller) -> ct.StateSpace:
     """Closed loop r, d_i, d_o, n -> e, nu, y, angle, rate of the analysis plant with ``controller``."""
     K = controller.to_ss()
-    return blocks.connect([analysis, K], inputs=["r", "d_i", "d_o", "n"],
-                           outputs=["e", "nu", "y", "angle", "rate"], name="closed_loop")
+    return blocks.connect_exact([analysis, K], inputs=["r", "d_i", "d_o", "n"],
+                                 outputs=["e", "nu", "y", "angle", "rate"], name="closed_loop")
 
 
 def attitude_closed_loop(config: DesignConfig, controller: Controller) -> ct.StateSpace:

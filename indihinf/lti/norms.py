@@ -44,6 +44,7 @@ __all__ = [
     "discrete_hinf_norm",
     "hinf_norm",
     "hinf_norm_bisection",
+    "hinf_norms",
     "is_stable",
     "stability_threshold",
     "validate_state_space",
@@ -215,9 +216,18 @@ def _sigma_max(A, B, C, D, s: complex) -> float:
 def _sigma_max_on_axis(A, B, C, D, w: np.ndarray) -> np.ndarray:
     """``_sigma_max`` at s = j w for every frequency of ``w`` at once (one stacked solve and SVD: a grid of a
     hundred frequencies costs about what a few single evaluations do)."""
+    return _sigma_max_of(C @ _axis_solves(A, B, w) + D)
+
+
+def _axis_solves(A, B, w) -> np.ndarray:
+    """(j w_k I - A)^-1 B for every frequency of ``w``, stacked."""
     I = np.eye(A.shape[0])
-    G = C @ np.linalg.solve(1j * w[:, None, None] * I - A, B.astype(complex)) + D
-    return np.linalg.svd(G, compute_uv=False)[:, 0] if G[0].size else np.zeros(len(w))
+    return np.linalg.solve(1j * np.asarray(w, float)[:, None, None] * I - A, B.astype(complex))
+
+
+def _sigma_max_of(G: np.ndarray) -> np.ndarray:
+    """The largest singular value of each matrix of the stack ``G`` (0 for an empty one)."""
+    return np.linalg.svd(G, compute_uv=False)[:, 0] if G[0].size else np.zeros(len(G))
 
 
 # ---------------------------------------------------------------------------
@@ -261,8 +271,60 @@ def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = STABILIT
     if n == 0:
         # static gain: flat frequency response, report the peak at DC
         return HinfNorm(float(np.linalg.norm(D, 2)), 0.0, True)
-    if not is_stable(A, stability_tol=stability_tol):
+    poles = _poles_if_stable(A, stability_tol)
+    if poles is None:
         return HinfNorm(float("inf"), float("nan"), False)
+    return _hinf_norm_of_stable(A, B, C, D, poles, tol)
+
+
+def hinf_norms(A, B, C, D, channels, *, tol: float = 1e-10, stability_tol: float = STABILITY_RTOL) -> list[HinfNorm]:
+    """`hinf_norm` of several channels of one system: ``[hinf_norm(A, B[:, c], C[r], D[np.ix_(r, c)]) for r, c
+    in channels]``, with the work that depends on A alone (its poles and stability test, the level-set
+    iteration's initial frequency grid and the solves on it) done once for all of them.
+
+    Parameters
+    ----------
+    A, B, C, D : array_like
+        State-space realization of the whole system.
+    channels : sequence of (rows, cols)
+        Output rows and input columns (lists of indices) of each channel.
+    tol, stability_tol : float, optional
+        As for `hinf_norm`.
+
+    Returns
+    -------
+    list of HinfNorm
+        One per channel, in the order given.
+    """
+    if not 0.0 <= tol < 1.0:
+        raise InputError(f"tol must satisfy 0 <= tol < 1, got {tol}")
+    A, B, C, D = validate_state_space(A, B, C, D)
+    channels = [(list(r), list(c)) for r, c in channels]
+    if A.shape[0] == 0 or not all(r and c for r, c in channels):
+        return [hinf_norm(A, B[:, c], C[r], D[np.ix_(r, c)], tol=tol, stability_tol=stability_tol)
+                for r, c in channels]
+    poles = _poles_if_stable(A, stability_tol)
+    if poles is None:
+        return [HinfNorm(float("inf"), float("nan"), False) for _ in channels]
+    frequencies = _initial_frequencies(poles)
+    X = _axis_solves(A, B, frequencies)
+    out = []
+    for r, c in channels:
+        gains = _sigma_max_of(C[r] @ X[:, :, c] + D[np.ix_(r, c)])
+        out.append(_hinf_norm_of_stable(A, B[:, c], C[r], D[np.ix_(r, c)], poles, tol, (frequencies, gains)))
+    return out
+
+
+def _poles_if_stable(A: np.ndarray, stability_tol: float) -> np.ndarray | None:
+    """The eigenvalues of a non-empty A if it is stable by `is_stable`'s test (the same floats), else None."""
+    lam = np.linalg.eigvals(A)
+    return lam if np.max(lam.real) < -stability_threshold(A, stability_tol=stability_tol) else None
+
+
+def _hinf_norm_of_stable(A, B, C, D, poles: np.ndarray, tol: float, grid=None) -> HinfNorm:
+    """`hinf_norm` of a validated, stable system with inputs and outputs whose poles are known; ``grid``: the
+    level-set iteration's initial frequencies and their gains, when already evaluated."""
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
     jobd = "D" if np.any(D) else "Z"
     try:
         gpeak, fpeak = slycot.ab13dd("C", "I", "N", jobd, n, m, p, A, np.eye(n), B, C, D, tol=tol)
@@ -272,10 +334,11 @@ def hinf_norm(A, B, C, D, *, tol: float = 1e-10, stability_tol: float = STABILIT
     # loop whose weight state is unobservable gave |D| = 0.3745 instead of 0.5797 at 35.7 rad/s). The
     # independent Hamiltonian iteration is cheap at our sizes, so both run and the larger certified
     # value wins; each candidate is re-evaluated at its own peak frequency, so it is a true lower bound.
-    other = hinf_norm_bisection(A, B, C, D, stability_tol=stability_tol)
+    other = _level_set(A, B, C, D, poles, grid=grid)
     candidates = [(float(gpeak), float(fpeak)), (other.value, other.peak_frequency)]
-    best = max(candidates, key=lambda c: _certified_gain(A, B, C, D, c[1], c[0]))
-    return HinfNorm(_certified_gain(A, B, C, D, best[1], best[0]), best[1], True)
+    gains = [_certified_gain(A, B, C, D, f, g) for g, f in candidates]   # each evaluated once
+    best = 1 if gains[1] > gains[0] else 0     # AB13DD's unless the other is larger
+    return HinfNorm(gains[best], candidates[best][1], True)
 
 
 def _certified_gain(A, B, C, D, frequency: float, claimed: float) -> float:
@@ -434,9 +497,25 @@ def hinf_norm_bisection(
         return HinfNorm(0.0, 0.0, True)
     if n == 0:
         return HinfNorm(float(np.linalg.norm(D, 2)), 0.0, True)
-    if not is_stable(A, stability_tol=stability_tol):
+    poles = _poles_if_stable(A, stability_tol)
+    if poles is None:
         return HinfNorm(float("inf"), float("nan"), False)
+    return _level_set(A, B, C, D, poles, rtol=rtol, imag_tol=imag_tol, max_iter=max_iter)
 
+
+def _initial_frequencies(poles: np.ndarray) -> list[float]:
+    """The level-set iteration's initial frequencies (see `_level_set`): they depend on the poles alone."""
+    moduli = sorted({float(abs(lam)) for lam in poles if abs(lam) > 0}
+                    | {float(abs(lam.imag)) for lam in poles if abs(lam.imag) > 0})
+    grid = (np.logspace(np.log10(moduli[0]) - 1, np.log10(moduli[-1]) + 1,
+                        int(20 * (np.log10(moduli[-1] / moduli[0]) + 2)) + 1).tolist() if moduli else [])
+    return [0.0] + moduli + grid
+
+
+def _level_set(A, B, C, D, poles: np.ndarray, *, rtol: float = 1e-8, imag_tol: float = 1e-6, max_iter: int = 200,
+               grid=None) -> HinfNorm:
+    """`hinf_norm_bisection` of a validated, stable system with inputs and outputs whose poles are known;
+    ``grid``: the initial frequencies and their gains, when already evaluated."""
     # Initial lower bound (Bruinsma & Steinbuch, step 1): gain at DC, at
     # infinity (sigma_max(D)), at every pole modulus and imaginary part, and on
     # a log grid over the poles' range.  The grid matters: when the bound
@@ -445,16 +524,12 @@ def hinf_norm_bisection(
     # and its imaginary eigenvalues are lost (seen here: a KS channel with
     # |D| = 1.2664 whose peak 1.3893 at 108 rad/s both this iteration and
     # AB13DD missed).  A start on the peak's hump keeps the test well posed.
-    poles = np.linalg.eigvals(A)
-    moduli = sorted({float(abs(lam)) for lam in poles if abs(lam) > 0}
-                    | {float(abs(lam.imag)) for lam in poles if abs(lam.imag) > 0})
-    grid = (np.logspace(np.log10(moduli[0]) - 1, np.log10(moduli[-1]) + 1,
-                        int(20 * (np.log10(moduli[-1] / moduli[0]) + 2)) + 1).tolist() if moduli else [])
-    candidates = [0.0] + moduli + grid
+    candidates, gains = grid if grid is not None else (_initial_frequencies(poles), None)
     gamma_lb = float(np.linalg.norm(D, 2))
     w_peak = float("inf")
-    gains = _sigma_max_on_axis(A, B, C, D, np.asarray(candidates))   # the first of the largest, if above
-    best = int(np.argmax(gains))
+    if gains is None:
+        gains = _sigma_max_on_axis(A, B, C, D, np.asarray(candidates))
+    best = int(np.argmax(gains))   # the first of the largest, if above
     if gains[best] > gamma_lb:
         gamma_lb, w_peak = float(gains[best]), candidates[best]
     if gamma_lb == 0.0:
@@ -474,12 +549,13 @@ def hinf_norm_bisection(
         # crossings themselves, which is free insurance against a rounding-
         # shifted pair).
         probes = np.concatenate([freqs, 0.5 * (freqs[:-1] + freqs[1:])])
-        improved = False
-        for w in probes:
-            g = _sigma_max(A, B, C, D, 1j * w)
-            if g > gamma_lb:
-                improved = improved or g > gamma
-                gamma_lb, w_peak = g, float(w)
+        # all probes in one stacked solve (the same floats as one at a time); as the probes were taken in turn,
+        # the bound rises to the first of the largest, and any probe above gamma is an improvement
+        g = _sigma_max_on_axis(A, B, C, D, probes)
+        k = int(np.argmax(g))
+        improved = bool(np.any(g > gamma))
+        if g[k] > gamma_lb:
+            gamma_lb, w_peak = float(g[k]), float(probes[k])
         if not improved:
             # In exact arithmetic, if ||G|| > gamma the largest singular value
             # exceeds gamma on a whole interval between two consecutive

@@ -9,9 +9,12 @@ The same system gives M(jw), the channels the structured singular value is taken
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
+from functools import cached_property
 
 import control as ct
 import numpy as np
+import scipy.linalg as sla
 
 from indihinf.config.models import DesignConfig
 from indihinf.config.uncertainty import UncertaintyBox
@@ -20,7 +23,7 @@ from indihinf.lti.analysis import GOAL_CHANNELS
 from indihinf.lti.controller import Controller
 from indihinf.lti.loops import InnerLoop, template_blocks
 from indihinf.lti.mismatch import delay_bound, uncertain_plant
-from indihinf.lti.norms import hinf_norm
+from indihinf.lti.norms import hinf_norms
 from indihinf.robust.mu import Block
 
 EXOGENOUS = ("r", "d", "n")
@@ -46,18 +49,30 @@ class PointLoop:
 
     def goals(self) -> dict[str, tuple[float, float]]:
         """Goal name -> (value, peak frequency rad/s) of eq. (5); inf where the loop is unstable."""
-        out = {}
-        for name, (w, z, _) in GOAL_CHANNELS.items():
-            j, i = EXOGENOUS.index(w), PERFORMANCE.index(z)
-            norm = hinf_norm(self.A, self.B[:, [j]], self.C[[i]], self.D[[i]][:, [j]])
-            out[name] = (float(norm.value), float(norm.peak_frequency))
-        return out
+        return dict(self._goals)
+
+    @cached_property
+    def _goals(self) -> dict[str, tuple[float, float]]:
+        # computed once per point (a caller may ask for every goal in turn); the channels share A, whose poles,
+        # stability test and frequency grid hinf_norms takes once
+        channels = [([PERFORMANCE.index(z)], [EXOGENOUS.index(w)]) for w, z, _ in GOAL_CHANNELS.values()]
+        norms = hinf_norms(self.A, self.B, self.C, self.D, channels)
+        return {name: (float(n.value), float(n.peak_frequency)) for name, n in zip(GOAL_CHANNELS, norms)}
 
     def magnitude(self, output: str, input: str, omega: np.ndarray) -> np.ndarray:
         i, j = PERFORMANCE.index(output), EXOGENOUS.index(input)
         n = self.A.shape[0]
-        return np.array([abs((self.C[[i]] @ np.linalg.solve(1j * w * np.eye(n) - self.A, self.B[:, [j]]))[0, 0]
-                             + self.D[i, j]) for w in omega])
+        # every frequency in one stacked solve (one solve per frequency gave the same values to round-off)
+        X = np.linalg.solve(1j * np.asarray(omega, float)[:, None, None] * np.eye(n) - self.A,
+                            self.B[:, [j]].astype(complex))
+        return np.abs((self.C[[i]] @ X)[:, 0, 0] + self.D[i, j])
+
+
+@functools.lru_cache(maxsize=None)
+def _unit_pade(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A realization of the Pade approximation of exp(-s) of ``order`` (python-control's)."""
+    sys = ct.ss(ct.tf(*ct.pade(1.0, order)))
+    return tuple(np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
 
 
 class UncertainClosedLoop:
@@ -81,8 +96,9 @@ class UncertainClosedLoop:
         self.plant = uncertain_plant(config, ranges, inner)
         self.parameters = self.plant.parameters
         w, z = self.plant.w, self.plant.z
-        sys = blocks.connect([self.plant.G, *template_blocks(config), controller.to_ss()],
-                             inputs=[*EXOGENOUS, *w], outputs=[*PERFORMANCE, *z], ignore_inputs=["d_o"], name="T")
+        sys = blocks.connect_exact([self.plant.G, *template_blocks(config), controller.to_ss()],
+                                   inputs=[*EXOGENOUS, *w], outputs=[*PERFORMANCE, *z], ignore_inputs=["d_o"],
+                                   name="T")
         self.A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
         ne, nz = len(EXOGENOUS), len(PERFORMANCE)
         self.B1, self.B2 = B[:, :ne], B[:, ne:]
@@ -91,34 +107,34 @@ class UncertainClosedLoop:
         self.pade_order = box.pade_order
         self.blocks = tuple(Block(p.kind, p.size) for p in self.parameters)
 
-    def _delta(self, point: dict[str, float]) -> ct.StateSpace:
-        """Delta(s) closing the channels at ``point``: block diagonal, one Pade block for the delay."""
-        systems = []
+    def _delta(self, point: dict[str, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Delta(s) closing the channels at ``point`` (A, B, C, D): block diagonal, one Pade block for the delay."""
+        blocks_ = []
         for p in self.parameters:
             if p.kind == "real":
                 value = point.get(p.name, self.box[p.name].nominal)
                 # the actuator's LFT parameter is 1 / tau_m_ratio (see uncertain_plant)
                 value = 1 / value if p.name == "tau_m_ratio" else value
-                systems.append(ct.ss(np.zeros((0, 0)), np.zeros((0, p.size)), np.zeros((p.size, 0)),
-                                     np.eye(p.size) * (value - p.center) / p.half_width))
+                blocks_.append((np.zeros((0, 0)), np.zeros((0, p.size)), np.zeros((p.size, 0)),
+                                np.eye(p.size) * (value - p.center) / p.half_width))
             else:
                 T = point.get(p.name, 0.0)
                 if T > 0:
-                    num, den = ct.pade(T, self.pade_order)
-                    systems.append(ct.ss(ct.tf(num, den)) - 1)
+                    # exp(-sT) - 1 by the Pade system of exp(-s) at sT: (A/T, B/T, C, D - 1), the same transfer
+                    # function as ct.pade(T) realized afresh, without a tf -> ss conversion per point
+                    a, b, c, d = _unit_pade(self.pade_order)
+                    blocks_.append((a / T, b / T, c, d - 1))
                 else:
-                    systems.append(ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.0]]))
-        return ct.append(*systems) if len(systems) > 1 else systems[0]
+                    blocks_.append((np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))))
+        return tuple(sla.block_diag(*(blk[k] for blk in blocks_)) for k in range(4))
 
     def at(self, point: dict[str, float]) -> PointLoop:
         """The weighted closed loop with the channels closed at ``point`` (parameters missing: nominal)."""
         if not self.parameters:
             return PointLoop(self.A, self.B1, self.C1, self.D11)
-        delta = self._delta(point)
-        a, b, c, d = (np.atleast_2d(np.asarray(m, float)) for m in (delta.A, delta.B, delta.C, delta.D))
-        nq = self.D22.shape[0]
-        a = a.reshape(delta.nstates, delta.nstates)
-        b, c = b.reshape(delta.nstates, nq), c.reshape(nq, delta.nstates)
+        a, b, c, d = self._delta(point)
+        nq, nd = self.D22.shape[0], a.shape[0]
+        a, b, c = a.reshape(nd, nd), b.reshape(nd, nq), c.reshape(nq, nd)
         # v = d q + c xi, q = C2 x + D21 w + D22 v  ->  v = E (d C2 x + c xi + d D21 w), E = (I - d D22)^-1
         E = np.linalg.inv(np.eye(nq) - d @ self.D22)
         vx, vxi, vw = E @ d @ self.C2, E @ c, E @ d @ self.D21

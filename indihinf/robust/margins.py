@@ -43,8 +43,8 @@ def output_margins(model: LoopModel, K: Controller, measurement: str) -> Margins
     Kss = ct.ss(K.A, K.B, K.C, K.D, inputs=fed, outputs=list(K.outputs), name="K")
     closed = [ct.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], inputs=[f"m_{s}"],
                     outputs=[f"k_{s}"], name=f"close_{s}") for s in K.inputs if s != measurement]
-    L = blocks.connect([plant, Kss, *closed], inputs=[f"k_{measurement}"], outputs=[f"m_{measurement}"],
-                       name="L_out")
+    L = blocks.connect_exact([plant, Kss, *closed], inputs=[f"k_{measurement}"], outputs=[f"m_{measurement}"],
+                             name="L_out")
     return loop_margins(L.A, L.B, -L.C, -L.D)
 
 

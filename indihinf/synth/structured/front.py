@@ -19,6 +19,7 @@ from scipy.linalg import expm
 
 from indihinf.config.models import DesignConfig, StructuredConfig
 from indihinf.config.uncertainty import design_loop_box
+from indihinf.lti import blocks
 from indihinf.lti.analysis import input_margins
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, close_loop
@@ -52,17 +53,20 @@ def peak_after_input_step(model: LoopModel, K: Controller) -> float:
         return float("inf")
     b, c = B[:, list(cl.input_labels).index("d_i")], C[list(cl.output_labels).index("angle")]
     horizon = HORIZON_S[model.loop]
-    dt = horizon / 20000
+    steps = 20000
+    dt = horizon / steps
     n = A.shape[0]
     M = np.zeros((n + 1, n + 1))
     M[:n, :n], M[:n, n] = A * dt, b * dt
     E = expm(M)
     Ad, bd = E[:n, :n], E[:n, n]
-    x, peak = np.zeros(n), 0.0
-    for _ in range(20000):
-        x = Ad @ x + bd
-        peak = max(peak, abs(float(c @ x)))
-    return peak
+    # the states x_1 .. x_steps of x_k = Ad x_(k-1) + bd, x_0 = 0 (the step held over each interval), by doubling
+    # (x_(k+m) = Ad^m x_k + x_m) instead of one step at a time in Python: the same values to round-off
+    X, P = bd[:, None], Ad          # x_1 .. x_m and Ad^m
+    while X.shape[1] < steps:
+        X = np.hstack([X, P @ X + X[:, -1:]])
+        P = P @ P
+    return float(np.abs(c @ X[:, :steps]).max())
 
 
 def box_points(config: DesignConfig, per_axis: int = 5, config_path: Path | None = None) -> list[dict]:
@@ -95,9 +99,14 @@ def check_on_box(config: DesignConfig, K: Controller, inner: InnerLoop | None = 
     """
     pd = cascaded_pd(config.controllers.pd.K_angle, config.controllers.pd.K_rate)
     worst, where, unstable, pd_unstable = 0.0, {}, [], []
+    same_pd = (K.inputs, K.outputs, K.dt) == (pd.inputs, pd.outputs, pd.dt) and all(
+        np.array_equal(a, b) for a, b in zip((K.A, K.B, K.C, K.D), (pd.A, pd.B, pd.C, pd.D)))
     for point in box_points(config, per_axis, config_path):
-        model = mismatch_loop_model(config, Mismatch.from_point(point), inner)
-        peak, reference = peak_after_input_step(model, K), peak_after_input_step(model, pd)
+        with blocks.exact_interconnections():   # 125 loops: python-control's linearization was most of the time
+            model = mismatch_loop_model(config, Mismatch.from_point(point), inner)
+        reference = peak_after_input_step(model, pd)
+        # the PD checked against itself: its own peak, not a second step response
+        peak = reference if same_pd else peak_after_input_step(model, K)
         if not np.isfinite(reference):
             pd_unstable.append(point)
         if not np.isfinite(peak):
