@@ -9,7 +9,6 @@ The same system gives M(jw), the channels the structured singular value is taken
 from __future__ import annotations
 
 from dataclasses import dataclass
-import functools
 from functools import cached_property
 
 import control as ct
@@ -68,13 +67,6 @@ class PointLoop:
         return np.abs((self.C[[i]] @ X)[:, 0, 0] + self.D[i, j])
 
 
-@functools.lru_cache(maxsize=None)
-def _unit_pade(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A realization of the Pade approximation of exp(-s) of ``order`` (python-control's)."""
-    sys = ct.ss(ct.tf(*ct.pade(1.0, order)))
-    return tuple(np.atleast_2d(np.asarray(m, float)) for m in (sys.A, sys.B, sys.C, sys.D))
-
-
 class UncertainClosedLoop:
     """The closed loop of ``controller`` on ``config``'s loop with every parameter of ``box`` as an LFT channel.
 
@@ -96,9 +88,10 @@ class UncertainClosedLoop:
         self.plant = uncertain_plant(config, ranges, inner)
         self.parameters = self.plant.parameters
         w, z = self.plant.w, self.plant.z
-        sys = blocks.connect_exact([self.plant.G, *template_blocks(config), controller.to_ss()],
-                                   inputs=[*EXOGENOUS, *w], outputs=[*PERFORMANCE, *z], ignore_inputs=["d_o"],
-                                   name="T")
+        # python-control's own interconnection (not blocks.connect_exact): M(jw) is taken from these matrices, and
+        # the mu sweep's warm-started LMI bisection moves by up to 0.2 % of its peak when they move by rounding
+        sys = blocks.connect([self.plant.G, *template_blocks(config), controller.to_ss()],
+                             inputs=[*EXOGENOUS, *w], outputs=[*PERFORMANCE, *z], ignore_inputs=["d_o"], name="T")
         self.A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
         ne, nz = len(EXOGENOUS), len(PERFORMANCE)
         self.B1, self.B2 = B[:, :ne], B[:, ne:]
@@ -120,10 +113,12 @@ class UncertainClosedLoop:
             else:
                 T = point.get(p.name, 0.0)
                 if T > 0:
-                    # exp(-sT) - 1 by the Pade system of exp(-s) at sT: (A/T, B/T, C, D - 1), the same transfer
-                    # function as ct.pade(T) realized afresh, without a tf -> ss conversion per point
-                    a, b, c, d = _unit_pade(self.pade_order)
-                    blocks_.append((a / T, b / T, c, d - 1))
+                    # python-control's realization of the Pade system at this T (a realization of exp(-s) scaled
+                    # to sT moves the destabilizing point's crossing frequency by rounding, hence the mu sweep's
+                    # grid and its warm-started bounds)
+                    pade = ct.ss(ct.tf(*ct.pade(T, self.pade_order)))
+                    a, b, c, d = (np.atleast_2d(np.asarray(m, float)) for m in (pade.A, pade.B, pade.C, pade.D))
+                    blocks_.append((a, b, c, d - 1))
                 else:
                     blocks_.append((np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))))
         return tuple(sla.block_diag(*(blk[k] for blk in blocks_)) for k in range(4))
