@@ -18,6 +18,7 @@ import numpy as np
 
 from indihinf.config.models import DesignConfig, StructuredConfig
 from indihinf.config.uncertainty import design_loop_box
+from indihinf.lti import blocks
 from indihinf.lti.analysis import input_margins, step_samples
 from indihinf.lti.controller import Controller, cascaded_pd
 from indihinf.lti.loops import InnerLoop, LoopModel, build_loop_model, close_loop
@@ -85,9 +86,14 @@ def check_on_box(config: DesignConfig, K: Controller, inner: InnerLoop | None = 
     """
     pd = cascaded_pd(config.controllers.pd.K_angle, config.controllers.pd.K_rate)
     worst, where, unstable, pd_unstable = 0.0, {}, [], []
+    same_pd = (K.inputs, K.outputs, K.dt) == (pd.inputs, pd.outputs, pd.dt) and all(
+        np.array_equal(a, b) for a, b in zip((K.A, K.B, K.C, K.D), (pd.A, pd.B, pd.C, pd.D)))
     for point in box_points(config, per_axis, config_path):
-        model = mismatch_loop_model(config, Mismatch.from_point(point), inner)
-        peak, reference = peak_after_input_step(model, K), peak_after_input_step(model, pd)
+        with blocks.exact_interconnections():   # 125 loops: python-control's linearization was most of the time
+            model = mismatch_loop_model(config, Mismatch.from_point(point), inner)
+        reference = peak_after_input_step(model, pd)
+        # the PD checked against itself: its own peak, not a second step response
+        peak = reference if same_pd else peak_after_input_step(model, K)
         if not np.isfinite(reference):
             pd_unstable.append(point)
         if not np.isfinite(peak):
