@@ -247,13 +247,26 @@ def test_compiled_shifted_solves_agree_with_numpy(n, m, p):
 
 
 def test_a_frequency_on_a_pole_is_reported_as_singular():
-    """j omega I - A singular (omega = 2 on a pole at 2j): numpy's LinAlgError, not a division by zero."""
+    """j omega I - A singular (omega = 2 on a pole at 2j) in the compiled solves: numpy's LinAlgError, as numpy's
+    own solve raises, not a division by zero."""
     from indihinf.synth.structured.peaks import _responses
 
     A = np.array([[0.0, 2.0], [-2.0, 0.0]])
     B, C, D = np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))
     with pytest.raises(np.linalg.LinAlgError, match="Singular"):
-        _responses(A, B, C, D, np.array([1.0, 2.0]))
+        _responses(A, B, C, D, np.array([1.0, 2.0]), compiled=True)
+
+
+def test_only_loops_without_a_modal_form_take_the_compiled_solves():
+    """A loop with a modal form keeps numpy's solves (its designs follow the path they always did, bit for bit:
+    COMPleib HE3 ends in another local minimum when the rounding changes); one without takes the compiled ones."""
+    from indihinf.synth.structured.peaks import ChannelPeaks, modal_basis
+
+    B, C, D = np.array([[1.0], [1.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1))
+    for A, compiled in ((np.diag([-1.0, -2.0]), False), (np.array([[-1.0, 1.0], [0.0, -1.0]]), True)):
+        poles, modal = modal_basis(A)
+        peaks = ChannelPeaks(A, B, C, D, poles, modal=modal)
+        assert peaks.resp.compiled is compiled and (modal is None) is compiled
 
 
 def test_norm_of_a_defective_loop_by_direct_solves_matches_slycot():

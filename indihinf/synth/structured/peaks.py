@@ -82,12 +82,21 @@ def _real(X) -> np.ndarray:
     return np.ascontiguousarray(X, dtype=np.float64)   # one compiled variant of the solves (a no-op usually)
 
 
-def _responses(A, B, C, D, omegas: np.ndarray) -> np.ndarray:
-    """G(j omega) by direct solves (``shifted``), shape (len(omegas), p, m)."""
-    G, regular = solved_responses(_real(A), _real(B), _real(C), _real(D), _real(omegas))
-    if not regular:
-        raise np.linalg.LinAlgError("Singular matrix")   # as numpy's solve: j omega is a pole
-    return G
+def _responses(A, B, C, D, omegas: np.ndarray, compiled: bool = False) -> np.ndarray:
+    """G(j omega) by direct solves, shape (len(omegas), p, m): numpy's, or with ``compiled`` those of ``shifted``
+    (the same to rounding, not bit for bit). The compiled ones serve the loops with no modal form, which solve at
+    every frequency they try; a loop with one keeps numpy's, so that its designs (COMPleib's, attitude's) follow
+    the same path to the last bit as before: some end in another local minimum when the rounding changes
+    (HE3 2.7 % above HIFOO instead of 0.7 % below)."""
+    if compiled:
+        G, regular = solved_responses(_real(A), _real(B), _real(C), _real(D), _real(omegas))
+        if not regular:
+            raise np.linalg.LinAlgError("Singular matrix")   # as numpy's solve: j omega is a pole
+        return G
+    n = A.shape[0]
+    M = (1j * omegas)[:, None, None] * np.eye(n) - A
+    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (omegas.size, *B.shape)))
+    return C @ X + D
 
 
 def _sigma(G: np.ndarray) -> np.ndarray:
@@ -101,9 +110,11 @@ class _Response:
     when the eigenvector basis is well conditioned, by linear solves otherwise. Only used to locate the
     peaks; the value of ``ChannelPeaks`` is certified by the Hamiltonian test."""
 
-    def __init__(self, A, B, C, D, modal):
+    def __init__(self, A, B, C, D, modal, compiled: bool | None = None):
+        """``compiled``: the direct solves by ``shifted`` (default: where there is no modal form)."""
         self.A, self.B, self.C, self.D = A, B, C, D
-        self._real = (_real(A), _real(B), _real(C), _real(D)) if modal is None else None
+        self.compiled = modal is None if compiled is None else compiled
+        self._real = (_real(A), _real(B), _real(C), _real(D)) if self.compiled else None
         self._residues = None
         self.modal = None
         self.exact = False  # modal values good to rounding (a well-conditioned basis)
@@ -117,7 +128,7 @@ class _Response:
     def sigma(self, omegas) -> np.ndarray:
         omegas = np.atleast_1d(np.asarray(omegas, dtype=float))
         if self.modal is None:
-            return _sigma(_responses(self.A, self.B, self.C, self.D, omegas))
+            return _sigma(_responses(self.A, self.B, self.C, self.D, omegas, self.compiled))
         poles, CV, VB = self.modal
         inv = 1.0 / (1j * omegas[:, None] - poles[None, :])          # (N, n)
         if self._residues is not None:  # SISO: sum_i w_i / (j omega - p_i) + D
@@ -154,7 +165,12 @@ class _Response:
 
     def slope(self, omega: float) -> tuple[float, float]:
         """sigma_max(G(j omega)) and Re(u^H dG/domega v), with dG/domega = -j C (j omega - A)^-2 B."""
-        if self.modal is None:
+        if self.modal is None and not self.compiled:
+            M = 1j * omega * np.eye(self.A.shape[0]) - self.A
+            RB = np.linalg.solve(M, self.B)
+            G = self.C @ RB + self.D
+            dG = -1j * (self.C @ np.linalg.solve(M, RB))
+        elif self.modal is None:
             siso = self.D.shape == (1, 1)
             solve = siso_sigma_and_slope if siso else response_and_derivative
             *out, regular = solve(*self._real, float(omega))
@@ -289,7 +305,7 @@ def _peak_at(A, B, C, D, omega: float, resp: _Response | None = None) -> Peak:
     elif resp is not None and resp.exact:
         G = resp.response(omega)
     else:
-        G = _responses(A, B, C, D, np.array([omega]))[0]
+        G = _responses(A, B, C, D, np.array([omega]), resp is not None and resp.compiled)[0]
     if G.shape == (1, 1):
         g = complex(G[0, 0])
         u = np.array([g / abs(g) if g != 0 else 1.0 + 0j])
@@ -414,7 +430,7 @@ class ChannelPeaks:
         # modal formula only locates them, and is inexact near defective pole pairs)
         finite = [p[0] for p in peaks if np.isfinite(p[0])]
         if finite and not resp.exact:
-            exact = _sigma(_responses(A, B, C, D, np.array(finite)))
+            exact = _sigma(_responses(A, B, C, D, np.array(finite), resp.compiled))
             peaks = [(w, float(v)) for w, v in zip(finite, exact)]
         if self.d_gain > 0:
             peaks.append((np.inf, self.d_gain))
@@ -441,14 +457,14 @@ class ChannelPeaks:
             if cross.size == 0:
                 break
             mids = np.concatenate([cross, 0.5 * (cross[:-1] + cross[1:])]) if cross.size > 1 else cross
-            vals = _sigma(_responses(A, B, C, D, mids))
+            vals = _sigma(_responses(A, B, C, D, mids, self.resp.compiled))
             k = int(np.argmax(vals))
             if vals[k] <= gamma * (1 + rtol):
                 break
             i = np.searchsorted(grid, mids[k])
             lo_b = mids[k] * 0.5 if i == 0 else min(grid[i - 1], mids[k] * 0.99)
             hi_b = mids[k] * 2.0 if i >= grid.size else max(grid[i], mids[k] * 1.01)
-            peaks.append(_maximize(_Response(A, B, C, D, None), lo_b, mids[k], hi_b, vals[k]))
+            peaks.append(_maximize(_Response(A, B, C, D, None, self.resp.compiled), lo_b, mids[k], hi_b, vals[k]))
             gamma = max(gamma, peaks[-1][1])
         self.candidates, self.value = peaks, gamma
         return gamma

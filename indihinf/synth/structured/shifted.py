@@ -182,3 +182,12 @@ def siso_sigma_and_slope(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndar
     G, dG, regular = response_and_derivative(A, B, C, D, omega)
     g, dg = G[0, 0], dG[0, 0]
     return abs(g), (g.conjugate() * dg).real / max(abs(g), 1e-300), regular
+
+
+def load() -> None:
+    """Load the compiled code of every solve now (about 0.4 s, once per process: numba's start-up and its cache),
+    so that worker processes forked afterwards inherit it instead of each paying it again."""
+    A, B, C, D = -np.eye(1), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
+    responses(A, B, C, D, np.ones(1))
+    siso_sigma_and_slope(A, B, C, D, 1.0)
+    adjoint_and_direct(A, 1.0, np.ones(1, np.complex128), np.ones(1, np.complex128))

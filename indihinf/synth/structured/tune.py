@@ -25,6 +25,7 @@ from indihinf.lti.plant import GeneralizedPlant
 from indihinf.lti.controller import Controller
 from indihinf.synth.structured.optimizer import Certificate, LocalResult, OptimizerOptions, minimize
 from indihinf.synth.structured.problem import Goal, MultiModelProblem, TuningProblem
+from indihinf.synth.structured.shifted import load as load_compiled_solves
 from indihinf.synth.structured.structure import ControllerStructure
 
 # optimizer's and recomputed goal values may differ by this much (relative) before the result says so
@@ -215,6 +216,8 @@ def _run_starts(problem: TuningProblem, points: list[np.ndarray], options: Optim
     methods = multiprocessing.get_all_start_methods()
     # fork where the platform has it (no re-import of the package per worker; the problem is inherited)
     ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
+    if n_workers > 1 and ctx.get_start_method() == "fork":
+        load_compiled_solves()   # once here, not once per forked worker
     executor = ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                                    initargs=(problem, options)) if n_workers > 1 else None
     pool = _Pool(executor) if executor else _InProcess(problem, options)
