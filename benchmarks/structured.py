@@ -1,7 +1,8 @@
 """``make bench``, structured synthesis: wall time and gamma of the configs' ``reduced`` designs, and COMPleib.
 
-* attitude ``reduced`` (10 starts on the machine's cores): median wall time of several runs, and on one core;
-  and with the opt-in screening of the starts (10 iterations, factor 100), on the machine's cores;
+* attitude ``reduced`` (10 starts on the machine's cores, as the config ships: the random starts screened after
+  10 iterations): median wall time of several runs, and on one core; and without the screening, on the machine's
+  cores, the runs taking turns with the default ones (the ratio of the two is the screening's gain);
 * position ``reduced``: one run;
 * COMPleib static output feedback (10 starts, seed 0) against HIFOO 3.5 (index.json: gamma and time on
   this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilized and
@@ -53,16 +54,19 @@ FULL_ORDER_ITERATIONS = 1000
 GAMMA_FLOOR = 1e-6
 
 
-def _config_design(name: str, workers: int | None, screen_iter: int = 0):
+def _config_design(name: str, workers: int | None, screen_iter: int | None = None):
+    """The config's ``reduced`` design as ``indihinf synth`` runs it (``screen_iter``: instead of the config's)."""
     path = ROOT / "configs" / name
     cfg = load_design_config(path)
     plant = loop_model(cfg, path).design
     spec = cfg.controllers.structured["reduced"]
     built = from_config(spec, plant, cfg.residualize_above_rad_s)
     structure, goals = built.structure, built.goals
+    screen = spec.screen_iterations if screen_iter is None else screen_iter
     t0 = time.perf_counter()
     result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=workers,
-                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=screen_iter))
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=screen,
+                                           screen_factor=spec.screen_factor))
     return time.perf_counter() - t0, result
 
 
@@ -153,22 +157,25 @@ def main() -> None:
     report = {"machine": {"python": platform.python_version(), "processor": platform.machine(),
                           "cores": os.cpu_count()}, "repeats": args.repeats}
 
-    runs = [_config_design("attitude.yaml", None) for _ in range(args.repeats)]
+    _config_design("attitude.yaml", None)   # untimed: the first design of a process loads what it needs once
+    runs, unscreened = [], []
+    for _ in range(args.repeats):   # taking turns, so that the two medians see the same machine
+        runs.append(_config_design("attitude.yaml", None))
+        unscreened.append(_config_design("attitude.yaml", None, screen_iter=0))
     serial = [_config_design("attitude.yaml", 1) for _ in range(max(1, args.repeats // 2))]
-    # the opt-in screening (10 iterations, factor 100): its time, and whether it kept the answer here
-    screened = [_config_design("attitude.yaml", None, screen_iter=10) for _ in range(args.repeats)]
     best = runs[0][1]
+    spec = load_design_config(ROOT / "configs" / "attitude.yaml").controllers.structured["reduced"]
     report["attitude_reduced"] = {
         "starts": len(best.starts), "workers": best.workers,
         "wall_s_median": statistics.median(t for t, _ in runs), "wall_s_runs": [t for t, _ in runs],
         "wall_s_one_core_median": statistics.median(t for t, _ in serial),
         "gamma": best.gamma, "goals": {k: g.value for k, g in best.goals.items()},
         "blocks": best.blocks, "iterations": best.iterations,
-        "screened": {"screen_iter": 10, "wall_s_median": statistics.median(t for t, _ in screened),
-                     "gamma": screened[0][1].gamma,
-                     "same_answer": bool(np.array_equal(screened[0][1].theta, best.theta)),
-                     "abandoned_starts": [s.index for s in screened[0][1].starts
-                                          if s.status.startswith("abandoned")]},
+        "screening": {"screen_iter": spec.screen_iterations, "screen_factor": spec.screen_factor,
+                      "abandoned_starts": [s.index for s in best.starts if s.status.startswith("abandoned")]},
+        "unscreened": {"wall_s_median": statistics.median(t for t, _ in unscreened),
+                       "wall_s_runs": [t for t, _ in unscreened], "gamma": unscreened[0][1].gamma,
+                       "same_answer": bool(np.array_equal(unscreened[0][1].theta, best.theta))},
         "certificate": best.certificate.to_dict(),
         "reference": "restarted Nelder-Mead 1.1069; 20-start Nelder-Mead 1.1445 in 460 s (docs/conventions.md)",
     }

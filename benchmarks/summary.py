@@ -62,13 +62,16 @@ def _structured_attitude(structured: dict | None) -> TargetRow:
         return _missing(work, target, "structured")
     design = structured["attitude_reduced"]
     wall = design["wall_s_median"]
-    screened = design.get("screened")
-    opt_in = "" if not screened else (
-        f"; with the opt-in screening of the starts {screened['wall_s_median']:.2f} s, "
-        + ("the same answer" if screened["same_answer"] else f"gamma {screened['gamma']:.6f}")
-        + " (off by default: on the experimental design it loses the best start)")
+    screening, unscreened = design.get("screening"), design.get("unscreened")
+    how = "" if not screening else (
+        f", the random starts screened after {screening['screen_iter']} iterations as the config ships "
+        f"({len(screening['abandoned_starts'])} abandoned)")
+    without = "" if not unscreened else (
+        f"; unscreened {unscreened['wall_s_median']:.2f} s, "
+        + ("the same answer" if unscreened["same_answer"] else f"gamma {unscreened['gamma']:.6f}"))
     return TargetRow(work, f"{wall:.2f} s median on {design['workers']} cores "
-                           f"({design['wall_s_one_core_median']:.2f} s on one), gamma {design['gamma']:.6f}{opt_in}",
+                           f"({design['wall_s_one_core_median']:.2f} s on one), gamma {design['gamma']:.6f}"
+                           f"{how}{without}",
                      "MATLAB systune: seconds (not run here); restarted Nelder-Mead on the same goals: 460 s, "
                      "gamma 1.1069 (docs/conventions.md)", target, wall < 1.0)
 

@@ -58,15 +58,16 @@ def test_the_suite_rows_read_benchmarks_tests_output(tmp_path):
     assert "307 passed" in fast.measured and "400 s wall" in full.measured
 
 
-def test_the_attitude_row_is_judged_on_the_default_run_not_the_opt_in_screening(tmp_path):
-    # 1.2 s by default misses "< 1 s" even when the opt-in screening takes 0.8 s: the screening is shown, not counted
+def test_the_attitude_row_is_judged_on_the_design_as_the_config_ships_it(tmp_path):
+    # 1.2 s as shipped misses "< 1 s" whatever another setting takes: the unscreened run is shown, not counted
     report = _structured(1.0, 11.0)
-    report["attitude_reduced"].update(wall_s_median=1.2, screened={"wall_s_median": 0.8, "gamma": 0.946105,
-                                                                   "same_answer": True})
+    report["attitude_reduced"].update(wall_s_median=1.2, screening={"screen_iter": 10, "abandoned_starts": [1, 2]},
+                                      unscreened={"wall_s_median": 0.8, "gamma": 0.946105, "same_answer": True})
     (tmp_path / "structured.json").write_text(json.dumps(report))
     row = {r.work: r for r in summarize(tmp_path)}["attitude structured design `reduced`, 10 starts"]
     assert row.met is False
-    assert "opt-in screening of the starts 0.80 s, the same answer" in row.measured
+    assert "screened after 10 iterations as the config ships (2 abandoned); unscreened 0.80 s, the same answer" \
+        in row.measured
 
 
 def test_the_machine_note_reads_the_identification_peer_against_its_reference_time():

@@ -269,6 +269,23 @@ def test_only_loops_without_a_modal_form_take_the_compiled_solves():
         assert peaks.resp.compiled is compiled and (modal is None) is compiled
 
 
+def test_a_design_loads_the_compiled_solves_before_forking_only_where_a_start_needs_them():
+    """The attitude ``reduced`` design's start loops all have a modal form (its workers never need the compiled
+    solves, so the parent does not pay numba's start-up for them); the position design's have none."""
+    from indihinf.synth.structured import from_config
+
+    needs = {}
+    for name in ("attitude.yaml", "position.yaml"):
+        cfg = load_design_config(CONFIGS / name)
+        plant = loop_model(cfg, CONFIGS / name).design
+        spec = cfg.controllers.structured["reduced"]
+        built = from_config(spec, plant, cfg.residualize_above_rad_s)
+        problem = TuningProblem(built.structure.augment(plant), built.structure, built.goals)
+        points, _ = start_points(built.structure, problem, spec.starts, spec.seed)
+        needs[name] = [problem.solves_directly(x) for x in points]
+    assert not any(needs["attitude.yaml"]) and all(needs["position.yaml"])
+
+
 def test_norm_of_a_defective_loop_by_direct_solves_matches_slycot():
     """A Jordan block (no eigenvector basis: every evaluation takes the direct solves) certified to 1e-7 by the
     level set, against SLICOT's AB13DD."""
@@ -442,15 +459,15 @@ def test_a_paused_run_resumes_as_if_it_never_paused():
 
 @pytest.mark.slow
 def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer():
-    """The shipped attitude ``reduced`` design with screening (10 iterations, factor 100) and without (the
-    default). Unscreened, five of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near
+    """The shipped attitude ``reduced`` design with screening (10 iterations, factor 100: the default) and
+    without. Unscreened, five of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near
     4400 rad/s); after 10 iterations they stand more than 100 times above the lowest start and are abandoned.
     The answer is the same bit for bit; every start kept is unchanged; on one core or two."""
     plant, structure, goals, spec = _attitude_reduced()
     options = OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=10, screen_factor=100.0)
     screened = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1, options=options)
     full = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1,
-                options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
+                options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=0))
     abandoned = [s.index for s in screened.starts if s.status.startswith("abandoned after 10 iterations")]
     assert abandoned == [1, 2, 6, 8, 9]
     assert all(full.starts[i].soft > 150 * full.gamma for i in abandoned)
@@ -469,11 +486,12 @@ def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer
 
 @pytest.mark.slow
 def test_a_start_far_above_after_ten_iterations_can_still_end_near_the_best():
-    """Why screening is off by default: on the shipped experimental attitude ``reduced`` design (10 starts,
-    seed 0, no screening) the given start stands more than 100 times above the lowest start after 10
-    iterations and still ends within 7 % of gamma (with the identified motor time constant of the pipeline's
-    experimental stage it is the best start, which a screening at 10 iterations and factor 100 abandons), and
-    start 6 sits near the poor local minimum of 37 (40 times gamma) for 20 iterations before ending within 7 %."""
+    """Why the screening never abandons the given start, and why it is a heuristic for the random ones: on the
+    shipped experimental attitude ``reduced`` design (10 starts, seed 0, no screening) the given start stands
+    more than 100 times above the lowest start after 10 iterations and still ends within 7 % of gamma (with the
+    identified motor time constant of the pipeline's experimental stage it is the best start: see the next
+    test), and start 6 sits near the poor local minimum of 37 (40 times gamma) for 20 iterations before ending
+    within 7 %."""
     from indihinf.synth.structured import from_config
 
     path = CONFIGS / "experimental" / "attitude.yaml"
@@ -482,11 +500,37 @@ def test_a_start_far_above_after_ten_iterations_can_still_end_near_the_best():
     spec = cfg.controllers.structured["reduced"]
     built = from_config(spec, plant, cfg.residualize_above_rad_s)
     result = tune(plant, built.structure, built.goals, starts=spec.starts, seed=spec.seed,
-                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=0))
     lowest_at_10 = min(s.history[min(10, len(s.history) - 1)] for s in result.starts if s.history)
     given, sixth = result.starts[0], result.starts[6]
     assert given.history[10] > 100 * lowest_at_10 and given.soft < 1.07 * result.gamma
     assert all(30 < v < 45 for v in sixth.history[20:41]) and sixth.soft < 1.07 * result.gamma
+
+
+@pytest.mark.slow
+def test_the_screening_keeps_the_given_start_that_ends_best(write_config):
+    """The experimental attitude ``reduced`` design with the motor time constant the pipeline's identification
+    stage finds (0.0389369 s; the config's own is 1/25.65 s), screened as by default (10 iterations, factor
+    100): after 10 iterations the given start stands more than 100 times above the lowest, yet it ends best
+    (0.8488082, against 0.8696 for the best random start). The screening abandons random starts only, so it
+    keeps that answer; were the given start screened like the others, the design would end 2.5 % higher."""
+    from indihinf.synth.structured import from_config
+
+    path = write_config("identified.yaml", "tau_m_s: 0.038986354775828460", "tau_m_s: 0.0389369",
+                        base="experimental/attitude.yaml")
+    cfg = load_design_config(path)
+    plant = loop_model(cfg, path).design
+    spec = cfg.controllers.structured["reduced"]
+    built = from_config(spec, plant, cfg.residualize_above_rad_s)
+    result = tune(plant, built.structure, built.goals, starts=spec.starts, seed=spec.seed, workers=1,
+                  options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
+    given, lowest_at_10 = result.starts[0], min(s.history[10] for s in result.starts)
+    assert given.kind == "given" and given.history[10] > 100 * lowest_at_10
+    assert result.best_start == 0 and result.gamma == pytest.approx(0.8488082, rel=1e-6)
+    abandoned = [s for s in result.starts if s.status.startswith("abandoned")]
+    assert abandoned and all(s.kind == "random" for s in abandoned)
+    kept_random = [s.soft for s in result.starts if s.kind == "random" and s not in abandoned]
+    assert min(kept_random) > 1.02 * result.gamma
 
 
 @pytest.mark.slow

@@ -253,8 +253,9 @@ class StructuredConfig(_Strict):
     min_decay_rad_s: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 0.0
     max_iterations: Annotated[int, Field(ge=1, le=100000)] = 300
     screen_iterations: Annotated[int, Field(ge=0, le=100000)] = Field(
-        0, description="screening, off at 0: every start first runs this many iterations, then those far above "
-                       "the lowest stop (a heuristic: a start far above after a few iterations can still win)")
+        10, description="screening (0 turns it off): every start first runs this many iterations, then the random "
+                        "starts far above the lowest stop (a heuristic: a random start far above after a few "
+                        "iterations can still win; the given start always runs to its end)")
     screen_factor: Annotated[float, Field(gt=1, allow_inf_nan=False)] = Field(
         100.0, description="after screen_iterations, starts more than this times the lowest start's value stop")
     disk_margin: DiskMarginGoalConfig | None = None

@@ -40,8 +40,11 @@ def _structured_lines(name: str, dc) -> list[str]:
     info = dc.synthesis
     cert = info["certificate"]
     ok = sum(1 for s in info["per_start"] if s["stable"])
+    abandoned = sum(1 for s in info["per_start"] if s["status"].startswith("abandoned"))
+    screened = f", {abandoned} abandoned by the screening" if abandoned else ""
     lines = [f"- `{name}` ({info['structure']}): gamma {info['gamma']:.6g} (max of the soft goals, recomputed); "
-             f"{info['starts']} starts (seed {info['seed']}, {ok} stabilizing, best: start {info['best_start']}), "
+             f"{info['starts']} starts (seed {info['seed']}, {ok} stabilizing{screened}, best: start "
+             f"{info['best_start']}), "
              f"{info['iterations']} iterations in {info['time_s']:.2f} s on {info['workers']} worker(s); "
              f"certificate: min-norm subgradient {cert['min_norm_subgradient']:.2e} "
              f"(relative {cert['relative']:.1e}) over {cert['active_pieces']} active pieces"]

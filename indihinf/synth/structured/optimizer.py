@@ -55,9 +55,9 @@ class OptimizerOptions:
     # a start that ran out of iterations continues for this many more (tune.py); 0 where the caller's max_iter is
     # each start's whole budget (a config's max_iterations, the CLI's --max-iterations)
     continue_iter: int = 1000
-    # screening of the starts (tune.py), off unless asked for: every start first runs screen_iter iterations, and
-    # those whose value is then more than screen_factor times the lowest any start holds are abandoned
-    screen_iter: int = 0
+    # screening of the starts (tune.py; 0 turns it off): every start first runs screen_iter iterations, and the
+    # random ones whose value is then more than screen_factor times the lowest any start holds are abandoned
+    screen_iter: int = 10
     screen_factor: float = 100.0
 
 

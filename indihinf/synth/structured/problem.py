@@ -319,6 +319,14 @@ class TuningProblem:
     def x_from_theta(self, theta: np.ndarray) -> np.ndarray:
         return self.reparam.to_x(np.asarray(theta, dtype=float))
 
+    def solves_directly(self, x: np.ndarray) -> bool:
+        """Whether the closed loop at ``x`` has no usable modal form, so that its peak search solves
+        (j omega I - A) X = B at every frequency (with the compiled solves of ``shifted``)."""
+        theta, _ = self.reparam.to_theta(np.asarray(x, dtype=float))
+        A = self.closed_loop(self.omega(theta)).A
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return bool(A.size and np.isfinite(A).all() and modal_basis(A)[1] is None)
+
     def omega(self, theta: np.ndarray) -> np.ndarray:
         Om = np.zeros(self.omega_shape)
         flat = Om.reshape(-1)
@@ -625,6 +633,9 @@ class MultiModelProblem:
 
     def x_from_theta(self, theta: np.ndarray) -> np.ndarray:
         return self.problems[0].x_from_theta(theta)
+
+    def solves_directly(self, x: np.ndarray) -> bool:
+        return any(p.solves_directly(x) for p in self.problems)
 
     def evaluate(self, x: np.ndarray, warm: list | None = None, reject_above: float = np.inf,
                  goal_order=None) -> Evaluation:

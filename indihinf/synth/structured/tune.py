@@ -196,13 +196,14 @@ def _guarded(problem: TuningProblem, x0: np.ndarray, options: OptimizerOptions, 
 
 
 def _run_starts(problem: TuningProblem, points: list[np.ndarray], options: OptimizerOptions,
-                n_workers: int) -> list[LocalResult]:
+                n_workers: int, kept: frozenset[int] = frozenset()) -> list[LocalResult]:
     """Every start, on ``n_workers`` processes (in this one for 1), with the same result per start whatever the
     number of workers; only the scheduling differs.
 
     Screening: each start's first run stops after ``options.screen_iter`` iterations (unless it ended before).
     When every first run is back, a paused start whose value (``LocalResult.merit``) is more than
-    ``options.screen_factor`` times the lowest any start then holds is abandoned; the others resume where they
+    ``options.screen_factor`` times the lowest any start then holds is abandoned, unless its index is in ``kept``
+    (the given starts: the config's own start is always run to its end); the others resume where they
     stopped, the lowest first (on the attitude ``reduced`` design the starts that begin lowest run longest, with
     many peaks equalized; those a hundred times higher after 10 iterations sit in a poor local minimum, about
     200 times gamma, and took 36 % of the time). A start that runs out of iterations while descending is
@@ -216,8 +217,11 @@ def _run_starts(problem: TuningProblem, points: list[np.ndarray], options: Optim
     methods = multiprocessing.get_all_start_methods()
     # fork where the platform has it (no re-import of the package per worker; the problem is inherited)
     ctx = multiprocessing.get_context("fork" if "fork" in methods else methods[0])
-    if n_workers > 1 and ctx.get_start_method() == "fork":
-        load_compiled_solves()   # once here, not once per forked worker
+    if n_workers > 1 and ctx.get_start_method() == "fork" and any(problem.solves_directly(x) for x in points):
+        # once here, not once per forked worker; only where a start's loop needs them (about 0.4 s of numba's
+        # start-up a design whose loops all have a modal form never pays; a worker that meets a loop without
+        # one later loads them itself)
+        load_compiled_solves()
     executor = ProcessPoolExecutor(n_workers, mp_context=ctx, initializer=_init_worker,
                                    initargs=(problem, options)) if n_workers > 1 else None
     pool = _Pool(executor) if executor else _InProcess(problem, options)
@@ -247,22 +251,22 @@ def _run_starts(problem: TuningProblem, points: list[np.ndarray], options: Optim
                 if kind == "first":
                     firsts_out -= 1
                     if firsts_out == 0 and paused:
-                        urgent.extend(_screened(paused, results, options))
+                        urgent.extend(_screened(paused, results, options, kept))
     finally:
         if executor:
             executor.shutdown()
     return results
 
 
-def _screened(paused: dict[int, LocalResult], results: list[LocalResult | None],
-              options: OptimizerOptions) -> list[tuple[str, int, LocalResult]]:
-    """Abandon (in ``results``) the paused starts far above the lowest value any start holds; the resumptions of
-    the others, lowest first."""
+def _screened(paused: dict[int, LocalResult], results: list[LocalResult | None], options: OptimizerOptions,
+              kept: frozenset[int]) -> list[tuple[str, int, LocalResult]]:
+    """Abandon (in ``results``) the paused random starts far above the lowest value any start holds; the
+    resumptions of the others (those in ``kept`` always), lowest first."""
     held = [r.merit for r in (*paused.values(), *(r for r in results if r is not None)) if r.stable]
     lowest = min(held, default=np.inf)
     resume = []
     for index, result in sorted(paused.items(), key=lambda item: (item[1].merit, item[0])):
-        if result.merit > options.screen_factor * lowest:
+        if index not in kept and result.merit > options.screen_factor * lowest:
             results[index] = _abandoned(result, lowest)
         else:
             resume.append(("resume", index, result))
@@ -335,7 +339,8 @@ def tune(plant: GeneralizedPlant, structure: ControllerStructure, goals: list[Go
     _check_fixed_modes(problem)
     points, kinds = start_points(structure, problem, starts, seed, initial)
     n_workers = max(1, min(workers or (os.cpu_count() or 1), len(points)))
-    results = _run_starts(problem, points, options, n_workers)
+    given = frozenset(i for i, kind in enumerate(kinds) if kind == "given")
+    results = _run_starts(problem, points, options, n_workers, kept=given)
     best_index = min(range(len(results)), key=lambda i: _rank(results[i], i))
     best = results[best_index]
     summaries = tuple(StartSummary(i, k, r.stable, r.soft, r.hard, r.iterations, r.stabilize_iterations,
