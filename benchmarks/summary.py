@@ -150,7 +150,7 @@ def _time_to_hifoo(work: str, large: dict) -> TargetRow:
     listed = "; ".join(f"{n} {reached(r['to_within_1pct_s'])} against {large[n]['hifoo_time_s']:.1f} s "
                        f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x)"
                        for n, r in sorted(runs.items()))
-    return TargetRow(work, f"one core: {listed}",
+    return TargetRow(work, f"one core, the compiled code loaded as at start-up: {listed}",
                      "HIFOO 3.5's published times (another machine)", target, not late)
 
 
