@@ -257,7 +257,8 @@ class StructuredConfig(_Strict):
                         "starts far above the lowest stop (a heuristic: a random start far above after a few "
                         "iterations can still win; the given start always runs to its end)")
     screen_factor: Annotated[float, Field(gt=1, allow_inf_nan=False)] = Field(
-        100.0, description="after screen_iterations, starts more than this times the lowest start's value stop")
+        100.0, description="after screen_iterations, random starts more than this times the lowest start's "
+                           "value stop")
     disk_margin: DiskMarginGoalConfig | None = None
     models: Literal["nominal", "vertices"] | Annotated[int, Field(ge=1, le=200)] = "nominal"
     nominal_only: list[Literal["We_S", "Wd_S_di", "KS", "S_n", "disk_margin"]] = Field(default_factory=list)

@@ -1,10 +1,11 @@
 """Multi-start structured H-infinity tuning (what ``systune`` / ``hinfstruct`` do), verified independently.
 
 ``tune`` runs the local method of optimizer.py from the user's start and from seeded random starts, on
-the available cores, abandons after a few iterations the starts that stand far above the others (screening,
-``_run_starts``), keeps the best point (ties broken by start index, so the answer does not depend on
-scheduling), rebuilds the controller from its blocks and recomputes every goal with the project's
-independent closed-loop and norm routines (lti.norms). The recomputed values are the ones reported.
+the available cores, abandons after a few iterations the random starts that stand far above the others
+(screening, ``_run_starts``; the user's start always runs to its end), keeps the best point (ties broken by
+start index, so the answer does not depend on scheduling), rebuilds the controller from its blocks and
+recomputes every goal with the project's independent closed-loop and norm routines (lti.norms). The
+recomputed values are the ones reported.
 """
 
 from __future__ import annotations
