@@ -272,16 +272,11 @@ def test_only_loops_without_a_modal_form_take_the_compiled_solves():
 def test_a_design_loads_the_compiled_solves_before_forking_only_where_a_start_needs_them():
     """The attitude ``reduced`` design's start loops all have a modal form (its workers never need the compiled
     solves, so the parent does not pay numba's start-up for them); the position design's have none."""
-    from indihinf.synth.structured import from_config
-
     needs = {}
     for name in ("attitude.yaml", "position.yaml"):
-        cfg = load_design_config(CONFIGS / name)
-        plant = loop_model(cfg, CONFIGS / name).design
-        spec = cfg.controllers.structured["reduced"]
-        built = from_config(spec, plant, cfg.residualize_above_rad_s)
-        problem = TuningProblem(built.structure.augment(plant), built.structure, built.goals)
-        points, _ = start_points(built.structure, problem, spec.starts, spec.seed)
+        plant, structure, goals, spec = _reduced_design(CONFIGS / name)
+        problem = TuningProblem(structure.augment(plant), structure, goals)
+        points, _ = start_points(structure, problem, spec.starts, spec.seed)
         needs[name] = [problem.solves_directly(x) for x in points]
     assert not any(needs["attitude.yaml"]) and all(needs["position.yaml"])
 
@@ -422,10 +417,10 @@ def test_each_start_keeps_a_timed_trace_across_its_continuation():
     assert best.time_to_reach(INDEX["AC4"]["hifoo_static_gamma"] * 1.01) is not None
 
 
-def _attitude_reduced():
+def _reduced_design(path=CONFIGS / "attitude.yaml"):
+    """Plant, structure, goals and spec of a config's ``reduced`` design."""
     from indihinf.synth.structured import from_config
 
-    path = CONFIGS / "attitude.yaml"
     cfg = load_design_config(path)
     plant = loop_model(cfg, path).design
     spec = cfg.controllers.structured["reduced"]
@@ -440,7 +435,7 @@ def test_a_paused_run_resumes_as_if_it_never_paused():
 
     from indihinf.synth.structured.optimizer import minimize
 
-    plant, structure, goals, spec = _attitude_reduced()
+    plant, structure, goals, spec = _reduced_design()
     problem = TuningProblem(structure.augment(plant), structure, goals)
     x0 = start_points(structure, problem, 6, seed=spec.seed)[0][5]     # the best start of the shipped design
     options = OptimizerOptions(max_iter=60, continue_iter=0)
@@ -463,7 +458,7 @@ def test_screening_abandons_only_the_starts_stuck_far_above_and_keeps_the_answer
     without. Unscreened, five of the starts end in a local minimum near 189, 200 times gamma (a K_mu pole near
     4400 rad/s); after 10 iterations they stand more than 100 times above the lowest start and are abandoned.
     The answer is the same bit for bit; every start kept is unchanged; on one core or two."""
-    plant, structure, goals, spec = _attitude_reduced()
+    plant, structure, goals, spec = _reduced_design()
     options = OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=10, screen_factor=100.0)
     screened = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1, options=options)
     full = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1,
@@ -492,14 +487,8 @@ def test_a_start_far_above_after_ten_iterations_can_still_end_near_the_best():
     identified motor time constant of the pipeline's experimental stage it is the best start: see the next
     test), and start 6 sits near the poor local minimum of 37 (40 times gamma) for 20 iterations before ending
     within 7 %."""
-    from indihinf.synth.structured import from_config
-
-    path = CONFIGS / "experimental" / "attitude.yaml"
-    cfg = load_design_config(path)
-    plant = loop_model(cfg, path).design
-    spec = cfg.controllers.structured["reduced"]
-    built = from_config(spec, plant, cfg.residualize_above_rad_s)
-    result = tune(plant, built.structure, built.goals, starts=spec.starts, seed=spec.seed,
+    plant, structure, goals, spec = _reduced_design(CONFIGS / "experimental" / "attitude.yaml")
+    result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed,
                   options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0, screen_iter=0))
     lowest_at_10 = min(s.history[min(10, len(s.history) - 1)] for s in result.starts if s.history)
     given, sixth = result.starts[0], result.starts[6]
@@ -514,15 +503,10 @@ def test_the_screening_keeps_the_given_start_that_ends_best(write_config):
     100): after 10 iterations the given start stands more than 100 times above the lowest, yet it ends best
     (0.8488082, against 0.8696 for the best random start). The screening abandons random starts only, so it
     keeps that answer; were the given start screened like the others, the design would end 2.5 % higher."""
-    from indihinf.synth.structured import from_config
-
     path = write_config("identified.yaml", "tau_m_s: 0.038986354775828460", "tau_m_s: 0.0389369",
                         base="experimental/attitude.yaml")
-    cfg = load_design_config(path)
-    plant = loop_model(cfg, path).design
-    spec = cfg.controllers.structured["reduced"]
-    built = from_config(spec, plant, cfg.residualize_above_rad_s)
-    result = tune(plant, built.structure, built.goals, starts=spec.starts, seed=spec.seed, workers=1,
+    plant, structure, goals, spec = _reduced_design(path)
+    result = tune(plant, structure, goals, starts=spec.starts, seed=spec.seed, workers=1,
                   options=OptimizerOptions(max_iter=spec.max_iterations, continue_iter=0))
     given, lowest_at_10 = result.starts[0], min(s.history[10] for s in result.starts)
     assert given.kind == "given" and given.history[10] > 100 * lowest_at_10

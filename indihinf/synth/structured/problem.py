@@ -263,6 +263,17 @@ class _Reparam:
         return self._upper_constraints
 
 
+def _spectrum(A: np.ndarray) -> tuple[bool, np.ndarray, tuple | None]:
+    """(finite, poles, modal form or None) of a closed loop's A: an overflowed loop has the pole inf and no modal
+    form, an empty one no poles."""
+    if not np.isfinite(A).all():
+        return False, np.array([np.inf + 0j]), None
+    if not A.size:
+        return True, np.zeros(0, complex), None
+    poles, modal = modal_basis(A)
+    return True, poles, modal
+
+
 class TuningProblem:
     """Goals of a structure on an augmented plant; ``evaluate(x)`` gives values and subgradients."""
 
@@ -323,9 +334,10 @@ class TuningProblem:
         """Whether the closed loop at ``x`` has no usable modal form, so that its peak search solves
         (j omega I - A) X = B at every frequency (with the compiled solves of ``shifted``)."""
         theta, _ = self.reparam.to_theta(np.asarray(x, dtype=float))
-        A = self.closed_loop(self.omega(theta)).A
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            return bool(A.size and np.isfinite(A).all() and modal_basis(A)[1] is None)
+            A = self.closed_loop(self.omega(theta)).A
+            finite, _, modal = _spectrum(A)
+        return bool(finite and A.size and modal is None)
 
     def omega(self, theta: np.ndarray) -> np.ndarray:
         Om = np.zeros(self.omega_shape)
@@ -426,13 +438,7 @@ class TuningProblem:
         theta, dtheta = self.reparam.to_theta(np.asarray(x, dtype=float))
         cl = self.closed_loop(self.omega(theta))
         A = cl.A
-        finite = bool(np.isfinite(A).all())
-        if not finite:
-            poles, modal = np.array([np.inf + 0j]), None
-        elif A.size:
-            poles, modal = modal_basis(A)
-        else:
-            poles, modal = np.zeros(0, complex), None
+        finite, poles, modal = _spectrum(A)
         alpha = float(poles.real.max()) if poles.size else -np.inf
         n_goals, nxf = len(self.goals), x.size
         b_vals, b_grads = self._block_pieces(theta, dtheta)
