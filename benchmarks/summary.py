@@ -21,6 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 COMPLEIB = ROOT / "tests" / "data" / "compleib"
 LARGE_PLANT_STATES = 10      # "large" COMPleib plants: at least this many states
 SOF_WORST_RATIO = 1.01       # no plant more than 1 % above HIFOO's gamma
+# where HIFOO's figures come from (tests/data/compleib/index.json): HIFOO 3.501 with its default options, which
+# give it 3 random starts (options.nrand) and stop each at a 1e-3 norm of the smallest convex combination of its
+# recent gradients (options.normtol), or after 1000 iterations; run in GNU Octave, not here
+HIFOO_PEER = "HIFOO 3.501, default options (3 random starts, each stopped at a 1e-3 gradient-hull norm), recorded in " \
+             "GNU Octave on a 2-core machine of this kind (not run here)"
 
 
 @dataclass(frozen=True)
@@ -119,17 +124,19 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
     measured = (f"{len(plants)} plants, geometric mean {sof['geomean_ratio']:.3f}, worst {worst} "
                 f"{worst_ratio:.4f}" + ("; above the target: " + ", ".join(f"{n} {r:.4f}" for r, n in above)
                                         if above else ""))
-    rows = [TargetRow(work, measured, f"HIFOO 3.5 (published gammas and times), {sof['hifoo_total_time_s']:.0f} s "
-                                      f"in total against our {sof['total_time_s']:.0f} s", target, not above)]
+    rows = [TargetRow(work, measured, f"{HIFOO_PEER}: {sof['hifoo_total_time_s']:.0f} s in total against our "
+                                      f"{sof['total_time_s']:.0f} s", target, not above)]
     large = {name: p for name, p in plants.items() if (_plant_states(name) or 0) >= LARGE_PLANT_STATES
              and p.get("time_ratio") is not None}
     slower = sorted(((p["time_ratio"], name) for name, p in large.items() if p["time_ratio"] > 1), reverse=True)
     listed = ", ".join(f"{n} ({_plant_states(n)} states) {large[n]['time_s']:.1f} s against "
                        f"{large[n]['hifoo_time_s']:.1f} s" for _, n in slower)
+    few = {n: p["hifoo_start_count"] for n, p in large.items() if "hifoo_start_count" in p}
+    with_few = ("; with HIFOO's count of starts (" + f"{next(iter(few.values()))['starts']}: " + ", ".join(
+        f"{n} {f['time_s']:.2f} s (gamma {f['ratio']:.4f} x)" for n, f in sorted(few.items())) + ")") if few else ""
     rows.append(TargetRow(work + ", large plants",
-                          f"{len(large)} plants; " + (f"slower: {listed}" if slower else "none slower"),
-                          "HIFOO 3.5's published times (another machine: a ratio of machines as much as of codes)",
-                          large_target, not slower))
+                          f"{len(large)} plants, 10 starts; " + (f"slower: {listed}" if slower else "none slower")
+                          + with_few, HIFOO_PEER, large_target, not slower))
     rows.append(_time_to_hifoo(work + ", large plants, time to HIFOO's gamma", large))
     return rows
 
@@ -151,7 +158,7 @@ def _time_to_hifoo(work: str, large: dict) -> TargetRow:
                        f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x)"
                        for n, r in sorted(runs.items()))
     return TargetRow(work, f"one core, the compiled code loaded as at start-up: {listed}",
-                     "HIFOO 3.5's published times (another machine)", target, not late)
+                     HIFOO_PEER, target, not late)
 
 
 def _identification(identify: dict | None) -> TargetRow:
