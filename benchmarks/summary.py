@@ -154,9 +154,14 @@ def _time_to_hifoo(work: str, large: dict) -> TargetRow:
     def reached(t: float | None) -> str:
         return "never" if t is None else f"{t:.2f} s"
 
+    def held(r: dict, hifoo_gamma: float) -> str:
+        # what a run stopped at HIFOO's time would return: the trade-off of stopping as early as HIFOO does
+        value = r.get("value_at_reference_time")
+        return "" if value is None else f"; held at HIFOO's time: {value / hifoo_gamma:.4f} x"
+
     listed = "; ".join(f"{n} {reached(r['to_within_1pct_s'])} against {large[n]['hifoo_time_s']:.1f} s "
-                       f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x)"
-                       for n, r in sorted(runs.items()))
+                       f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x"
+                       f"{held(r, large[n]['hifoo_gamma'])})" for n, r in sorted(runs.items()))
     return TargetRow(work, f"one core, the compiled code loaded as at start-up: {listed}",
                      HIFOO_PEER, target, not late)
 

@@ -52,12 +52,14 @@ def test_time_to_hifoo_row_compares_the_one_core_trace_with_hifoos_time(tmp_path
     for reached, met in ((0.15, True), (0.25, False), (None, False)):
         report = _structured(1.0, 11.0)
         report["compleib_static"]["plants"]["NN11"].update(
-            hifoo_gamma=0.104, one_core={"to_within_1pct_s": reached, "one_core_s": 88.0, "gamma": 0.0923})
+            hifoo_gamma=0.104, one_core={"to_within_1pct_s": reached, "one_core_s": 88.0, "gamma": 0.0923,
+                                         "value_at_reference_time": 0.0969})
         (tmp_path / "structured.json").write_text(json.dumps(report))
         row = {r.work: r for r in summarize(tmp_path)}[work]
         assert row.met is met
         assert ("never" in row.measured) is (reached is None)
         assert "0.8875 x" in row.measured   # our final gamma over HIFOO's
+        assert "held at HIFOO's time: 0.9317 x" in row.measured   # what stopping at HIFOO's 0.2 s would return
 
 
 def test_the_suite_rows_read_benchmarks_tests_output(tmp_path):
