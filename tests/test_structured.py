@@ -280,6 +280,21 @@ def test_a_design_loads_the_compiled_solves_before_forking_only_where_a_start_ne
     assert not any(needs["attitude.yaml"]) and all(needs["position.yaml"])
 
 
+def test_loading_the_compiled_solves_loads_every_one():
+    """``shifted.load`` runs before a multi-start forks its workers, so that none of them pays numba's loading of a
+    solve on its first use: in a fresh process, every public compiled function has its code once it has run."""
+    import subprocess
+    import sys
+
+    probe = ("from numba.core.registry import CPUDispatcher\n"
+             "from indihinf.synth.structured import shifted\n"
+             "shifted.load()\n"
+             "print(sorted(n for n, f in vars(shifted).items()\n"
+             "             if isinstance(f, CPUDispatcher) and not n.startswith('_') and not f.signatures))\n")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
 def test_norm_of_a_defective_loop_by_direct_solves_matches_slycot():
     """A Jordan block (no eigenvector basis: every evaluation takes the direct solves) certified to 1e-7 by the
     level set, against SLICOT's AB13DD."""

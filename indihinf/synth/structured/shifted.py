@@ -189,5 +189,6 @@ def load() -> None:
     so that worker processes forked afterwards inherit it instead of each paying it again."""
     A, B, C, D = -np.eye(1), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))
     responses(A, B, C, D, np.ones(1))
+    response_and_derivative(A, B, C, D, 1.0)   # the MIMO channels' slope (8 ms per process when left to first use)
     siso_sigma_and_slope(A, B, C, D, 1.0)
     adjoint_and_direct(A, 1.0, np.ones(1, np.complex128), np.ones(1, np.complex128))
