@@ -7,7 +7,7 @@
 * COMPleib static output feedback (10 starts, seed 0) against HIFOO 3.5 (index.json: gamma and time on
   this project's machines); geometric mean of the gamma ratios, worst ratio, plants HIFOO stabilized and
   we did not, time per plant beside HIFOO's; the large plants again on one core (the time to HIFOO's gamma) and
-  with HIFOO's count of starts (``HIFOO_START_COUNT``);
+  with HIFOO's 3 random starts and the zero controller (``HIFOO_RANDOM_STARTS``), on the machine's cores;
 * full order on the regular COMPleib plants (D12, D21 full rank, so the LMI optimum is attained by a
   finite controller) against the LMI synthesis of the design core.
 
@@ -54,9 +54,10 @@ FULL_ORDER_ITERATIONS = 1000
 # gammas below this are "zero" (exact disturbance decoupling, COMPleib AC1: HIFOO 1e-8, us 1e-19); their
 # ratio is taken at this floor, or one such plant would dominate the geometric mean
 GAMMA_FLOOR = 1e-6
-# large plants are also run with HIFOO's count of starts: its default 3 random ones and the zero controller every
-# run here starts from (HIFOO_PEER in benchmarks/summary.py), so that the total time compares like numbers of starts
-HIFOO_START_COUNT = 4
+# large plants are also run with HIFOO's default number of random starts (options.nrand; HIFOO_PEER in
+# benchmarks/summary.py) besides the zero controller every run here starts from, so that the total time compares
+# nearly the same number of starts (ours one more)
+HIFOO_RANDOM_STARTS = 3
 
 
 def _config_design(name: str, workers: int | None, screen_iter: int | None = None):
@@ -126,7 +127,7 @@ def time_to_reference(plant, reference_gamma: float, reference_time_s: float | N
     verification) is counted as set-up, before the first start: the figures are upper bounds of the time to each
     value. The compiled solves are loaded first (numba's start-up, about 0.2 to 0.4 s once per process, which a
     design pays wherever it meets a loop with no modal form): a process start-up cost like the package's imports,
-    which are not counted either, and which HIFOO's recorded times leave out the same way (Octave's start-up)."""
+    which are not counted either."""
     load_compiled_solves()
     # unscreened, so that each start runs whole before the next (the traces then give times on one clock)
     r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, workers=1,
@@ -229,11 +230,15 @@ def main() -> None:
             print(f"    one core: {reach['one_core_s']:.2f} s in all; within 1 % of HIFOO's gamma after "
                   f"{reach['to_within_1pct_s']} s, at or below it after {reach['to_reference_s']} s; "
                   f"at HIFOO's time: {reach['value_at_reference_time']}")
-            t0 = time.perf_counter()
-            few = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=HIFOO_START_COUNT, seed=0)
-            entry["hifoo_start_count"] = {"starts": HIFOO_START_COUNT, "time_s": time.perf_counter() - t0,
-                                          "gamma": few.gamma, "ratio": few.gamma / entry["hifoo_gamma"]}
-            print(f"    {HIFOO_START_COUNT} starts: gamma {few.gamma} in {entry['hifoo_start_count']['time_s']:.2f} s")
+            starts, t0 = 1 + HIFOO_RANDOM_STARTS, time.perf_counter()
+            try:
+                few = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0)
+                entry["hifoo_start_count"] = {
+                    "starts": starts, "time_s": time.perf_counter() - t0, "gamma": few.gamma,
+                    "ratio": max(few.gamma, GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)}
+                print(f"    {starts} starts: gamma {few.gamma} in {entry['hifoo_start_count']['time_s']:.2f} s")
+            except Exception as exc:  # reported, as the main run's failures are
+                entry["hifoo_start_count"] = {"starts": starts, "error": str(exc)}
     missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilizing"]]
     time_ratios = [e["time_ratio"] for e in sof.values() if "time_ratio" in e]
     report["compleib_static"] = {

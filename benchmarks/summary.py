@@ -131,11 +131,12 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
     slower = sorted(((p["time_ratio"], name) for name, p in large.items() if p["time_ratio"] > 1), reverse=True)
     listed = ", ".join(f"{n} ({_plant_states(n)} states) {large[n]['time_s']:.1f} s against "
                        f"{large[n]['hifoo_time_s']:.1f} s" for _, n in slower)
-    few = {n: p["hifoo_start_count"] for n, p in large.items() if "hifoo_start_count" in p}
-    with_few = ("; with HIFOO's count of starts (" + f"{next(iter(few.values()))['starts']}: " + ", ".join(
+    few = {n: p["hifoo_start_count"] for n, p in large.items() if "time_s" in p.get("hifoo_start_count", {})}
+    with_few = ("; with HIFOO's 3 random starts and the zero controller (" + ", ".join(
         f"{n} {f['time_s']:.2f} s (gamma {f['ratio']:.4f} x)" for n, f in sorted(few.items())) + ")") if few else ""
+    starts = f", {sof['starts']} starts" if "starts" in sof else ""
     rows.append(TargetRow(work + ", large plants",
-                          f"{len(large)} plants, 10 starts; " + (f"slower: {listed}" if slower else "none slower")
+                          f"{len(large)} plants{starts}; " + (f"slower: {listed}" if slower else "none slower")
                           + with_few, HIFOO_PEER, large_target, not slower))
     rows.append(_time_to_hifoo(work + ", large plants, time to HIFOO's gamma", large))
     return rows

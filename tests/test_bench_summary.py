@@ -32,16 +32,17 @@ def test_a_row_is_met_exactly_when_its_measurement_meets_the_target(tmp_path):
         assert ("AC12 1.0110" in rows["structured static output feedback, COMPleib"].measured) is not met
 
 
-def test_the_large_plant_row_shows_hifoos_count_of_starts_beside_and_is_judged_on_the_ten(tmp_path):
-    # NN11 with 10 starts at 0.21 s misses "no slower than HIFOO's 0.2 s" even where the run with HIFOO's count
-    # of starts took 0.15 s: the row is judged on the design as benchmarked for its gamma, the other is context
+def test_the_large_plant_row_shows_hifoos_number_of_starts_beside_and_is_judged_on_the_ten(tmp_path):
+    # NN11 with 10 starts at 0.21 s misses "no slower than HIFOO's 0.2 s" even where the run with HIFOO's 3 random
+    # starts (and the zero controller) took 0.15 s: the row is judged on the design as benchmarked for its gamma,
+    # the other is context
     report = _structured(1.0, 0.21)
     report["compleib_static"]["plants"]["NN11"]["hifoo_start_count"] = {"starts": 4, "time_s": 0.15,
                                                                         "gamma": 0.0922, "ratio": 0.8858}
     (tmp_path / "structured.json").write_text(json.dumps(report))
     row = {r.work: r for r in summarize(tmp_path)}["structured static output feedback, COMPleib, large plants"]
     assert row.met is False
-    assert "with HIFOO's count of starts (4: NN11 0.15 s (gamma 0.8858 x))" in row.measured
+    assert "with HIFOO's 3 random starts and the zero controller (NN11 0.15 s (gamma 0.8858 x))" in row.measured
     assert "3 random starts" in row.peer
 
 

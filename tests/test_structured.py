@@ -282,7 +282,9 @@ def test_a_design_loads_the_compiled_solves_before_forking_only_where_a_start_ne
 
 def test_loading_the_compiled_solves_loads_every_one():
     """``shifted.load`` runs before a multi-start forks its workers, so that none of them pays numba's loading of a
-    solve on its first use: in a fresh process, every public compiled function has its code once it has run."""
+    solve on its first use: in a fresh process, every public compiled function has its code once it has run. The
+    probe runs twice and the second is checked: a first run may compile into a cold cache, and compiling one
+    function registers its siblings' signatures too, which would hide a function that ``load`` leaves out."""
     import subprocess
     import sys
 
@@ -291,7 +293,8 @@ def test_loading_the_compiled_solves_loads_every_one():
              "shifted.load()\n"
              "print(sorted(n for n, f in vars(shifted).items()\n"
              "             if isinstance(f, CPUDispatcher) and not n.startswith('_') and not f.signatures))\n")
-    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
 
