@@ -120,6 +120,11 @@ def _goal(plant) -> list[Goal]:
     return [Goal("T_wz", outputs=plant.z, inputs=plant.w)]
 
 
+def _static_design(plant, starts: int, **run):
+    """COMPleib's static output feedback design, ||T_wz||_inf, seed 0 (``run``: tune's workers and options)."""
+    return tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, **run)
+
+
 def time_to_reference(plant, reference_gamma: float, reference_time_s: float | None, starts: int) -> dict:
     """The starts run one after another on one core (as HIFOO runs; no screening), and from their traces: when the
     run first held a controller within 1 % of ``reference_gamma`` (``SOF_WORST_RATIO``) and at or below it, and the best
@@ -130,8 +135,7 @@ def time_to_reference(plant, reference_gamma: float, reference_time_s: float | N
     which are not counted either."""
     load_compiled_solves()
     # unscreened, so that each start runs whole before the next (the traces then give times on one clock)
-    r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, workers=1,
-             options=OptimizerOptions(screen_iter=0))
+    r = _static_design(plant, starts, workers=1, options=OptimizerOptions(screen_iter=0))
     setup_s = max(r.time_s - sum(s.time_s for s in r.starts), 0.0)
     offsets = np.concatenate([[setup_s], setup_s + np.cumsum([s.time_s for s in r.starts])])
 
@@ -209,7 +213,7 @@ def main() -> None:
         entry = {"hifoo_gamma": ref.get("hifoo_static_gamma"), "hifoo_time_s": ref.get("hifoo_time_s")}
         t0 = time.perf_counter()
         try:
-            r = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=args.starts, seed=0)
+            r = _static_design(plant, args.starts)
             entry.update(gamma=r.gamma, stabilizing=True,
                          abandoned_starts=sum(s.status.startswith("abandoned") for s in r.starts))
         except Exception as exc:  # a benchmark reports failures, it does not stop on them
@@ -232,7 +236,7 @@ def main() -> None:
                   f"at HIFOO's time: {reach['value_at_reference_time']}")
             starts, t0 = 1 + HIFOO_RANDOM_STARTS, time.perf_counter()
             try:
-                few = tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0)
+                few = _static_design(plant, starts)
                 entry["hifoo_start_count"] = {
                     "starts": starts, "time_s": time.perf_counter() - t0, "gamma": few.gamma,
                     "ratio": max(few.gamma, GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)}

@@ -132,8 +132,10 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
     listed = ", ".join(f"{n} ({_plant_states(n)} states) {large[n]['time_s']:.1f} s against "
                        f"{large[n]['hifoo_time_s']:.1f} s" for _, n in slower)
     few = {n: p["hifoo_start_count"] for n, p in large.items() if "time_s" in p.get("hifoo_start_count", {})}
-    with_few = ("; with HIFOO's 3 random starts and the zero controller (" + ", ".join(
-        f"{n} {f['time_s']:.2f} s (gamma {f['ratio']:.4f} x)" for n, f in sorted(few.items())) + ")") if few else ""
+    with_few = ""
+    if few:
+        timed = ", ".join(f"{n} {f['time_s']:.2f} s (gamma {f['ratio']:.4f} x)" for n, f in sorted(few.items()))
+        with_few = f"; with HIFOO's 3 random starts and the zero controller ({timed})"
     starts = f", {sof['starts']} starts" if "starts" in sof else ""
     rows.append(TargetRow(work + ", large plants",
                           f"{len(large)} plants{starts}; " + (f"slower: {listed}" if slower else "none slower")

@@ -196,8 +196,9 @@ def test_upper_bound_only_mapping_has_the_right_derivative():
     structure = ControllerStructure((gain,), {"K": "y"}, {"u1": "K"}, plant.y)
     problem = TuningProblem(structure.augment(plant), structure, [Goal("T_wz", outputs=("z1",), inputs=("w1",))])
     x = problem.x_from_theta(np.array([-1.0]))
-    assert problem.evaluate(x).stable, "the seeded plant must be stabilized by k = -1 for this check to mean anything"
-    assert problem.evaluate(x).goal_grads[0] == pytest.approx(_central_differences(problem, x, 0)[0], rel=1e-5)
+    ev = problem.evaluate(x)
+    assert ev.stable, "the seeded plant must be stabilized by k = -1 for this check to mean anything"
+    assert ev.goal_grads[0] == pytest.approx(_central_differences(problem, x, 0)[0], rel=1e-5)
     assert problem.reparam.to_theta(x)[0][0] == pytest.approx(-1.0)
 
 
