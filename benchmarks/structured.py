@@ -58,6 +58,11 @@ GAMMA_FLOOR = 1e-6
 # benchmarks/summary.py) besides the zero controller every run here starts from, so that the total time compares
 # nearly the same number of starts (ours one more)
 HIFOO_RANDOM_STARTS = 3
+# a start within this (relative) of its final value has settled: what it does after is certify stationarity
+SETTLED_RTOL = 1e-6
+# runs of each large plant's designs; the times compared with HIFOO's are their medians (one run's time to within 1 %
+# of HIFOO's gamma varied from 0.29 to 0.43 s on REA3, against HIFOO's 0.4 s)
+LARGE_PLANT_RUNS = 3
 
 
 def _config_design(name: str, workers: int | None, screen_iter: int | None = None):
@@ -125,14 +130,58 @@ def _static_design(plant, starts: int, **run):
     return tune(plant, output_feedback_structure(plant, 0), _goal(plant), starts=starts, seed=0, **run)
 
 
-def time_to_reference(plant, reference_gamma: float, reference_time_s: float | None, starts: int) -> dict:
+class NotReproducible(RuntimeError):
+    """The same design gave different gammas in two runs (``gammas``, with each run's wall time in ``times``)."""
+
+    def __init__(self, gammas: list[float], times: list[float]):
+        super().__init__(f"the same design gave different gammas in {len(gammas)} runs: {gammas}")
+        self.gammas, self.times = gammas, times
+
+
+def _timed_designs(plant, starts: int, runs: int):
+    """``runs`` runs of the static design, timed; the last result and every run's wall time. Every run must give the
+    same gamma (a run's answer does not depend on scheduling), or the benchmark says so instead of timing it."""
+    results, times = [], []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        results.append(_static_design(plant, starts))
+        times.append(time.perf_counter() - t0)
+    gammas = [r.gamma for r in results]
+    if len(set(gammas)) > 1:
+        raise NotReproducible(gammas, times)
+    return results[-1], times
+
+
+def time_to_reference(plant, reference_gamma: float, reference_time_s: float | None, starts: int,
+                      design_gamma: float, runs: int = LARGE_PLANT_RUNS) -> dict:
+    """``one_core_trace``'s figures over ``runs`` runs: each figure is its own median over the runs (so two figures
+    may come from different runs; a figure that is None in a run, a value never reached, ranks above every number),
+    and each run's time to within 1 % of ``reference_gamma``."""
+    traces = [one_core_trace(plant, reference_gamma, reference_time_s, starts, design_gamma) for _ in range(runs)]
+    out = {key: median_or_none([t[key] for t in traces]) for key in traces[0]}
+    return {**out, "run_count": runs, "to_within_1pct_s_runs": [t["to_within_1pct_s"] for t in traces]}
+
+
+def median_or_none(values: list[float | None]) -> float | None:
+    """The median of ``values`` with None ranked above every number (so it is None when more than half are None, and
+    with an even count when half are)."""
+    if not values:
+        raise ValueError("the median of no values")
+    ranked = sorted((np.inf if v is None else float(v)) for v in values)
+    middle = len(ranked) // 2
+    value = ranked[middle] if len(ranked) % 2 else 0.5 * (ranked[middle - 1] + ranked[middle])
+    return None if not np.isfinite(value) else value
+
+
+def one_core_trace(plant, reference_gamma: float, reference_time_s: float | None, starts: int,
+                   design_gamma: float) -> dict:
     """The starts run one after another on one core (as HIFOO runs; no screening), and from their traces: when the
     run first held a controller within 1 % of ``reference_gamma`` (``SOF_WORST_RATIO``) and at or below it, and the best
     value it held at ``reference_time_s``. The time before the first start and after the last (problem set-up,
     verification) is counted as set-up, before the first start: the figures are upper bounds of the time to each
     value. The compiled solves are loaded first (numba's start-up, about 0.2 to 0.4 s once per process, which a
     design pays wherever it meets a loop with no modal form): a process start-up cost like the package's imports,
-    which are not counted either."""
+    which are not counted either. And ``start_bounds`` of the starts, against ``design_gamma``."""
     load_compiled_solves()
     # unscreened, so that each start runs whole before the next (the traces then give times on one clock)
     r = _static_design(plant, starts, workers=1, options=OptimizerOptions(screen_iter=0))
@@ -155,7 +204,25 @@ def time_to_reference(plant, reference_gamma: float, reference_time_s: float | N
     return {"one_core_s": r.time_s, "gamma": r.gamma, "setup_s": setup_s,
             "to_within_1pct_s": first_time(reference_gamma * SOF_WORST_RATIO),
             "to_reference_s": first_time(reference_gamma),
-            "value_at_reference_time": best_at}
+            "value_at_reference_time": best_at, **start_bounds(r.starts, design_gamma)}
+
+
+def start_bounds(starts, design_gamma: float) -> dict:
+    """Two measured figures of what a schedule or a stopping rule could save with these starts and this method.
+
+    ``own_within_1pct_s``: the soonest any one start, timed from its own beginning on one core, first holds a value
+    within 1 % of ``design_gamma`` (None if none does). A start runs on one core, so a run of these starts that ends
+    within 1 % of that gamma takes at least about this long in wall time, whatever the number of cores, the order of
+    the starts or the stopping rule.
+    ``settled_share``: the part of the starts' time spent after each first held a value within ``SETTLED_RTOL``
+    (relative) of where it ends, certifying stationarity rather than descending: what a stop that kept each start's
+    value to that tolerance would save (a looser stop saves more), as a share of the starts' summed time."""
+    traced = [s for s in starts if s.history and np.isfinite(s.history[-1])]
+    within = design_gamma + (SOF_WORST_RATIO - 1) * abs(design_gamma)
+    own = [t for t in (s.time_to_reach(within) for s in traced) if t is not None]
+    settled = sum(s.time_s - s.time_to_reach(s.history[-1] + SETTLED_RTOL * abs(s.history[-1])) for s in traced)
+    work = sum(s.time_s for s in starts)
+    return {"own_within_1pct_s": min(own) if own else None, "settled_share": settled / work if work > 0 else 0.0}
 
 
 def main() -> None:
@@ -211,14 +278,22 @@ def main() -> None:
         plant = load_plant_file(COMPLEIB / f"{name}.npz")
         ref = index[name]
         entry = {"hifoo_gamma": ref.get("hifoo_static_gamma"), "hifoo_time_s": ref.get("hifoo_time_s")}
-        t0 = time.perf_counter()
+        large, started = plant.nx >= LARGE_PLANT_STATES, time.perf_counter()
         try:
-            r = _static_design(plant, args.starts)
+            # a large plant's total time is judged against HIFOO's: the median of a few runs, each checked to give
+            # the same gamma (the starts' results do not depend on scheduling)
+            r, times = _timed_designs(plant, args.starts, LARGE_PLANT_RUNS if large else 1)
             entry.update(gamma=r.gamma, stabilizing=True,
                          abandoned_starts=sum(s.status.startswith("abandoned") for s in r.starts))
+        except NotReproducible as exc:  # reported with what each run gave
+            times = exc.times
+            entry.update(gamma=None, stabilizing=True, gamma_runs=exc.gammas, error=str(exc))
         except Exception as exc:  # a benchmark reports failures, it does not stop on them
+            times = [time.perf_counter() - started]   # the time to the failure counts in the total
             entry.update(gamma=None, stabilizing=False, error=str(exc))
-        entry["time_s"] = time.perf_counter() - t0
+        entry["time_s"] = statistics.median(times)
+        if large:
+            entry["time_s_runs"] = times
         if entry["gamma"] is not None and entry["hifoo_gamma"]:
             entry["ratio"] = max(entry["gamma"], GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)
             ratios.append(entry["ratio"])
@@ -227,20 +302,25 @@ def main() -> None:
         entry["states"] = plant.nx
         sof[name] = entry
         print(f"SOF {name:6s} gamma {entry['gamma']} HIFOO {entry['hifoo_gamma']} ratio {entry.get('ratio')} "
-              f"time {entry['time_s']:.2f} s (HIFOO {entry['hifoo_time_s']} s)")
-        if plant.nx >= LARGE_PLANT_STATES and entry["gamma"] is not None and entry["hifoo_gamma"]:
-            reach = entry["one_core"] = time_to_reference(plant, entry["hifoo_gamma"], entry["hifoo_time_s"],
-                                                          args.starts)
-            print(f"    one core: {reach['one_core_s']:.2f} s in all; within 1 % of HIFOO's gamma after "
-                  f"{reach['to_within_1pct_s']} s, at or below it after {reach['to_reference_s']} s; "
-                  f"at HIFOO's time: {reach['value_at_reference_time']}")
-            starts, t0 = 1 + HIFOO_RANDOM_STARTS, time.perf_counter()
+              f"time {entry['time_s']:.2f} s {entry.get('time_s_runs', '')} (HIFOO {entry['hifoo_time_s']} s)")
+        if large and entry["gamma"] is not None and entry["hifoo_gamma"]:
             try:
-                few = _static_design(plant, starts)
+                reach = entry["one_core"] = time_to_reference(plant, entry["hifoo_gamma"], entry["hifoo_time_s"],
+                                                              args.starts, entry["gamma"])
+                print(f"    one core, medians of {reach['run_count']} runs (to within 1 % of HIFOO's gamma: "
+                      f"{reach['to_within_1pct_s_runs']} s): {reach['one_core_s']:.2f} s in all; within 1 % after "
+                      f"{reach['to_within_1pct_s']} s, at or below it after {reach['to_reference_s']} s; at HIFOO's "
+                      f"time: {reach['value_at_reference_time']}; the quickest start within 1 % of the design's gamma "
+                      f"after {reach['own_within_1pct_s']} s; {100 * reach['settled_share']:.0f} % of the time settled")
+            except Exception as exc:  # reported, as the main run's failures are
+                entry["one_core"] = {"error": str(exc)}
+            starts = 1 + HIFOO_RANDOM_STARTS
+            try:
+                few, few_times = _timed_designs(plant, starts, LARGE_PLANT_RUNS)
                 entry["hifoo_start_count"] = {
-                    "starts": starts, "time_s": time.perf_counter() - t0, "gamma": few.gamma,
-                    "ratio": max(few.gamma, GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)}
-                print(f"    {starts} starts: gamma {few.gamma} in {entry['hifoo_start_count']['time_s']:.2f} s")
+                    "starts": starts, "time_s": statistics.median(few_times), "time_s_runs": few_times,
+                    "gamma": few.gamma, "ratio": max(few.gamma, GAMMA_FLOOR) / max(entry["hifoo_gamma"], GAMMA_FLOOR)}
+                print(f"    {starts} starts: gamma {few.gamma} in {few_times} s")
             except Exception as exc:  # reported, as the main run's failures are
                 entry["hifoo_start_count"] = {"starts": starts, "error": str(exc)}
     missed = [n for n, e in sof.items() if e["hifoo_gamma"] is not None and not e["stabilizing"]]

@@ -130,7 +130,13 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
              and p.get("time_ratio") is not None}
     slower = sorted(((p["time_ratio"], name) for name, p in large.items() if p["time_ratio"] > 1), reverse=True)
     listed = ", ".join(f"{n} ({_plant_states(n)} states) {large[n]['time_s']:.1f} s against "
-                       f"{large[n]['hifoo_time_s']:.1f} s" for _, n in slower)
+                       f"{large[n]['hifoo_time_s']:.1f} s{_bound(large[n])}" for _, n in slower)
+    run_counts = {len(p["time_s_runs"]) for p in large.values() if "time_s_runs" in p}
+    medians = f", medians of {run_counts.pop()} runs" if len(run_counts) == 1 else ""
+    # a large plant whose design failed or was not reproducible has no time: it cannot count as "no slower"
+    failed = sorted(name for name, p in sof["plants"].items()
+                    if (_plant_states(name) or 0) >= LARGE_PLANT_STATES and p.get("error"))
+    not_timed = "; failed: " + ", ".join(f"{n} ({sof['plants'][n]['error']})" for n in failed) if failed else ""
     few = {n: p["hifoo_start_count"] for n, p in large.items() if "time_s" in p.get("hifoo_start_count", {})}
     with_few = ""
     if few:
@@ -138,33 +144,52 @@ def _compleib(structured: dict | None) -> list[TargetRow]:
         with_few = f"; with HIFOO's 3 random starts and the zero controller ({timed})"
     starts = f", {sof['starts']} starts" if "starts" in sof else ""
     rows.append(TargetRow(work + ", large plants",
-                          f"{len(large)} plants{starts}; " + (f"slower: {listed}" if slower else "none slower")
-                          + with_few, HIFOO_PEER, large_target, not slower))
+                          f"{len(large)} plants{starts}{medians}; " + (f"slower: {listed}" if slower else "none slower")
+                          + with_few + not_timed, HIFOO_PEER, large_target, not slower and not failed))
     rows.append(_time_to_hifoo(work + ", large plants, time to HIFOO's gamma", large))
     return rows
+
+
+def _bound(plant: dict) -> str:
+    """What bounds a large plant's total time, from its one-core traces (benchmarks/structured.py, start_bounds):
+    the quickest start's time to within 1 % of the design's gamma, which no run of these starts ending that close
+    can beat, and the share of the starts' time spent after each had settled, which only a looser stop saves."""
+    r = plant.get("one_core", {})
+    if "own_within_1pct_s" not in r:
+        return ""
+    quickest = ("no single start comes within 1 % of the design's gamma" if r["own_within_1pct_s"] is None else
+                f"the quickest start needs {r['own_within_1pct_s']:.2f} s of one core to come within 1 % of the "
+                "design's gamma")
+    return f" ({quickest}; {100 * r['settled_share']:.0f} % of the starts' time is spent settled, certifying)"
 
 
 def _time_to_hifoo(work: str, large: dict) -> TargetRow:
     """HIFOO's time is the time to its own answer; ours runs on to a lower gamma. This row asks when our starts,
     run one after another on one core as HIFOO runs, first held a controller within 1 % of HIFOO's gamma."""
     target = f"within {SOF_WORST_RATIO:g} x HIFOO's gamma no later than HIFOO's time"
-    runs = {name: p["one_core"] for name, p in large.items() if "one_core" in p}
-    if not runs:
+    runs = {name: p["one_core"] for name, p in large.items() if "one_core_s" in p.get("one_core", {})}
+    failed = sorted(name for name, p in large.items() if "error" in p.get("one_core", {}))
+    if not runs and not failed:
         return _missing(work, target, "structured")
-    late = [name for name, r in runs.items()
-            if r["to_within_1pct_s"] is None or r["to_within_1pct_s"] > large[name]["hifoo_time_s"]]
+    late = failed + [name for name, r in runs.items()
+                     if r["to_within_1pct_s"] is None or r["to_within_1pct_s"] > large[name]["hifoo_time_s"]]
 
     def reached(t: float | None) -> str:
         return "never" if t is None else f"{t:.2f} s"
+
+    def spread(r: dict) -> str:
+        times = r.get("to_within_1pct_s_runs")
+        return "" if not times else " (median of " + ", ".join(reached(t) for t in times) + ")"
 
     def held(r: dict, hifoo_gamma: float) -> str:
         # what a run stopped at HIFOO's time would return: the trade-off of stopping as early as HIFOO does
         value = r.get("value_at_reference_time")
         return "" if value is None else f"; held at HIFOO's time: {value / hifoo_gamma:.4f} x"
 
-    listed = "; ".join(f"{n} {reached(r['to_within_1pct_s'])} against {large[n]['hifoo_time_s']:.1f} s "
+    listed = "; ".join(f"{n} {reached(r['to_within_1pct_s'])}{spread(r)} against {large[n]['hifoo_time_s']:.1f} s "
                        f"({r['one_core_s']:.1f} s to the end, gamma {r['gamma'] / large[n]['hifoo_gamma']:.4f} x"
                        f"{held(r, large[n]['hifoo_gamma'])})" for n, r in sorted(runs.items()))
+    listed += "".join(f"; {n}: the one-core run failed ({large[n]['one_core']['error']})" for n in failed)
     return TargetRow(work, f"one core, the compiled code loaded as at start-up: {listed}",
                      HIFOO_PEER, target, not late)
 

@@ -1,8 +1,14 @@
 """The targets table of ``make bench`` (benchmarks/summary.py): read from the benchmarks' own outputs."""
 
 import json
+from types import SimpleNamespace
 
+import pytest
+
+import benchmarks.structured as structured_bench
+from benchmarks.structured import NotReproducible, median_or_none, start_bounds
 from benchmarks.summary import summarize
+from indihinf.synth.structured.tune import StartSummary
 
 
 def test_rows_whose_benchmark_has_not_run_say_so(tmp_path):
@@ -46,6 +52,81 @@ def test_the_large_plant_row_shows_hifoos_number_of_starts_beside_and_is_judged_
     assert "3 random starts" in row.peer
 
 
+def _start(history, times, total):
+    return StartSummary(index=0, kind="random", stable=bool(history), soft=history[-1] if history else float("inf"),
+                        hard=-1.0, iterations=len(history), stabilize_iterations=0, evaluations=len(history),
+                        status="stationary", time_s=total, history=tuple(history), history_time_s=tuple(times))
+
+
+def test_start_bounds_give_the_quickest_start_within_1pct_and_the_share_of_time_after_settling():
+    # The design's gamma is 100. A (2 s) first holds 100.9, within 1 % of it, 0.8 s into its run and settles at
+    # 100.00005 (within 1e-6 of its end, 100) at 1.2 s. B (1 s) first holds 100.5 0.3 s into its run (later than A
+    # on the run's clock, sooner on its own) and settles at 0.6 s. C (0.5 s) never stabilized: no trace, its time
+    # counts in the total. So the quickest start within 1 % takes 0.3 s, and (2 - 1.2) + (1 - 0.6) = 1.2 s of the
+    # 3.5 s are spent settled.
+    a = _start([300.0, 100.9, 100.00005, 100.0], [0.0, 0.8, 1.2, 1.9], 2.0)
+    b = _start([250.0, 100.5, 100.2, 100.2], [0.0, 0.3, 0.6, 0.9], 1.0)
+    c = _start([], [], 0.5)
+    bounds = start_bounds([a, b, c], 100.0)
+    assert bounds["own_within_1pct_s"] == pytest.approx(0.3, abs=1e-12)
+    assert bounds["settled_share"] == pytest.approx(1.2 / 3.5, abs=1e-12)
+    # no start within 1 % of a lower gamma
+    assert start_bounds([a, b, c], 90.0)["own_within_1pct_s"] is None
+
+
+def test_a_median_ranks_a_value_never_reached_above_every_number():
+    assert median_or_none([0.3, None, 0.1]) == 0.3
+    assert median_or_none([None, 0.1, None]) is None
+    assert median_or_none([0.2, 0.4]) == pytest.approx(0.3, abs=1e-15)
+    assert median_or_none([0.1, None]) is None
+
+
+def test_repeated_designs_are_timed_only_if_they_agree(monkeypatch):
+    gammas = iter([1.5, 1.5, 1.5, 1.5, 1.6])
+    monkeypatch.setattr(structured_bench, "_static_design", lambda plant, starts: SimpleNamespace(gamma=next(gammas)))
+    result, times = structured_bench._timed_designs(None, 10, 3)
+    assert result.gamma == 1.5 and len(times) == 3
+    assert next(gammas) == 1.5   # three runs drawn, no more
+    gammas = iter([1.5, 1.6])
+    with pytest.raises(NotReproducible, match=r"\[1.5, 1.6\]"):
+        structured_bench._timed_designs(None, 10, 2)
+
+
+def test_a_slower_large_plant_says_what_bounds_its_time(tmp_path):
+    report = _structured(1.0, 7.9)
+    report["compleib_static"]["plants"]["NN11"].update(
+        hifoo_gamma=0.104, one_core={"to_within_1pct_s": 0.05, "one_core_s": 11.3, "gamma": 0.0922,
+                                     "value_at_reference_time": 0.0957, "own_within_1pct_s": 0.334,
+                                     "settled_share": 0.123}, time_s_runs=[7.8, 7.9, 8.1])
+    (tmp_path / "structured.json").write_text(json.dumps(report))
+    row = {r.work: r for r in summarize(tmp_path)}["structured static output feedback, COMPleib, large plants"]
+    assert row.met is False
+    assert (", medians of 3 runs; slower: NN11 (16 states) 7.9 s against 0.2 s (the quickest start needs 0.33 s of "
+            "one core to come within 1 % of the design's gamma; 12 % of the starts' time is spent settled, "
+            "certifying)") in row.measured
+
+
+def test_a_large_plant_whose_design_failed_is_not_counted_as_no_slower(tmp_path):
+    # NN11 in time (0.19 s against HIFOO's 0.2 s) would meet the row; DLR1 (10 states) gave two gammas in its runs
+    report = _structured(1.0, 0.19)
+    report["compleib_static"]["plants"]["DLR1"] = {"gamma": None, "error": "the same design gave different gammas",
+                                                   "time_s": 2.0, "hifoo_time_s": 1.9, "time_ratio": 2.0 / 1.9}
+    (tmp_path / "structured.json").write_text(json.dumps(report))
+    row = {r.work: r for r in summarize(tmp_path)}["structured static output feedback, COMPleib, large plants"]
+    assert row.met is False
+    assert "failed: DLR1 (the same design gave different gammas)" in row.measured
+
+
+def test_a_failed_one_core_run_makes_the_time_to_hifoo_row_not_met(tmp_path):
+    report = _structured(1.0, 11.0)
+    report["compleib_static"]["plants"]["NN11"].update(hifoo_gamma=0.104, one_core={"error": "singular matrix"})
+    (tmp_path / "structured.json").write_text(json.dumps(report))
+    row = {r.work: r for r in summarize(tmp_path)}[
+        "structured static output feedback, COMPleib, large plants, time to HIFOO's gamma"]
+    assert row.met is False
+    assert "NN11: the one-core run failed (singular matrix)" in row.measured
+
+
 def test_time_to_hifoo_row_compares_the_one_core_trace_with_hifoos_time(tmp_path):
     # NN11 (16 states): within 1 % of HIFOO's gamma after 0.15 s on one core meets "no later than HIFOO's
     # 0.2 s"; after 0.25 s, or never, it misses
@@ -54,11 +135,13 @@ def test_time_to_hifoo_row_compares_the_one_core_trace_with_hifoos_time(tmp_path
         report = _structured(1.0, 11.0)
         report["compleib_static"]["plants"]["NN11"].update(
             hifoo_gamma=0.104, one_core={"to_within_1pct_s": reached, "one_core_s": 88.0, "gamma": 0.0923,
-                                         "value_at_reference_time": 0.0969})
+                                         "value_at_reference_time": 0.0969,
+                                         "to_within_1pct_s_runs": [0.12, reached, None]})
         (tmp_path / "structured.json").write_text(json.dumps(report))
         row = {r.work: r for r in summarize(tmp_path)}[work]
         assert row.met is met
-        assert ("never" in row.measured) is (reached is None)
+        assert ("NN11 never (median" in row.measured) is (reached is None)
+        assert f"(median of 0.12 s, {'never' if reached is None else f'{reached:.2f} s'}, never)" in row.measured
         assert "0.8875 x" in row.measured   # our final gamma over HIFOO's
         assert "held at HIFOO's time: 0.9317 x" in row.measured   # what stopping at HIFOO's 0.2 s would return
 
